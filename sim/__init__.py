@@ -1,0 +1,1 @@
+"""Simulated world for software-in-the-loop: scene, dynamics, cameras, worlds and the gym env."""
