@@ -1,0 +1,1 @@
+"""The ground-station plugin and the ``uav-oa`` command line."""

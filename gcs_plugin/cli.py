@@ -1,0 +1,126 @@
+"""``uav-oa``: one console script, thin parsers over importable ``main(config)`` functions.
+
+Subcommands import their modules lazily so ``uav-oa sim view`` does not pay for MAVSDK or torch.
+Every ``--json`` output is one JSON object on one line, the last line on stdout; logs go to stderr.
+User errors (a bad world file, a bad option value) print one ``error:`` line and exit with 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+
+def _add_sim(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser("sim", help="the simulated world")
+    sim_sub = p.add_subparsers(dest="sim_command", required=True)
+    view = sim_sub.add_parser("view", help="write PNGs of a world: top-down map with a flight, camera RGB and depth")
+    view.add_argument("--world", default="Env-6", help="world name (Env-1..6, Train-01..12, ...) or a .toml path")
+    view.add_argument("--out", type=Path, default=Path("uav-oa-view"), help="output folder (default: uav-oa-view)")
+    view.add_argument("--policy", choices=("random", "straight"), default="random", help="who flies the trajectory")
+    view.add_argument("--steps", type=int, default=300, help="longest flight drawn, in 0.2 s steps")
+    view.add_argument("--poses", type=int, default=4, help="camera snapshots along the flight")
+    view.add_argument("--seed", type=int, default=0)
+    view.add_argument("--json", action="store_true", help="print the summary as one JSON line")
+    gen = sim_sub.add_parser("generate", help="regenerate the shipped world files from the catalog")
+    gen.add_argument("--out", type=Path, default=None, help="folder (default: the package's sim/worlds)")
+    cal = sim_sub.add_parser("calibrate", help="straight/random steps until collision in Env-1..6 vs the paper")
+    cal.add_argument("--episodes", type=int, default=50)
+    cal.add_argument("--seed", type=int, default=0)
+    cal.add_argument("--worlds", nargs="+", default=["Env-1", "Env-2", "Env-3", "Env-4", "Env-5", "Env-6"])
+    cal.add_argument("--json", action="store_true")
+    lst = sim_sub.add_parser("list", help="list the shipped worlds")
+    lst.add_argument("--json", action="store_true")
+
+
+def _add_bench(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser("bench", help="benchmarks (figures on this machine, baselines measured in the same run)")
+    bench_sub = p.add_subparsers(dest="bench_command", required=True)
+    s = bench_sub.add_parser("sim", help="environment steps/s, render and physics cost, pinned to one core")
+    s.add_argument("--worlds", nargs="+", default=["Env-1", "Env-6"])
+    s.add_argument("--steps", type=int, default=3000)
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--no-pin", action="store_true", help="do not pin the process to one core")
+    s.add_argument("--json", action="store_true")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The whole command line."""
+    parser = argparse.ArgumentParser(prog="uav-oa", description=__doc__.splitlines()[0] if __doc__ else None)
+    sub = parser.add_subparsers(dest="command", required=True)
+    _add_sim(sub)
+    _add_bench(sub)
+    return parser
+
+
+def _positive(name: str, value: int) -> int:
+    if value <= 0:
+        raise ValueError(f"--{name} must be > 0, got {value}")
+    return value
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    if args.command == "sim":
+        if args.sim_command == "view":
+            from sim.view import ViewConfig
+            from sim.view import main as view_main
+
+            cfg = ViewConfig(world=args.world, out=args.out, policy=args.policy,
+                             steps=_positive("steps", args.steps), poses=_positive("poses", args.poses),
+                             seed=args.seed)
+            return view_main(cfg, as_json=args.json)
+        if args.sim_command == "generate":
+            from sim.worlds.catalog import regenerate_all
+
+            written = regenerate_all(args.out)
+            print(f"wrote {len(written)} world files", file=sys.stderr)
+            return 0
+        if args.sim_command == "calibrate":
+            from sim.calibrate import CalibrateConfig
+            from sim.calibrate import main as calibrate_main
+
+            ccfg = CalibrateConfig(episodes=_positive("episodes", args.episodes), seed=args.seed,
+                                   worlds=tuple(args.worlds))
+            return calibrate_main(ccfg, as_json=args.json)
+        if args.sim_command == "list":
+            import json
+
+            from sim.worlds.catalog import CATALOG
+
+            if args.json:
+                print(json.dumps({"worlds": list(CATALOG)}))
+            else:
+                for name in CATALOG:
+                    print(f"UavOA/{name}-v0")
+            return 0
+    if args.command == "bench" and args.bench_command == "sim":
+        from sim.bench import BenchSimConfig
+        from sim.bench import main as bench_main
+
+        bcfg = BenchSimConfig(worlds=tuple(args.worlds), steps=_positive("steps", args.steps), seed=args.seed,
+                              pin_core=not args.no_pin)
+        return bench_main(bcfg, as_json=args.json)
+    raise AssertionError(f"unhandled command {args}")  # argparse guarantees a known subcommand
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Console-script entry point."""
+    from flight.errors import FlightError
+    from sim.errors import SimError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return _dispatch(args)
+    except (FlightError, SimError, ValueError, FileNotFoundError) as err:
+        print(f"uav-oa: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("uav-oa: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,76 @@
+"""A uniform 2D (x, y) grid over primitive bounding boxes, in CSR form.
+
+The ray caster walks this grid along a ray's horizontal projection, so it tests only the few
+primitives whose footprint the ray crosses. Indoor scenes are essentially 2.5D (everything sits
+between the floor and the ceiling), which is why a 2D grid is enough.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+
+from sim.scene import C_AABB_MAX, C_AABB_MIN
+
+REGISTER_PAD_M = 1e-6
+"""Footprints are grown by this much when binned, so a hit exactly on a cell border (or one that
+round-off puts in the neighbouring cell) is still found by the traversal."""
+
+MAX_CELLS = 1 << 20
+"""Upper bound on nx * ny; the cell size grows to respect it (huge outdoor worlds)."""
+
+
+class GridCells(NamedTuple):
+    """The binned footprints: cell (ix, iy) is ``iy * nx + ix`` and holds
+    ``items[start[cell]:start[cell + 1]]`` (row indices into the primitive array)."""
+
+    origin_x: float
+    origin_y: float
+    cell_size: float
+    nx: int
+    ny: int
+    cell_start: npt.NDArray[np.int64]
+    cell_items: npt.NDArray[np.int32]
+
+
+def build_cells(prims: npt.NDArray[np.float64], cell_size_m: float = 1.0) -> GridCells:
+    """Bin every primitive's x-y bounding box into a grid that just covers them all."""
+    if not cell_size_m > 0.0 or not math.isfinite(cell_size_m):
+        raise ValueError(f"cell_size_m must be a positive finite number, got {cell_size_m}")
+    n = prims.shape[0]
+    if n == 0:
+        return GridCells(0.0, 0.0, float(cell_size_m), 1, 1, np.zeros(2, np.int64), np.zeros(0, np.int32))
+    lo = prims[:, C_AABB_MIN : C_AABB_MIN + 2] - REGISTER_PAD_M
+    hi = prims[:, C_AABB_MAX : C_AABB_MAX + 2] + REGISTER_PAD_M
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        raise ValueError("primitive bounds must be finite")
+    x0, y0 = float(lo[:, 0].min()), float(lo[:, 1].min())
+    x1, y1 = float(hi[:, 0].max()), float(hi[:, 1].max())
+    cs = float(cell_size_m)
+    while True:
+        nx = max(1, math.ceil((x1 - x0) / cs))
+        ny = max(1, math.ceil((y1 - y0) / cs))
+        if nx * ny <= MAX_CELLS:
+            break
+        cs *= 2.0
+    ix0 = np.clip(np.floor((lo[:, 0] - x0) / cs).astype(np.int64), 0, nx - 1)
+    ix1 = np.clip(np.floor((hi[:, 0] - x0) / cs).astype(np.int64), 0, nx - 1)
+    iy0 = np.clip(np.floor((lo[:, 1] - y0) / cs).astype(np.int64), 0, ny - 1)
+    iy1 = np.clip(np.floor((hi[:, 1] - y0) / cs).astype(np.int64), 0, ny - 1)
+    counts = np.zeros(nx * ny, dtype=np.int64)
+    for k in range(n):
+        counts.reshape(ny, nx)[iy0[k] : iy1[k] + 1, ix0[k] : ix1[k] + 1] += 1
+    start = np.zeros(nx * ny + 1, dtype=np.int64)
+    np.cumsum(counts, out=start[1:])
+    items = np.empty(int(start[-1]), dtype=np.int32)
+    fill = start[:-1].copy()
+    for k in range(n):  # ascending k, so every cell lists its primitives in row order
+        for iy in range(int(iy0[k]), int(iy1[k]) + 1):
+            for ix in range(int(ix0[k]), int(ix1[k]) + 1):
+                cell = iy * nx + ix
+                items[fill[cell]] = k
+                fill[cell] += 1
+    return GridCells(x0, y0, cs, nx, ny, start, items)

@@ -1,0 +1,1054 @@
+"""The ray caster: depth and RGB-D images, and the distance to the nearest obstacle.
+
+Inputs are the compiled arrays of :mod:`sim.scene` (primitive rows, the floor/ceiling plane rows
+and the light row); frames are those of :mod:`flight.camera` (world ENU, z up; camera rays in the
+camera's FLU frame with a forward component of exactly 1).
+
+Why it is built this way:
+
+* Speed. Every simulator step renders an 84x84 observation, so the caster is compiled with numba
+  and walks a uniform 2D (x, y) grid (Amanatides-Woo DDA along the ray's horizontal projection)
+  instead of testing every primitive. It stops as soon as the nearest hit is nearer than the exit
+  of the current cell, and never walks past the floor/ceiling hit or ``max_range_m``. People
+  (``dynamic_prims``, re-posed every step) are tested brute force behind a cheap bounding-circle
+  reject, so the static grid never needs rebuilding.
+* Exactness. Intersections are analytic (slabs in the box frame, cylinder side quadratic plus
+  caps, sphere quadratic, horizontal planes) and the returned ``t`` is the parameter along the
+  *unnormalised* world ray ``R @ ray``, i.e. the planar z-depth a Kinect-style sensor reports.
+  The grid path calls the same intersection code as :func:`render_depth_bruteforce` and finds the
+  same nearest hit, so the two agree bit for bit (the tests check it).
+* A camera that starts inside a primitive sees that primitive's inside (the exit hit), as a ray
+  tracer would; collisions are the simulator's business, via :func:`nearest_obstacle_distance`.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+from numba import njit
+
+from sim.grid import build_cells
+from sim.scene import (
+    C_AABB_MAX,
+    C_AABB_MIN,
+    C_CENTER,
+    C_COLOR,
+    C_COS,
+    C_HALF,
+    C_SIN,
+    C_TEX_SCALE,
+    C_TEXTURE,
+    C_TYPE,
+    N_COLS,
+    PrimType,
+)
+from sim.textures import texture_factor
+
+FloatArray = npt.NDArray[np.float64]
+
+SKY_RGB = (0.03, 0.035, 0.05)
+"""Linear colour of a ray that hits nothing (a dark sky)."""
+AABB_PAD_M = 1e-7
+"""Growth of the bounding boxes in the ray pre-test, far above round-off and far below a pixel."""
+FOG_START_M = 8.0
+"""Beyond this planar depth surfaces fade gently towards the sky colour (an RGB cue of distance)."""
+FOG_LENGTH_M = 15.0
+"""e-folding length of that fade (m): at 20 m a surface keeps ~45 % of its own colour."""
+
+# Hit sources returned by the tracer.
+SRC_NONE = 0
+SRC_PLANE = 1
+SRC_STATIC = 2
+SRC_DYNAMIC = 3
+
+_BOX = int(PrimType.BOX)
+_CYL = int(PrimType.CYLINDER)
+_SPH = int(PrimType.SPHERE)
+
+# Column indices as plain ints for the compiled code.
+_T = C_TYPE
+_CX = C_CENTER
+_HX = C_HALF
+_CO = C_COS
+_SI = C_SIN
+_COL = C_COLOR
+_TEX = C_TEXTURE
+_TSC = C_TEX_SCALE
+_AMIN = C_AABB_MIN
+_AMAX = C_AABB_MAX
+
+_INF = math.inf
+
+
+def _srgb_lut(n: int = 16384) -> npt.NDArray[np.uint8]:
+    """Linear [0, 1] (n steps) to 8-bit sRGB, so shading needs no per-pixel pow()."""
+    c = np.linspace(0.0, 1.0, n)
+    s = np.where(c <= 0.0031308, 12.92 * c, 1.055 * np.power(c, 1.0 / 2.4) - 0.055)
+    return np.clip(np.round(s * 255.0), 0, 255).astype(np.uint8)
+
+
+_LUT = _srgb_lut()
+
+
+# ---- ray vs primitive -----------------------------------------------------------------------
+# Scalar-argument helpers only: passing arrays into a helper called per ray costs reference
+# counting and a fat call, which dominated an earlier version. Each returns (t, face) with
+# t = inf on a miss; t is the first non-negative crossing of the surface (the exit when the
+# origin is inside). Box faces: 2 * axis + (1 if the + side else 0). Cylinder faces: 0 side,
+# 1 top cap, 2 bottom cap. Sphere: 0.
+
+
+@njit(cache=True, fastmath=False, error_model="numpy", inline="always")
+def _hit_box(
+    cx: float, cy: float, cz: float, hx: float, hy: float, hz: float, c: float, s: float,
+    ox: float, oy: float, oz: float, dx: float, dy: float, dz: float,
+) -> tuple[float, int]:  # fmt: skip
+    """Slab test in the box frame (the box is rotated by yaw about z: cos c, sin s)."""
+    rx = ox - cx
+    ry = oy - cy
+    lz = oz - cz
+    lx = c * rx + s * ry
+    ly = c * ry - s * rx
+    ex = c * dx + s * dy
+    ey = c * dy - s * dx
+    tn = -_INF
+    tf = _INF
+    fn = -1
+    ff = -1
+    if ex != 0.0:
+        inv = 1.0 / ex
+        ta = (-hx - lx) * inv
+        tb = (hx - lx) * inv
+        if ex > 0.0:
+            tn, fn, tf, ff = ta, 0, tb, 1
+        else:
+            tn, fn, tf, ff = tb, 1, ta, 0
+    elif lx < -hx or lx > hx:
+        return _INF, -1
+    if ey != 0.0:
+        inv = 1.0 / ey
+        ta = (-hy - ly) * inv
+        tb = (hy - ly) * inv
+        if ey > 0.0:
+            if ta > tn:
+                tn, fn = ta, 2
+            if tb < tf:
+                tf, ff = tb, 3
+        else:
+            if tb > tn:
+                tn, fn = tb, 3
+            if ta < tf:
+                tf, ff = ta, 2
+    elif ly < -hy or ly > hy:
+        return _INF, -1
+    if dz != 0.0:
+        inv = 1.0 / dz
+        ta = (-hz - lz) * inv
+        tb = (hz - lz) * inv
+        if dz > 0.0:
+            if ta > tn:
+                tn, fn = ta, 4
+            if tb < tf:
+                tf, ff = tb, 5
+        else:
+            if tb > tn:
+                tn, fn = tb, 5
+            if ta < tf:
+                tf, ff = ta, 4
+    elif lz < -hz or lz > hz:
+        return _INF, -1
+    if tn > tf:
+        return _INF, -1
+    if tn >= 0.0:
+        return tn, fn
+    if tf >= 0.0:
+        return tf, ff
+    return _INF, -1
+
+
+@njit(cache=True, fastmath=False, error_model="numpy", inline="always")
+def _hit_cylinder(
+    cx: float, cy: float, cz: float, r: float, hz: float,
+    ox: float, oy: float, oz: float, dx: float, dy: float, dz: float,
+) -> tuple[float, int]:  # fmt: skip
+    """Vertical capped cylinder: the side's quadratic interval intersected with the z slab."""
+    rx = ox - cx
+    ry = oy - cy
+    lz = oz - cz
+    cc = rx * rx + ry * ry - r * r
+    a = dx * dx + dy * dy
+    tn = -_INF
+    tf = _INF
+    fn = -1
+    ff = -1
+    if a > 1e-30:
+        b = rx * dx + ry * dy
+        disc = b * b - a * cc
+        if disc < 0.0:
+            return _INF, -1
+        sq = math.sqrt(disc)
+        q = -(b + sq) if b >= 0.0 else -(b - sq)  # stable roots q / a and cc / q
+        if q == 0.0:
+            t1 = 0.0
+            t2 = 0.0
+        else:
+            t1 = q / a
+            t2 = cc / q
+        if t1 > t2:
+            t1, t2 = t2, t1
+        tn, fn, tf, ff = t1, 0, t2, 0
+    elif cc > 0.0:  # vertical ray outside the circle
+        return _INF, -1
+    if dz != 0.0:
+        inv = 1.0 / dz
+        ta = (-hz - lz) * inv
+        tb = (hz - lz) * inv
+        if dz > 0.0:
+            if ta > tn:
+                tn, fn = ta, 2
+            if tb < tf:
+                tf, ff = tb, 1
+        else:
+            if tb > tn:
+                tn, fn = tb, 1
+            if ta < tf:
+                tf, ff = ta, 2
+    elif lz < -hz or lz > hz:
+        return _INF, -1
+    if tn > tf:
+        return _INF, -1
+    if tn >= 0.0:
+        return tn, fn
+    if tf >= 0.0:
+        return tf, ff
+    return _INF, -1
+
+
+@njit(cache=True, fastmath=False, error_model="numpy", inline="always")
+def _hit_sphere(
+    cx: float, cy: float, cz: float, r: float, ox: float, oy: float, oz: float, dx: float, dy: float, dz: float
+) -> tuple[float, int]:
+    """Sphere quadratic with the numerically stable root pair."""
+    rx = ox - cx
+    ry = oy - cy
+    rz = oz - cz
+    a = dx * dx + dy * dy + dz * dz
+    b = rx * dx + ry * dy + rz * dz
+    cc = rx * rx + ry * ry + rz * rz - r * r
+    disc = b * b - a * cc
+    if disc < 0.0 or a == 0.0:
+        return _INF, -1
+    sq = math.sqrt(disc)
+    q = -(b + sq) if b >= 0.0 else -(b - sq)
+    if q == 0.0:
+        return 0.0, 0
+    t1 = q / a
+    t2 = cc / q
+    if t1 > t2:
+        t1, t2 = t2, t1
+    if t1 >= 0.0:
+        return t1, 0
+    if t2 >= 0.0:
+        return t2, 0
+    return _INF, -1
+
+
+@njit(cache=True, fastmath=False, error_model="numpy", inline="always")
+def _hit_row(
+    kind: float, cx: float, cy: float, cz: float, hx: float, hy: float, hz: float, c: float, s: float,
+    ox: float, oy: float, oz: float, dx: float, dy: float, dz: float,
+) -> tuple[float, int]:  # fmt: skip
+    """Dispatch on the primitive type of a compiled row (passed as its scalars)."""
+    if kind == _BOX:
+        return _hit_box(cx, cy, cz, hx, hy, hz, c, s, ox, oy, oz, dx, dy, dz)
+    if kind == _CYL:
+        return _hit_cylinder(cx, cy, cz, hx, hz, ox, oy, oz, dx, dy, dz)
+    if kind == _SPH:
+        return _hit_sphere(cx, cy, cz, hx, ox, oy, oz, dx, dy, dz)
+    return _INF, -1
+
+
+@njit(cache=True, fastmath=False, error_model="numpy", inline="always")
+def _aabb_entry(
+    x0: float, y0: float, z0: float, x1: float, y1: float, z1: float,
+    ox: float, oy: float, oz: float, ix: float, iy: float, iz: float, dx: float, dy: float, dz: float,
+) -> float:  # fmt: skip
+    """Entry t of the ray into an axis-aligned box grown by AABB_PAD_M (inf if it misses).
+
+    ``ix, iy, iz`` are 1 / the direction components (unused where the component is 0). A cheap
+    conservative pre-test: the exact hit of the primitive inside is never nearer than this.
+    """
+    tn = 0.0
+    tf = _INF
+    if dx != 0.0:
+        ta = (x0 - AABB_PAD_M - ox) * ix
+        tb = (x1 + AABB_PAD_M - ox) * ix
+        tn = max(tn, min(ta, tb))
+        tf = min(tf, max(ta, tb))
+    elif ox < x0 - AABB_PAD_M or ox > x1 + AABB_PAD_M:
+        return _INF
+    if dy != 0.0:
+        ta = (y0 - AABB_PAD_M - oy) * iy
+        tb = (y1 + AABB_PAD_M - oy) * iy
+        tn = max(tn, min(ta, tb))
+        tf = min(tf, max(ta, tb))
+    elif oy < y0 - AABB_PAD_M or oy > y1 + AABB_PAD_M:
+        return _INF
+    if dz != 0.0:
+        ta = (z0 - AABB_PAD_M - oz) * iz
+        tb = (z1 + AABB_PAD_M - oz) * iz
+        tn = max(tn, min(ta, tb))
+        tf = min(tf, max(ta, tb))
+    elif oz < z0 - AABB_PAD_M or oz > z1 + AABB_PAD_M:
+        return _INF
+    return tn if tn <= tf else _INF
+
+
+# ---- shading --------------------------------------------------------------------------------
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _surface(
+    kind: float, cx: float, cy: float, cz: float, hx: float, hy: float, hz: float, c: float, s: float,
+    face: int, wx: float, wy: float, wz: float,
+) -> tuple[float, float, float, float, float]:  # fmt: skip
+    """Outward world normal and in-surface coordinates (m) at world point (wx, wy, wz) of a hit."""
+    px = wx - cx
+    py = wy - cy
+    pz = wz - cz
+    if kind == _BOX:
+        lx = c * px + s * py
+        ly = c * py - s * px
+        axis = face // 2
+        sign = 1.0 if (face & 1) == 1 else -1.0
+        if axis == 0:
+            return sign * c, sign * s, 0.0, ly + hy, pz + hz
+        if axis == 1:
+            return -sign * s, sign * c, 0.0, lx + hx, pz + hz
+        return 0.0, 0.0, sign, lx + hx, ly + hy
+    if kind == _CYL:
+        if face == 0:
+            rr = math.sqrt(px * px + py * py)
+            if rr == 0.0:
+                rr = 1.0
+            return px / rr, py / rr, 0.0, math.atan2(py, px) * hx, pz + hz
+        if face == 1:
+            return 0.0, 0.0, 1.0, px, py
+        return 0.0, 0.0, -1.0, px, py
+    rr = math.sqrt(px * px + py * py + pz * pz)
+    if rr == 0.0:
+        return 0.0, 0.0, 1.0, 0.0, 0.0
+    nx_ = px / rr
+    ny_ = py / rr
+    nz_ = pz / rr
+    return nx_, ny_, nz_, math.atan2(ny_, nx_) * hx, math.asin(min(1.0, max(-1.0, nz_))) * hx
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _lambert(
+    nx_: float, ny_: float, nz_: float, u: float, v: float, tex: int, scale: float,
+    br: float, bg: float, bb: float, dx: float, dy: float, dz: float, t: float,
+    l0: float, l1: float, l2: float, amb: float, lr: float, lg: float, lb: float,
+) -> tuple[float, float, float]:  # fmt: skip
+    """Linear RGB: (ambient + (1 - ambient) max(0, n.l)) x light x texture x base, then fog."""
+    if nx_ * dx + ny_ * dy + nz_ * dz > 0.0:  # seen from behind (inside a primitive, under a plane)
+        nx_ = -nx_
+        ny_ = -ny_
+        nz_ = -nz_
+    f = texture_factor(tex, u / scale, v / scale) if scale > 0.0 else 1.0
+    lam = nx_ * l0 + ny_ * l1 + nz_ * l2
+    if lam < 0.0:
+        lam = 0.0
+    k = f * (amb + (1.0 - amb) * lam)
+    r = br * k * lr
+    g = bg * k * lg
+    b = bb * k * lb
+    if t > FOG_START_M:
+        w = math.exp(-(t - FOG_START_M) / FOG_LENGTH_M)
+        r = r * w + SKY_RGB[0] * (1.0 - w)
+        g = g * w + SKY_RGB[1] * (1.0 - w)
+        b = b * w + SKY_RGB[2] * (1.0 - w)
+    return r, g, b
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _lut_index(x: float, n: int) -> int:
+    """Index into an (n + 1)-entry linear-to-sRGB table, clamping to [0, 1]."""
+    if not x > 0.0:
+        return 0
+    if x >= 1.0:
+        return n
+    return int(x * n + 0.5)
+
+
+# ---- the frame kernel -----------------------------------------------------------------------
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _render_kernel(
+    prims: FloatArray,
+    cell_start: npt.NDArray[np.int64],
+    cell_items: npt.NDArray[np.int32],
+    gx0: float,
+    gy0: float,
+    cs: float,
+    nx: int,
+    ny: int,
+    use_grid: bool,
+    dyn: FloatArray,
+    planes: FloatArray,
+    light: FloatArray,
+    origin: FloatArray,
+    rot: FloatArray,
+    rays: FloatArray,
+    max_range: float,
+    want_rgb: bool,
+    want_hits: bool,
+    depth_out: npt.NDArray[np.float32],
+    rgb_out: npt.NDArray[np.uint8],
+    lut: npt.NDArray[np.uint8],
+    hit_ids: npt.NDArray[np.int64],
+    hit_geo: FloatArray,
+) -> None:
+    """Trace every pixel: planes, then people (brute force), then static rows (grid or all).
+
+    Written as one flat function on purpose (see the note above the intersection helpers).
+    ``hit_ids`` (H, W, 3) receives (source, index, face) and ``hit_geo`` (H, W, 4) the raw t and
+    the outward normal when ``want_hits``.
+    """
+    H = rays.shape[0]
+    W = rays.shape[1]
+    n_static = prims.shape[0]
+    stamp = np.full(n_static, -1, dtype=np.int64)
+    nd = dyn.shape[0]
+    dyn_r2 = np.empty(nd, dtype=np.float64)
+    for k in range(nd):
+        ahx = 0.5 * (dyn[k, _AMAX] - dyn[k, _AMIN])
+        ahy = 0.5 * (dyn[k, _AMAX + 1] - dyn[k, _AMIN + 1])
+        dyn_r2[k] = (ahx * ahx + ahy * ahy) * (1.0 + 1e-9) + 1e-12
+    n_lut = lut.shape[0] - 1
+    ox = origin[0]
+    oy = origin[1]
+    oz = origin[2]
+    r00, r01, r02 = rot[0, 0], rot[0, 1], rot[0, 2]
+    r10, r11, r12 = rot[1, 0], rot[1, 1], rot[1, 2]
+    r20, r21, r22 = rot[2, 0], rot[2, 1], rot[2, 2]
+    gx1 = gx0 + nx * cs
+    gy1 = gy0 + ny * cs
+    inv_cs = 1.0 / cs
+    # Per-frame DDA constants for an origin inside the grid: its cell, and the offsets from the
+    # origin to that cell's borders and to the grid's borders.
+    inside = gx0 <= ox < gx1 and gy0 <= oy < gy1
+    ix_o = min(max(int(math.floor((ox - gx0) * inv_cs)), 0), nx - 1)
+    iy_o = min(max(int(math.floor((oy - gy0) * inv_cs)), 0), ny - 1)
+    bx_lo = gx0 + ix_o * cs - ox
+    bx_hi = gx0 + (ix_o + 1) * cs - ox
+    by_lo = gy0 + iy_o * cs - oy
+    by_hi = gy0 + (iy_o + 1) * cs - oy
+    ex_lo = gx0 - ox
+    ex_hi = gx1 - ox
+    ey_lo = gy0 - oy
+    ey_hi = gy1 - oy
+    # Colour sees past the depth range (a camera does); depth is clipped to max_range either way.
+    t_limit = _INF if (want_rgb or want_hits) else max_range
+    for row in range(H):
+        for col in range(W):
+            ray_id = row * W + col
+            cx = rays[row, col, 0]
+            cy = rays[row, col, 1]
+            cz = rays[row, col, 2]
+            dx = r00 * cx + r01 * cy + r02 * cz
+            dy = r10 * cx + r11 * cy + r12 * cz
+            dz = r20 * cx + r21 * cy + r22 * cz
+            best_t = _INF
+            src = SRC_NONE
+            idx = -1
+            face = -1
+            # Floor and ceiling first: they bound how far the grid walk has to go.
+            if dz != 0.0:
+                for k in range(planes.shape[0]):
+                    t = (planes[k, 0] - oz) / dz
+                    if 0.0 <= t < best_t:
+                        best_t = t
+                        src = SRC_PLANE
+                        idx = k
+                        face = 0
+            # People: brute force behind a bounding-circle reject on the horizontal projection.
+            a2 = dx * dx + dy * dy
+            for k in range(nd):
+                ex = dyn[k, _CX] - ox
+                ey = dyn[k, _CX + 1] - oy
+                cr = ex * dy - ey * dx
+                if cr * cr > dyn_r2[k] * a2:
+                    continue
+                t, f = _hit_row(
+                    dyn[k, _T], dyn[k, _CX], dyn[k, _CX + 1], dyn[k, _CX + 2], dyn[k, _HX],
+                    dyn[k, _HX + 1], dyn[k, _HX + 2], dyn[k, _CO], dyn[k, _SI], ox, oy, oz, dx, dy, dz,
+                )  # fmt: skip
+                if t < best_t:
+                    best_t = t
+                    src = SRC_DYNAMIC
+                    idx = k
+                    face = f
+            inv_x = 1.0 / dx if dx != 0.0 else 0.0
+            inv_y = 1.0 / dy if dy != 0.0 else 0.0
+            inv_z = 1.0 / dz if dz != 0.0 else 0.0
+            if n_static > 0 and not use_grid:
+                for k in range(n_static):
+                    if (
+                        _aabb_entry(
+                            prims[k, _AMIN], prims[k, _AMIN + 1], prims[k, _AMIN + 2], prims[k, _AMAX],
+                            prims[k, _AMAX + 1], prims[k, _AMAX + 2], ox, oy, oz, inv_x, inv_y, inv_z, dx, dy, dz,
+                        )
+                        >= best_t
+                    ):  # fmt: skip
+                        continue
+                    t, f = _hit_row(
+                        prims[k, _T], prims[k, _CX], prims[k, _CX + 1], prims[k, _CX + 2], prims[k, _HX],
+                        prims[k, _HX + 1], prims[k, _HX + 2], prims[k, _CO], prims[k, _SI],
+                        ox, oy, oz, dx, dy, dz,
+                    )  # fmt: skip
+                    if t < best_t:
+                        best_t = t
+                        src = SRC_STATIC
+                        idx = k
+                        face = f
+            walk = n_static > 0 and use_grid
+            t1 = min(best_t, t_limit)
+            if walk and inside:
+                # Origin inside the grid (the usual case): start cell and borders are per frame.
+                ix = ix_o
+                iy = iy_o
+                if dx > 0.0:
+                    step_x = 1
+                    tmax_x = bx_hi * inv_x
+                    tdel_x = cs * inv_x
+                    t1 = min(t1, ex_hi * inv_x)
+                elif dx < 0.0:
+                    step_x = -1
+                    tmax_x = bx_lo * inv_x
+                    tdel_x = -cs * inv_x
+                    t1 = min(t1, ex_lo * inv_x)
+                else:
+                    step_x = 0
+                    tmax_x = _INF
+                    tdel_x = 0.0
+                if dy > 0.0:
+                    step_y = 1
+                    tmax_y = by_hi * inv_y
+                    tdel_y = cs * inv_y
+                    t1 = min(t1, ey_hi * inv_y)
+                elif dy < 0.0:
+                    step_y = -1
+                    tmax_y = by_lo * inv_y
+                    tdel_y = -cs * inv_y
+                    t1 = min(t1, ey_lo * inv_y)
+                else:
+                    step_y = 0
+                    tmax_y = _INF
+                    tdel_y = 0.0
+            elif walk:
+                # Origin outside: clip the horizontal projection to the grid rectangle first.
+                t0 = 0.0
+                if dx != 0.0:
+                    ta = (gx0 - ox) * inv_x
+                    tb = (gx1 - ox) * inv_x
+                    if ta > tb:
+                        ta, tb = tb, ta
+                    t0 = max(t0, ta)
+                    t1 = min(t1, tb)
+                elif ox < gx0 or ox > gx1:
+                    walk = False
+                if dy != 0.0:
+                    ta = (gy0 - oy) * inv_y
+                    tb = (gy1 - oy) * inv_y
+                    if ta > tb:
+                        ta, tb = tb, ta
+                    t0 = max(t0, ta)
+                    t1 = min(t1, tb)
+                elif oy < gy0 or oy > gy1:
+                    walk = False
+                if t0 > t1:
+                    walk = False
+                ix = min(max(int(math.floor((ox + t0 * dx - gx0) * inv_cs)), 0), nx - 1)
+                iy = min(max(int(math.floor((oy + t0 * dy - gy0) * inv_cs)), 0), ny - 1)
+                # Per axis: the t of the next cell border, the t between borders, and the index step.
+                if dx > 0.0:
+                    step_x = 1
+                    tmax_x = (gx0 + (ix + 1) * cs - ox) * inv_x
+                    tdel_x = cs * inv_x
+                elif dx < 0.0:
+                    step_x = -1
+                    tmax_x = (gx0 + ix * cs - ox) * inv_x
+                    tdel_x = -cs * inv_x
+                else:
+                    step_x = 0
+                    tmax_x = _INF
+                    tdel_x = 0.0
+                if dy > 0.0:
+                    step_y = 1
+                    tmax_y = (gy0 + (iy + 1) * cs - oy) * inv_y
+                    tdel_y = cs * inv_y
+                elif dy < 0.0:
+                    step_y = -1
+                    tmax_y = (gy0 + iy * cs - oy) * inv_y
+                    tdel_y = -cs * inv_y
+                else:
+                    step_y = 0
+                    tmax_y = _INF
+                    tdel_y = 0.0
+            else:
+                ix = iy = step_x = step_y = 0
+                tmax_x = tmax_y = tdel_x = tdel_y = _INF
+            if walk:
+                while True:
+                    cell = iy * nx + ix
+                    for j in range(cell_start[cell], cell_start[cell + 1]):
+                        k = cell_items[j]
+                        if stamp[k] == ray_id:
+                            continue
+                        stamp[k] = ray_id
+                        if (
+                            _aabb_entry(
+                                prims[k, _AMIN], prims[k, _AMIN + 1], prims[k, _AMIN + 2], prims[k, _AMAX],
+                                prims[k, _AMAX + 1], prims[k, _AMAX + 2], ox, oy, oz, inv_x, inv_y, inv_z, dx, dy, dz,
+                            )
+                            >= best_t
+                        ):  # fmt: skip
+                            continue
+                        t, f = _hit_row(
+                            prims[k, _T], prims[k, _CX], prims[k, _CX + 1], prims[k, _CX + 2], prims[k, _HX],
+                            prims[k, _HX + 1], prims[k, _HX + 2], prims[k, _CO], prims[k, _SI],
+                            ox, oy, oz, dx, dy, dz,
+                        )  # fmt: skip
+                        if t < best_t:
+                            best_t = t
+                            src = SRC_STATIC
+                            idx = k
+                            face = f
+                    go_x = tmax_x < tmax_y
+                    t_exit = tmax_x if go_x else tmax_y
+                    if best_t <= t_exit or t_exit >= t1:
+                        break
+                    ix = ix + step_x if go_x else ix
+                    iy = iy if go_x else iy + step_y
+                    tmax_x = tmax_x + tdel_x if go_x else tmax_x
+                    tmax_y = tmax_y if go_x else tmax_y + tdel_y
+                    if ix < 0 or ix >= nx or iy < 0 or iy >= ny:
+                        break
+            depth_out[row, col] = best_t if best_t <= max_range else _INF
+            if not (want_rgb or want_hits):
+                continue
+            # Surface at the hit: normal, texture coordinates and material.
+            n0 = 0.0
+            n1 = 0.0
+            n2 = 0.0
+            u = 0.0
+            v = 0.0
+            tex = 0
+            scale = 1.0
+            br = SKY_RGB[0]
+            bg = SKY_RGB[1]
+            bb = SKY_RGB[2]
+            wx = ox + best_t * dx
+            wy = oy + best_t * dy
+            wz = oz + best_t * dz
+            if src == SRC_PLANE:
+                n2 = planes[idx, 1]
+                u = wx
+                v = wy
+                br = planes[idx, 2]
+                bg = planes[idx, 3]
+                bb = planes[idx, 4]
+                tex = int(planes[idx, 5])
+                scale = planes[idx, 6]
+            elif src == SRC_STATIC:
+                n0, n1, n2, u, v = _surface(
+                    prims[idx, _T], prims[idx, _CX], prims[idx, _CX + 1], prims[idx, _CX + 2], prims[idx, _HX],
+                    prims[idx, _HX + 1], prims[idx, _HX + 2], prims[idx, _CO], prims[idx, _SI],
+                    face, wx, wy, wz,
+                )  # fmt: skip
+                br = prims[idx, _COL]
+                bg = prims[idx, _COL + 1]
+                bb = prims[idx, _COL + 2]
+                tex = int(prims[idx, _TEX])
+                scale = prims[idx, _TSC]
+            elif src == SRC_DYNAMIC:
+                n0, n1, n2, u, v = _surface(
+                    dyn[idx, _T], dyn[idx, _CX], dyn[idx, _CX + 1], dyn[idx, _CX + 2], dyn[idx, _HX],
+                    dyn[idx, _HX + 1], dyn[idx, _HX + 2], dyn[idx, _CO], dyn[idx, _SI],
+                    face, wx, wy, wz,
+                )  # fmt: skip
+                br = dyn[idx, _COL]
+                bg = dyn[idx, _COL + 1]
+                bb = dyn[idx, _COL + 2]
+                tex = int(dyn[idx, _TEX])
+                scale = dyn[idx, _TSC]
+            if want_hits:
+                hit_ids[row, col, 0] = src
+                hit_ids[row, col, 1] = idx
+                hit_ids[row, col, 2] = face
+                hit_geo[row, col, 0] = best_t
+                hit_geo[row, col, 1] = n0
+                hit_geo[row, col, 2] = n1
+                hit_geo[row, col, 3] = n2
+            if want_rgb:
+                if src == SRC_NONE:
+                    rr, gg, bl = br, bg, bb
+                else:
+                    rr, gg, bl = _lambert(
+                        n0, n1, n2, u, v, tex, scale, br, bg, bb, dx, dy, dz, best_t,
+                        light[0], light[1], light[2], light[3], light[4], light[5], light[6],
+                    )  # fmt: skip
+                rgb_out[row, col, 0] = lut[_lut_index(rr, n_lut)]
+                rgb_out[row, col, 1] = lut[_lut_index(gg, n_lut)]
+                rgb_out[row, col, 2] = lut[_lut_index(bl, n_lut)]
+
+
+# ---- distance to the nearest obstacle -------------------------------------------------------
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _prim_distance(
+    kind: float, cx: float, cy: float, cz: float, hx: float, hy: float, hz: float, c: float, s: float,
+    x: float, y: float, z: float,
+) -> float:  # fmt: skip
+    """Distance from a point to a primitive's surface, 0 inside (exact for all three types)."""
+    px = x - cx
+    py = y - cy
+    pz = z - cz
+    if kind == _BOX:
+        qx = max(abs(c * px + s * py) - hx, 0.0)
+        qy = max(abs(c * py - s * px) - hy, 0.0)
+        qz = max(abs(pz) - hz, 0.0)
+        return math.sqrt(qx * qx + qy * qy + qz * qz)
+    if kind == _CYL:
+        dr = max(math.sqrt(px * px + py * py) - hx, 0.0)
+        dz = max(abs(pz) - hz, 0.0)
+        return math.sqrt(dr * dr + dz * dz)
+    if kind == _SPH:
+        return max(math.sqrt(px * px + py * py + pz * pz) - hx, 0.0)
+    return _INF
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _nearest_in(P: FloatArray, x: float, y: float, z: float, best: float) -> float:
+    """min(best, distance to the rows of P), skipping rows whose AABB gap cannot beat best."""
+    for i in range(P.shape[0]):
+        gx = max(P[i, _AMIN] - x, x - P[i, _AMAX], 0.0)
+        gy = max(P[i, _AMIN + 1] - y, y - P[i, _AMAX + 1], 0.0)
+        gz = max(P[i, _AMIN + 2] - z, z - P[i, _AMAX + 2], 0.0)
+        if gx * gx + gy * gy + gz * gz >= best * best:
+            continue
+        d = _prim_distance(
+            P[i, _T], P[i, _CX], P[i, _CX + 1], P[i, _CX + 2], P[i, _HX], P[i, _HX + 1], P[i, _HX + 2],
+            P[i, _CO], P[i, _SI], x, y, z,
+        )  # fmt: skip
+        if d < best:
+            best = d
+            if best <= 0.0:
+                return 0.0
+    return best
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _nearest_kernel(prims: FloatArray, dyn: FloatArray, x: float, y: float, z: float) -> float:
+    best = _nearest_in(dyn, x, y, z, _INF)
+    if best <= 0.0:
+        return 0.0
+    return _nearest_in(prims, x, y, z, best)
+
+
+# ---- public API -----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class SceneGrid:
+    """Static primitives plus their uniform (x, y) grid in CSR form; build once per world.
+
+    Cell ``(ix, iy)`` (index ``iy * nx + ix``) covers ``origin + [ix, ix+1) x [iy, iy+1) * cell_size``
+    and lists the rows ``cell_items[cell_start[c]:cell_start[c + 1]]`` of ``prims``.
+    """
+
+    prims: FloatArray
+    cell_start: npt.NDArray[np.int64]
+    cell_items: npt.NDArray[np.int32]
+    origin: tuple[float, float]
+    cell_size: float
+    nx: int
+    ny: int
+
+
+class RayHit(NamedTuple):
+    """The nearest hit of one ray (see :func:`cast_ray`)."""
+
+    t: float
+    """Ray parameter of the hit (np.inf on a miss); planar depth for an x=1 camera ray."""
+    source: int
+    """SRC_NONE, SRC_PLANE (index into planes), SRC_STATIC (grid.prims row) or SRC_DYNAMIC."""
+    index: int
+    face: int
+    """Box: 2 * axis + (1 for the + side); cylinder: 0 side, 1 top, 2 bottom; else 0."""
+    normal: tuple[float, float, float]
+    """Outward unit normal of the surface hit (world frame); zeros on a miss."""
+
+
+def _prims(a: np.ndarray, name: str) -> FloatArray:
+    arr = np.ascontiguousarray(a, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != N_COLS:
+        raise ValueError(f"{name} must have shape (N, {N_COLS}), got {arr.shape}")
+    return arr
+
+
+def _planes(a: np.ndarray) -> FloatArray:
+    arr = np.ascontiguousarray(a, dtype=np.float64)
+    if arr.size == 0:
+        return np.zeros((0, 7), dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != 7:
+        raise ValueError(f"planes must have shape (K, 7), got {arr.shape}")
+    return arr
+
+
+def _pose(origin: np.ndarray, rotation: np.ndarray, rays: np.ndarray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    o = np.ascontiguousarray(origin, dtype=np.float64).reshape(3)
+    r = np.ascontiguousarray(rotation, dtype=np.float64)
+    if r.shape != (3, 3):
+        raise ValueError(f"rotation must be (3, 3), got {r.shape}")
+    d = np.ascontiguousarray(rays, dtype=np.float64)
+    if d.ndim != 3 or d.shape[2] != 3:
+        raise ValueError(f"rays must be (H, W, 3), got {d.shape}")
+    return o, r, d
+
+
+_NO_LIGHT = np.array([0.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0], dtype=np.float64)
+_NO_RGB = np.zeros((1, 1, 3), dtype=np.uint8)
+_NO_IDS = np.zeros((1, 1, 3), dtype=np.int64)
+_NO_GEO = np.zeros((1, 1, 4), dtype=np.float64)
+_IDENTITY = np.eye(3, dtype=np.float64)
+
+
+def build_grid(static_prims: np.ndarray, cell_size_m: float = 1.0) -> SceneGrid:
+    """Bin the static primitives into a 2D grid so each ray tests only what it passes over.
+
+    1 m cells suit indoor worlds (walls span many cells; crates and poles one or a few).
+    """
+    prims = _prims(static_prims, "static_prims")
+    cells = build_cells(prims, cell_size_m)
+    return SceneGrid(
+        prims=prims,
+        cell_start=cells.cell_start,
+        cell_items=cells.cell_items,
+        origin=(cells.origin_x, cells.origin_y),
+        cell_size=cells.cell_size,
+        nx=cells.nx,
+        ny=cells.ny,
+    )
+
+
+def _render(
+    grid: SceneGrid,
+    use_grid: bool,
+    dynamic_prims: np.ndarray,
+    planes: np.ndarray,
+    light: np.ndarray | None,
+    origin: np.ndarray,
+    rotation: np.ndarray,
+    rays: np.ndarray,
+    max_range_m: float,
+    hits: tuple[npt.NDArray[np.int64], FloatArray] | None = None,
+) -> tuple[npt.NDArray[np.uint8] | None, npt.NDArray[np.float32]]:
+    dyn = _prims(dynamic_prims, "dynamic_prims")
+    pl = _planes(planes)
+    o, r, d = _pose(origin, rotation, rays)
+    h, w = d.shape[0], d.shape[1]
+    depth = np.empty((h, w), dtype=np.float32)
+    want_rgb = light is not None
+    if light is not None:
+        lt = np.ascontiguousarray(light, dtype=np.float64).reshape(7)
+        rgb = np.empty((h, w, 3), dtype=np.uint8)
+    else:
+        lt = _NO_LIGHT
+        rgb = _NO_RGB
+    ids, geo = hits if hits is not None else (_NO_IDS, _NO_GEO)
+    _render_kernel(
+        grid.prims, grid.cell_start, grid.cell_items, float(grid.origin[0]), float(grid.origin[1]),
+        float(grid.cell_size), int(grid.nx), int(grid.ny), use_grid, dyn, pl, lt, o, r, d,
+        float(max_range_m), want_rgb, hits is not None, depth, rgb, _LUT, ids, geo,
+    )  # fmt: skip
+    return (rgb if want_rgb else None), depth
+
+
+def render_depth(
+    grid: SceneGrid,
+    dynamic_prims: np.ndarray,
+    planes: np.ndarray,
+    origin: np.ndarray,
+    rotation: np.ndarray,
+    rays: np.ndarray,
+    max_range_m: float,
+) -> npt.NDArray[np.float32]:
+    """(H, W) float32 planar depth (m) seen from ``origin`` with camera-to-world ``rotation``.
+
+    ``rays`` are camera-frame directions with forward component 1 (see
+    :meth:`flight.camera.CameraModel.ray_directions`), so the ray parameter is the z-depth.
+    Pixels with nothing within ``max_range_m`` (as z-depth) are ``np.inf``. The floor and ceiling
+    ``planes`` count as surfaces; the caller applies the sensor's minimum depth.
+    """
+    return _render(grid, True, dynamic_prims, planes, None, origin, rotation, rays, max_range_m)[1]
+
+
+def render_depth_bruteforce(
+    static_prims: np.ndarray,
+    dynamic_prims: np.ndarray,
+    planes: np.ndarray,
+    origin: np.ndarray,
+    rotation: np.ndarray,
+    rays: np.ndarray,
+    max_range_m: float,
+) -> npt.NDArray[np.float32]:
+    """:func:`render_depth` testing every static primitive per ray: the reference the grid must match."""
+    prims = _prims(static_prims, "static_prims")
+    flat = SceneGrid(prims, np.zeros(2, np.int64), np.zeros(0, np.int32), (0.0, 0.0), 1.0, 1, 1)
+    return _render(flat, False, dynamic_prims, planes, None, origin, rotation, rays, max_range_m)[1]
+
+
+def render_rgbd(
+    grid: SceneGrid,
+    dynamic_prims: np.ndarray,
+    planes: np.ndarray,
+    light: np.ndarray,
+    origin: np.ndarray,
+    rotation: np.ndarray,
+    rays: np.ndarray,
+    max_range_m: float,
+) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.float32]]:
+    """(H, W, 3) uint8 sRGB image and the (H, W) float32 depth of :func:`render_depth`.
+
+    Shading is Lambert (ambient + (1 - ambient) max(0, n.l)) x light colour x textured base
+    colour, with a gentle fade to the sky colour beyond :data:`FOG_START_M`; ``light`` is
+    :func:`sim.scene.light_array`. Colour shows surfaces beyond ``max_range_m`` (a camera sees
+    them) while their depth is ``np.inf``; rays that hit nothing are the dark :data:`SKY_RGB`.
+    """
+    rgb, depth = _render(grid, True, dynamic_prims, planes, light, origin, rotation, rays, max_range_m)
+    assert rgb is not None
+    return rgb, depth
+
+
+def cast_ray(
+    grid: SceneGrid,
+    dynamic_prims: np.ndarray,
+    planes: np.ndarray,
+    origin: np.ndarray,
+    direction: np.ndarray,
+    max_range_m: float = math.inf,
+) -> RayHit:
+    """The nearest hit of a single world-frame ray (line of sight, range finders, tests).
+
+    ``t`` is in units of ``direction`` (pass a unit vector for metres); beyond ``max_range_m`` is
+    a miss.
+    """
+    ray = np.ascontiguousarray(direction, dtype=np.float64).reshape(1, 1, 3)
+    ids = np.zeros((1, 1, 3), dtype=np.int64)
+    geo = np.zeros((1, 1, 4), dtype=np.float64)
+    _render(grid, True, dynamic_prims, planes, None, origin, _IDENTITY, ray, max_range_m, (ids, geo))
+    t = float(geo[0, 0, 0])
+    if not t <= max_range_m:
+        return RayHit(math.inf, SRC_NONE, -1, -1, (0.0, 0.0, 0.0))
+    g = geo[0, 0]
+    return RayHit(t, int(ids[0, 0, 0]), int(ids[0, 0, 1]), int(ids[0, 0, 2]), (float(g[1]), float(g[2]), float(g[3])))
+
+
+def nearest_obstacle_distance(grid: SceneGrid, dynamic_prims: np.ndarray, point: np.ndarray) -> float:
+    """Euclidean distance (m) from ``point`` to the nearest box/cylinder/sphere surface.
+
+    0.0 inside a primitive; ``np.inf`` when there are none. The floor and the ceiling are not
+    obstacles (the reward's ``d`` ignores them). Brute force with an AABB lower-bound skip: about
+    a microsecond for ~100 primitives, so no grid search is needed.
+    """
+    dyn = _prims(dynamic_prims, "dynamic_prims")
+    p = np.asarray(point, dtype=np.float64).reshape(3)
+    return float(_nearest_kernel(grid.prims, dyn, float(p[0]), float(p[1]), float(p[2])))
+
+
+# ---- benchmark ------------------------------------------------------------------------------
+
+
+def _benchmark_world(n_prims: int, seed: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """A ~20 x 20 m room: four walls plus random boxes/cylinders/spheres (static, planes, light)."""
+    from sim.scene import Box, Cylinder, Material, Sphere, Texture, World, compile_primitives
+    from sim.scene import light_array, planes_array
+
+    rng = np.random.default_rng(seed)
+    tex = [t for t in Texture]
+    boxes = [
+        Box((0.0, 10.0, 1.5), (20.4, 0.2, 3.0), 0.0, Material((0.7, 0.6, 0.5), Texture.BRICK, 0.6)),
+        Box((0.0, -10.0, 1.5), (20.4, 0.2, 3.0), 0.0, Material((0.6, 0.7, 0.5), Texture.STRIPES, 0.5)),
+        Box((10.0, 0.0, 1.5), (0.2, 20.4, 3.0), 0.0, Material((0.5, 0.6, 0.7), Texture.NOISE, 0.8)),
+        Box((-10.0, 0.0, 1.5), (0.2, 20.4, 3.0), 0.0, Material((0.7, 0.7, 0.6), Texture.CHECKER, 0.5)),
+    ]
+    cyls: list[Cylinder] = []
+    sphs: list[Sphere] = []
+    for _ in range(n_prims - len(boxes)):
+        x, y = rng.uniform(-9.0, 9.0, size=2)
+        m = Material(tuple(rng.uniform(0.2, 0.9, 3)), tex[int(rng.integers(len(tex)))], float(rng.uniform(0.2, 1.0)))
+        u = rng.uniform()
+        if u < 0.6:
+            size = (float(rng.uniform(0.3, 2.0)), float(rng.uniform(0.3, 2.0)), float(rng.uniform(0.3, 2.5)))
+            boxes.append(Box((x, y, size[2] / 2), size, float(rng.uniform(0, 180)), m))  # type: ignore[arg-type]
+        elif u < 0.85:
+            r = float(rng.uniform(0.05, 0.4))
+            cyls.append(Cylinder((x, y), r, 0.0, float(rng.uniform(0.5, 3.0)), m))  # type: ignore[arg-type]
+        else:
+            r = float(rng.uniform(0.1, 0.5))
+            sphs.append(Sphere((x, y, float(rng.uniform(0.3, 2.5))), r, m))  # type: ignore[arg-type]
+    world = World("bench", tuple(boxes), tuple(cyls), tuple(sphs))
+    return compile_primitives(world.boxes, world.cylinders, world.spheres), planes_array(world), light_array(world)
+
+
+def benchmark(n_prims: int = 80, frames: int = 200, seed: int = 0) -> dict[str, float]:
+    """Mean ms per frame: 84x84 depth (grid and brute force) and 320x240 RGB-D, after JIT."""
+    from flight.camera import CameraModel
+
+    static, planes, light = _benchmark_world(n_prims, seed)
+    grid = build_grid(static)
+    dyn = np.zeros((0, N_COLS))
+    cam84 = CameraModel().resized(84, 84)
+    rays84 = cam84.ray_directions()
+    rays_full = CameraModel().ray_directions()
+    rng = np.random.default_rng(seed + 1)
+    poses = [
+        cam84.pose_in_world((*rng.uniform(-8.0, 8.0, 2), rng.uniform(0.5, 2.5)), 0.0, 0.0, rng.uniform(-math.pi, math.pi))
+        for _ in range(16)
+    ]
+
+    def timed(fn: Callable[[FloatArray, FloatArray], object], n: int) -> float:
+        fn(*poses[0])
+        t0 = time.perf_counter()
+        for i in range(n):
+            fn(*poses[i % len(poses)])
+        return (time.perf_counter() - t0) / n * 1e3
+
+    out = {
+        "depth84_grid_ms": timed(lambda o, r: render_depth(grid, dyn, planes, o, r, rays84, 10.0), frames),
+        "depth84_brute_ms": timed(
+            lambda o, r: render_depth_bruteforce(static, dyn, planes, o, r, rays84, 10.0), max(frames // 4, 1)
+        ),
+        "rgbd320x240_ms": timed(
+            lambda o, r: render_rgbd(grid, dyn, planes, light, o, r, rays_full, 10.0), max(frames // 20, 1)
+        ),
+    }
+    out["speedup"] = out["depth84_brute_ms"] / out["depth84_grid_ms"]
+    return out
+
+
+if __name__ == "__main__":
+    n = int(sys.argv[1]) if len(sys.argv) > 1 else 80
+    for key, val in benchmark(n).items():
+        print(f"{key}: {val:.3f}")

@@ -1,0 +1,602 @@
+"""Read and write world files (TOML).
+
+A world file holds one :class:`sim.scene.World`. It is read with :mod:`tomllib` and written by the
+small emitter below (the standard library has no TOML writer); ``load_world(dump_world(w)) == w``
+holds exactly, because every float is written with :func:`repr`.
+
+Schema (``format_version = 1``)
+===============================
+
+Units are metres, degrees for ``yaw_deg`` and radians for the spawn ``yaw``; the frame is the world
+ENU frame (x east, y north, z up from the floor). Numbers may be written as integers or floats;
+booleans are not numbers. Every number must be finite. Colours are linear RGB, each in 0..1.
+Textures are named by the lower-case :class:`sim.scene.Texture` names (``plain``, ``checker``,
+``stripes``, ``brick``, ``noise``, ``wood``, ``tiles``; the shift set ``marble``, ``dots``, ``waves``,
+``hex``). A key not listed here is an error. Keys marked *required* must be present; the others default
+to the :mod:`sim.scene` defaults (the writer always writes every key)::
+
+    format_version = 1            # optional; if present must be 1
+    name = "Env-1"                # required, non-empty string
+    generator = "room"            # string: which generator made it ("" if hand-made)
+    seed = 9101                   # integer >= 0
+    description = "..."           # string
+    floor_z = 0.0                 # floor plane height
+    ceiling_z = 3.1               # ceiling plane height, > floor_z
+
+    [floor]                       # material of the floor plane (see "material" below)
+    [ceiling]                     # material of the ceiling plane
+
+    [lighting]
+    direction = [0.3, 0.5, 1.0]   # towards the light, not all zero
+    ambient = 0.35                # >= 0
+    color = [1.0, 1.0, 1.0]       # each >= 0
+
+    [spawn]                       # required: axis-aligned spawn region
+    x = [-1.0, 1.0]               # required: [min, max], min <= max
+    y = [-1.0, 1.0]               # required: [min, max], min <= max
+    yaw = [-3.14159, 3.14159]     # [min, max] radians, min <= max
+
+    [goal]                        # optional: the goal disc
+    x = 20.0                      # required
+    y = 5.0                       # required
+    radius_m = 0.75               # > 0
+
+    [[boxes]]                     # any number of boxes, in order
+    kind = "wall"                 # string: what it depicts
+    center = [0.0, 10.1, 1.5]     # required: [x, y, z]
+    size = [20.4, 0.2, 3.0]       # required: full extents along the box's own x, y, z; each > 0
+    yaw_deg = 0.0                 # rotation about z
+    material = { color = [0.8, 0.8, 0.7], texture = "brick", scale_m = 0.5 }
+
+    [[cylinders]]                 # vertical capped cylinders
+    kind = "pole"
+    center = [2.0, 3.0]           # required: [x, y]
+    radius = 0.1                  # required, > 0
+    z_min = 0.0                   # required
+    z_max = 3.0                   # required, > z_min
+    material = { ... }
+
+    [[spheres]]
+    kind = "sphere"
+    center = [1.0, 2.0, 1.2]      # required: [x, y, z]
+    radius = 0.3                  # required, > 0
+    material = { ... }
+
+    [[humans]]                    # people that random-walk (see sim.scene.Human)
+    start = [3.0, 4.0]            # required: [x, y]
+    speed_m_s = 1.2               # >= 0
+    height_m = 1.75               # > 0
+    body_radius_m = 0.22          # > 0
+    head_radius_m = 0.11          # > 0
+    material = { ... }            # clothes
+    skin = { ... }                # head
+
+A *material* is a table (inline or not) with ``color = [r, g, b]`` (each in 0..1),
+``texture = "name"`` and ``scale_m`` (texture period, > 0); each key is optional.
+
+Errors
+------
+Every problem raises :class:`sim.errors.WorldFileError`; its message names the file, the entry
+(``(top level)``, ``floor``, ``spawn``, ``boxes[3]`` with entries numbered from 0 in file order) and the
+field (``size``, ``material.texture``) and says what is wrong: missing, wrong type, wrong length,
+out of range (negative size, ...), unknown texture name, unknown key, ``z_min >= z_max``, or a TOML
+syntax error with its line and column.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tomllib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, NoReturn
+
+from sim.errors import WorldFileError
+from sim.scene import Box, Cylinder, Goal, Human, Lighting, Material, Region, Sphere, Texture, World
+
+FORMAT_VERSION = 1
+TOP = "(top level)"
+
+_TEXTURE_BY_NAME = {t.name.lower(): t for t in Texture}
+_MATERIAL_KEYS = ("color", "texture", "scale_m")
+_INT64_MAX = 2**63 - 1
+
+
+# ---- reading ---------------------------------------------------------------------------------
+
+
+class _Entry:
+    """One table of the file being checked: knows where it is, so errors can say so."""
+
+    def __init__(
+        self, source: str, entry: str, data: dict[str, Any], allowed: tuple[str, ...], prefix: str = ""
+    ) -> None:
+        self.source = source
+        self.entry = entry
+        self.prefix = prefix
+        self.data = data
+        for key in data:
+            if key not in allowed:
+                self.fail(key, f"unknown key (allowed: {', '.join(allowed)})")
+
+    def fail(self, key: str, problem: str) -> NoReturn:
+        raise WorldFileError(self.source, self.entry, self.prefix + key, problem)
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def require(self, key: str) -> Any:
+        if key not in self.data:
+            self.fail(key, "missing (required)")
+        return self.data[key]
+
+    def number(self, key: str, default: float | None = None) -> float:
+        if key not in self.data:
+            if default is None:
+                self.fail(key, "missing (required)")
+            return default
+        return self._as_number(key, self.data[key])
+
+    def _as_number(self, key: str, value: object, what: str = "a number") -> float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            self.fail(key, f"wrong type: expected {what}, got {_type_name(value)}")
+        f = float(value)
+        if not math.isfinite(f):
+            self.fail(key, f"must be finite, got {f!r}")
+        return f
+
+    def vector(self, key: str, n: int, default: tuple[float, ...] | None = None) -> tuple[float, ...]:
+        if key not in self.data:
+            if default is None:
+                self.fail(key, "missing (required)")
+            return default
+        value = self.data[key]
+        if not isinstance(value, list):
+            self.fail(key, f"wrong type: expected an array of {n} numbers, got {_type_name(value)}")
+        if len(value) != n:
+            self.fail(key, f"wrong length: expected {n} numbers, got {len(value)}")
+        return tuple(self._as_number(key, v, f"an array of {n} numbers") for v in value)
+
+    def string(self, key: str, default: str | None = None) -> str:
+        if key not in self.data:
+            if default is None:
+                self.fail(key, "missing (required)")
+            return default
+        value = self.data[key]
+        if not isinstance(value, str):
+            self.fail(key, f"wrong type: expected a string, got {_type_name(value)}")
+        return value
+
+    def integer(self, key: str, default: int) -> int:
+        if key not in self.data:
+            return default
+        value = self.data[key]
+        if isinstance(value, bool) or not isinstance(value, int):
+            self.fail(key, f"wrong type: expected an integer, got {_type_name(value)}")
+        return value
+
+    def positive(self, key: str, value: float) -> float:
+        if value <= 0.0:
+            self.fail(key, f"must be positive, got {value!r}")
+        return value
+
+    def non_negative(self, key: str, value: float) -> float:
+        if value < 0.0:
+            self.fail(key, f"must not be negative, got {value!r}")
+        return value
+
+    def interval(self, key: str, default: tuple[float, float] | None = None) -> tuple[float, float]:
+        lo, hi = self.vector(key, 2, default)
+        if lo > hi:
+            self.fail(key, f"must be [min, max] with min <= max, got [{lo!r}, {hi!r}]")
+        return (lo, hi)
+
+    def material(self, key: str, default: Material) -> Material:
+        if key not in self.data:
+            return default
+        sub = _sub_entry(self.source, self.entry, self.data[key], _MATERIAL_KEYS, self.prefix + key)
+        return _material_from(sub, default)
+
+
+def _type_name(value: object) -> str:
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, int):
+        return "an integer"
+    if isinstance(value, float):
+        return "a float"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, list):
+        return "an array"
+    if isinstance(value, dict):
+        return "a table"
+    return type(value).__name__  # dates and times
+
+
+def _sub_entry(source: str, entry: str, data: object, allowed: tuple[str, ...], field: str) -> _Entry:
+    """A table nested in an entry (a material); its keys are reported as ``field.key``."""
+    if not isinstance(data, dict):
+        raise WorldFileError(source, entry, field, f"wrong type: expected a table, got {_type_name(data)}")
+    return _Entry(source, entry, data, allowed, prefix=field + ".")
+
+
+def _table(source: str, top: dict[str, Any], key: str, allowed: tuple[str, ...]) -> _Entry | None:
+    """A top-level table ``[key]``, or ``None`` when absent."""
+    if key not in top:
+        return None
+    data = top[key]
+    if not isinstance(data, dict):
+        raise WorldFileError(source, TOP, key, f"wrong type: expected a table, got {_type_name(data)}")
+    return _Entry(source, key, data, allowed)
+
+
+def _array_of_tables(source: str, top: dict[str, Any], key: str, allowed: tuple[str, ...]) -> list[_Entry]:
+    if key not in top:
+        return []
+    items = top[key]
+    if not isinstance(items, list):
+        raise WorldFileError(
+            source, TOP, key, f"wrong type: expected an array of tables ([[{key}]]), got {_type_name(items)}"
+        )
+    entries = []
+    for i, item in enumerate(items):
+        if not isinstance(item, dict):
+            raise WorldFileError(
+                source, f"{key}[{i}]", "", f"wrong type: expected a table ([[{key}]]), got {_type_name(item)}"
+            )
+        entries.append(_Entry(source, f"{key}[{i}]", item, allowed))
+    return entries
+
+
+def _material_from(e: _Entry, default: Material) -> Material:
+    color = e.vector("color", 3, default.color)
+    for c in color:
+        if not 0.0 <= c <= 1.0:
+            e.fail("color", f"each component must be in 0..1, got {list(color)!r}")
+    texture = default.texture
+    if e.has("texture"):
+        name = e.string("texture")
+        if name not in _TEXTURE_BY_NAME:
+            e.fail("texture", f"unknown texture name {name!r} (known: {', '.join(_TEXTURE_BY_NAME)})")
+        texture = _TEXTURE_BY_NAME[name]
+    scale = e.positive("scale_m", e.number("scale_m", default.scale_m))
+    return Material((color[0], color[1], color[2]), texture, scale)
+
+
+_TOP_KEYS = (
+    "format_version",
+    "name",
+    "generator",
+    "seed",
+    "description",
+    "floor_z",
+    "ceiling_z",
+    "floor",
+    "ceiling",
+    "lighting",
+    "spawn",
+    "goal",
+    "boxes",
+    "cylinders",
+    "spheres",
+    "humans",
+)
+_BOX_KEYS = ("kind", "center", "size", "yaw_deg", "material")
+_CYLINDER_KEYS = ("kind", "center", "radius", "z_min", "z_max", "material")
+_SPHERE_KEYS = ("kind", "center", "radius", "material")
+_HUMAN_KEYS = ("start", "speed_m_s", "height_m", "body_radius_m", "head_radius_m", "material", "skin")
+_LIGHTING_KEYS = ("direction", "ambient", "color")
+_SPAWN_KEYS = ("x", "y", "yaw")
+_GOAL_KEYS = ("x", "y", "radius_m")
+
+_DEFAULT_WORLD = World(name="default")
+_DEFAULT_BOX = Box((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))
+_DEFAULT_CYLINDER = Cylinder((0.0, 0.0), 1.0, 0.0, 1.0)
+_DEFAULT_SPHERE = Sphere((0.0, 0.0, 0.0), 1.0)
+_DEFAULT_HUMAN = Human((0.0, 0.0))
+
+
+def _box_from(e: _Entry) -> Box:
+    cx, cy, cz = e.vector("center", 3)
+    size = e.vector("size", 3)
+    for s in size:
+        if s <= 0.0:
+            e.fail("size", f"each extent must be positive, got {list(size)!r}")
+    return Box(
+        center=(cx, cy, cz),
+        size=(size[0], size[1], size[2]),
+        yaw_deg=e.number("yaw_deg", _DEFAULT_BOX.yaw_deg),
+        material=e.material("material", _DEFAULT_BOX.material),
+        kind=e.string("kind", _DEFAULT_BOX.kind),
+    )
+
+
+def _cylinder_from(e: _Entry) -> Cylinder:
+    cx, cy = e.vector("center", 2)
+    radius = e.positive("radius", e.number("radius"))
+    z_min = e.number("z_min")
+    z_max = e.number("z_max")
+    if z_min >= z_max:
+        e.fail("z_min", f"z_min ({z_min!r}) must be less than z_max ({z_max!r})")
+    return Cylinder(
+        center=(cx, cy),
+        radius=radius,
+        z_min=z_min,
+        z_max=z_max,
+        material=e.material("material", _DEFAULT_CYLINDER.material),
+        kind=e.string("kind", _DEFAULT_CYLINDER.kind),
+    )
+
+
+def _sphere_from(e: _Entry) -> Sphere:
+    cx, cy, cz = e.vector("center", 3)
+    return Sphere(
+        center=(cx, cy, cz),
+        radius=e.positive("radius", e.number("radius")),
+        material=e.material("material", _DEFAULT_SPHERE.material),
+        kind=e.string("kind", _DEFAULT_SPHERE.kind),
+    )
+
+
+def _human_from(e: _Entry) -> Human:
+    sx, sy = e.vector("start", 2)
+    d = _DEFAULT_HUMAN
+    return Human(
+        start=(sx, sy),
+        speed_m_s=e.non_negative("speed_m_s", e.number("speed_m_s", d.speed_m_s)),
+        height_m=e.positive("height_m", e.number("height_m", d.height_m)),
+        body_radius_m=e.positive("body_radius_m", e.number("body_radius_m", d.body_radius_m)),
+        head_radius_m=e.positive("head_radius_m", e.number("head_radius_m", d.head_radius_m)),
+        material=e.material("material", d.material),
+        skin=e.material("skin", d.skin),
+    )
+
+
+def _plane_material(e: _Entry | None, default: Material) -> Material:
+    return default if e is None else _material_from(e, default)
+
+
+def _lighting_from(e: _Entry | None) -> Lighting:
+    d = _DEFAULT_WORLD.lighting
+    if e is None:
+        return d
+    direction = e.vector("direction", 3, d.direction)
+    if all(v == 0.0 for v in direction):
+        e.fail("direction", "must not be all zero")
+    color = e.vector("color", 3, d.color)
+    if any(c < 0.0 for c in color):
+        e.fail("color", f"components must not be negative, got {list(color)!r}")
+    return Lighting(
+        direction=(direction[0], direction[1], direction[2]),
+        ambient=e.non_negative("ambient", e.number("ambient", d.ambient)),
+        color=(color[0], color[1], color[2]),
+    )
+
+
+def world_from_dict(data: Mapping[str, Any], source: str = "<data>") -> World:
+    """Build a :class:`World` from parsed TOML data, checking it against the schema above.
+
+    ``source`` names the file in error messages.
+    """
+    top = _Entry(source, TOP, dict(data), _TOP_KEYS)
+    version = top.integer("format_version", FORMAT_VERSION)
+    if version != FORMAT_VERSION:
+        top.fail("format_version", f"unsupported version {version} (this reader knows {FORMAT_VERSION})")
+    name = top.string("name")
+    if not name:
+        top.fail("name", "must not be empty")
+    seed = top.integer("seed", 0)
+    if not 0 <= seed <= _INT64_MAX:
+        top.fail("seed", f"must be in 0..2**63-1, got {seed}")
+    floor_z = top.number("floor_z", _DEFAULT_WORLD.floor_z)
+    ceiling_z = top.number("ceiling_z", _DEFAULT_WORLD.ceiling_z)
+    if ceiling_z <= floor_z:
+        top.fail("ceiling_z", f"must be greater than floor_z ({floor_z!r}), got {ceiling_z!r}")
+
+    floor_e = _table(source, top.data, "floor", _MATERIAL_KEYS)
+    ceiling_e = _table(source, top.data, "ceiling", _MATERIAL_KEYS)
+    spawn_e = _table(source, top.data, "spawn", _SPAWN_KEYS)
+    if spawn_e is None:
+        top.fail("spawn", "missing (required)")
+    goal_e = _table(source, top.data, "goal", _GOAL_KEYS)
+    goal = None
+    if goal_e is not None:
+        goal = Goal(
+            x=goal_e.number("x"),
+            y=goal_e.number("y"),
+            radius_m=goal_e.positive("radius_m", goal_e.number("radius_m", Goal(0.0, 0.0).radius_m)),
+        )
+    default_region = _DEFAULT_WORLD.spawn
+    spawn = Region(
+        x=spawn_e.interval("x"),
+        y=spawn_e.interval("y"),
+        yaw=spawn_e.interval("yaw", default_region.yaw),
+    )
+
+    return World(
+        name=name,
+        boxes=tuple(_box_from(e) for e in _array_of_tables(source, top.data, "boxes", _BOX_KEYS)),
+        cylinders=tuple(
+            _cylinder_from(e) for e in _array_of_tables(source, top.data, "cylinders", _CYLINDER_KEYS)
+        ),
+        spheres=tuple(_sphere_from(e) for e in _array_of_tables(source, top.data, "spheres", _SPHERE_KEYS)),
+        humans=tuple(_human_from(e) for e in _array_of_tables(source, top.data, "humans", _HUMAN_KEYS)),
+        spawn=spawn,
+        goal=goal,
+        floor_z=floor_z,
+        ceiling_z=ceiling_z,
+        floor=_plane_material(floor_e, _DEFAULT_WORLD.floor),
+        ceiling=_plane_material(ceiling_e, _DEFAULT_WORLD.ceiling),
+        lighting=_lighting_from(_table(source, top.data, "lighting", _LIGHTING_KEYS)),
+        generator=top.string("generator", _DEFAULT_WORLD.generator),
+        seed=seed,
+        description=top.string("description", _DEFAULT_WORLD.description),
+    )
+
+
+def loads_world(text: str, source: str = "<string>") -> World:
+    """Parse a world from TOML text; ``source`` names it in error messages."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise WorldFileError(source, "", "", f"TOML syntax error: {err}") from err
+    return world_from_dict(data, source)
+
+
+def load_world(path: str | os.PathLike[str]) -> World:
+    """Read a world file. Raises :class:`WorldFileError` naming the file, entry and field on any problem."""
+    source = os.fspath(path)
+    try:
+        raw = Path(path).read_bytes()
+    except OSError as err:
+        raise WorldFileError(source, "", "", f"cannot read the file: {err.strerror or err}") from err
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise WorldFileError(source, "", "", f"not UTF-8 text (byte {err.start})") from err
+    return loads_world(text, source)
+
+
+# ---- writing ---------------------------------------------------------------------------------
+
+_ESCAPES = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r"}
+
+
+def _str(s: str) -> str:
+    """A TOML basic string."""
+    out = []
+    for ch in s:
+        if ch in _ESCAPES:
+            out.append(_ESCAPES[ch])
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04X}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
+def _num(v: float) -> str:
+    """A TOML float: Python's shortest round-trip repr (``1.0``, ``1e-05``, ``-0.0``)."""
+    f = float(v)
+    if not math.isfinite(f):
+        raise ValueError(f"world files hold finite numbers only, got {f!r}")
+    return repr(f)
+
+
+def _int(v: int) -> str:
+    if not 0 <= int(v) <= _INT64_MAX:
+        raise ValueError(f"integer out of range for a world file: {v}")
+    return str(int(v))
+
+
+def _vec(v: tuple[float, ...]) -> str:
+    return "[" + ", ".join(_num(x) for x in v) + "]"
+
+
+def _material_inline(m: Material) -> str:
+    return (
+        f"{{ color = {_vec(m.color)}, texture = {_str(Texture(m.texture).name.lower())}, "
+        f"scale_m = {_num(m.scale_m)} }}"
+    )
+
+
+def _material_table(header: str, m: Material) -> list[str]:
+    return [
+        f"[{header}]",
+        f"color = {_vec(m.color)}",
+        f"texture = {_str(Texture(m.texture).name.lower())}",
+        f"scale_m = {_num(m.scale_m)}",
+        "",
+    ]
+
+
+def dump_world(world: World) -> str:
+    """The world as TOML text in the schema above (every key written; canonical order)."""
+    w = world
+    lines = [
+        "# uav-oa world file; schema: sim.world_io (module docstring)",
+        f"format_version = {FORMAT_VERSION}",
+        f"name = {_str(w.name)}",
+        f"generator = {_str(w.generator)}",
+        f"seed = {_int(w.seed)}",
+        f"description = {_str(w.description)}",
+        f"floor_z = {_num(w.floor_z)}",
+        f"ceiling_z = {_num(w.ceiling_z)}",
+        "",
+    ]
+    lines += _material_table("floor", w.floor)
+    lines += _material_table("ceiling", w.ceiling)
+    lines += [
+        "[lighting]",
+        f"direction = {_vec(w.lighting.direction)}",
+        f"ambient = {_num(w.lighting.ambient)}",
+        f"color = {_vec(w.lighting.color)}",
+        "",
+        "[spawn]",
+        f"x = {_vec(w.spawn.x)}",
+        f"y = {_vec(w.spawn.y)}",
+        f"yaw = {_vec(w.spawn.yaw)}",
+        "",
+    ]
+    if w.goal is not None:
+        lines += [
+            "[goal]",
+            f"x = {_num(w.goal.x)}",
+            f"y = {_num(w.goal.y)}",
+            f"radius_m = {_num(w.goal.radius_m)}",
+            "",
+        ]
+    for b in w.boxes:
+        lines += [
+            "[[boxes]]",
+            f"kind = {_str(b.kind)}",
+            f"center = {_vec(b.center)}",
+            f"size = {_vec(b.size)}",
+            f"yaw_deg = {_num(b.yaw_deg)}",
+            f"material = {_material_inline(b.material)}",
+            "",
+        ]
+    for c in w.cylinders:
+        lines += [
+            "[[cylinders]]",
+            f"kind = {_str(c.kind)}",
+            f"center = {_vec(c.center)}",
+            f"radius = {_num(c.radius)}",
+            f"z_min = {_num(c.z_min)}",
+            f"z_max = {_num(c.z_max)}",
+            f"material = {_material_inline(c.material)}",
+            "",
+        ]
+    for s in w.spheres:
+        lines += [
+            "[[spheres]]",
+            f"kind = {_str(s.kind)}",
+            f"center = {_vec(s.center)}",
+            f"radius = {_num(s.radius)}",
+            f"material = {_material_inline(s.material)}",
+            "",
+        ]
+    for h in w.humans:
+        lines += [
+            "[[humans]]",
+            f"start = {_vec(h.start)}",
+            f"speed_m_s = {_num(h.speed_m_s)}",
+            f"height_m = {_num(h.height_m)}",
+            f"body_radius_m = {_num(h.body_radius_m)}",
+            f"head_radius_m = {_num(h.head_radius_m)}",
+            f"material = {_material_inline(h.material)}",
+            f"skin = {_material_inline(h.skin)}",
+            "",
+        ]
+    return "\n".join(lines).rstrip("\n") + "\n"
+
+
+def save_world(world: World, path: str | os.PathLike[str]) -> None:
+    """Write ``world`` to ``path`` (UTF-8, ``\\n`` line ends), replacing the file atomically."""
+    target = Path(path)
+    text = dump_world(world)
+    tmp = target.with_name(target.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8", newline="\n")
+    os.replace(tmp, target)
