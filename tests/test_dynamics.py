@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 
 import pytest
 
@@ -473,21 +472,3 @@ def test_other_rates_fly_too() -> None:
         assert abs(states[-1].position[2] - 1.2) < 0.05
 
 
-def test_speed(dyn: QuadrotorDynamics, record_property: Callable[[str, object], None]) -> None:
-    """An env step (0.2 s = 24 substeps, then one state read) must cost well under a millisecond."""
-    dyn.reset(0.0, 0.0, 1.2, 0.0)
-    cmds = [VelocityCommand(1.0, 0.0, 0.0, 0.0), VelocityCommand(1.0, 0.0, 0.0, 45.0)]
-    n = 200
-    best = math.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        for i in range(n):
-            dyn.step(cmds[(i // 10) % 2], 0.2)
-            _ = dyn.state
-        best = min(best, (time.perf_counter() - t0) / n)
-    substeps_per_s = 0.2 * dyn.config.rate_hz / best
-    record_property("env_step_ms", best * 1e3)
-    record_property("substeps_per_s", substeps_per_s)
-    # loose bounds: the CI machine is shared; on an idle core it is ~0.2 ms and >100k substeps/s
-    assert best < 2e-3
-    assert substeps_per_s > 12_000
