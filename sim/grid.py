@@ -34,6 +34,9 @@ class GridCells(NamedTuple):
     ny: int
     cell_start: npt.NDArray[np.int64]
     cell_items: npt.NDArray[np.int32]
+    item_box: npt.NDArray[np.float64]
+    """(len(cell_items), 6): the listed primitive's AABB (min xyz, max xyz), stored next to the
+    list so the ray pre-test reads memory in order."""
 
 
 def build_cells(prims: npt.NDArray[np.float64], cell_size_m: float = 1.0) -> GridCells:
@@ -42,7 +45,9 @@ def build_cells(prims: npt.NDArray[np.float64], cell_size_m: float = 1.0) -> Gri
         raise ValueError(f"cell_size_m must be a positive finite number, got {cell_size_m}")
     n = prims.shape[0]
     if n == 0:
-        return GridCells(0.0, 0.0, float(cell_size_m), 1, 1, np.zeros(2, np.int64), np.zeros(0, np.int32))
+        return GridCells(
+            0.0, 0.0, float(cell_size_m), 1, 1, np.zeros(2, np.int64), np.zeros(0, np.int32), np.zeros((0, 6))
+        )
     lo = prims[:, C_AABB_MIN : C_AABB_MIN + 2] - REGISTER_PAD_M
     hi = prims[:, C_AABB_MAX : C_AABB_MAX + 2] + REGISTER_PAD_M
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
@@ -73,4 +78,7 @@ def build_cells(prims: npt.NDArray[np.float64], cell_size_m: float = 1.0) -> Gri
                 cell = iy * nx + ix
                 items[fill[cell]] = k
                 fill[cell] += 1
-    return GridCells(x0, y0, cs, nx, ny, start, items)
+    box = np.ascontiguousarray(
+        np.concatenate([prims[items, C_AABB_MIN : C_AABB_MIN + 3], prims[items, C_AABB_MAX : C_AABB_MAX + 3]], axis=1)
+    )
+    return GridCells(x0, y0, cs, nx, ny, start, items, box)

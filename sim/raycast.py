@@ -9,9 +9,14 @@ Why it is built this way:
 * Speed. Every simulator step renders an 84x84 observation, so the caster is compiled with numba
   and walks a uniform 2D (x, y) grid (Amanatides-Woo DDA along the ray's horizontal projection)
   instead of testing every primitive. It stops as soon as the nearest hit is nearer than the exit
-  of the current cell, and never walks past the floor/ceiling hit or ``max_range_m``. People
-  (``dynamic_prims``, re-posed every step) are tested brute force behind a cheap bounding-circle
-  reject, so the static grid never needs rebuilding.
+  of the current cell, and never walks past the floor/ceiling hit or ``max_range_m``; a mailbox
+  skips primitives already tested by the ray and a padded AABB pre-test rejects most of the rest
+  cheaply. People (``dynamic_prims``, re-posed every step) are not in the grid, so it never needs
+  rebuilding: they are tested brute force, but binned per frame into horizontal direction sectors
+  around the camera, so each ray only looks at the few people in its direction.
+* Compiled-code layout. The per-pixel work is one flat kernel whose helpers take scalars only
+  (numba-inlined): passing arrays to a helper per ray costs reference counting and a fat call,
+  which made an earlier version several times slower.
 * Exactness. Intersections are analytic (slabs in the box frame, cylinder side quadratic plus
   caps, sphere quadratic, horizontal planes) and the returned ``t`` is the parameter along the
   *unnormalised* world ray ``R @ ray``, i.e. the planar z-depth a Kinect-style sensor reports.
@@ -48,6 +53,8 @@ from sim.scene import (
     C_TYPE,
     N_COLS,
     PrimType,
+    cylinder_row,
+    sphere_row,
 )
 from sim.textures import texture_factor
 
@@ -57,6 +64,8 @@ SKY_RGB = (0.03, 0.035, 0.05)
 """Linear colour of a ray that hits nothing (a dark sky)."""
 AABB_PAD_M = 1e-7
 """Growth of the bounding boxes in the ray pre-test, far above round-off and far below a pixel."""
+N_SECTORS = 128
+"""Horizontal direction sectors used to bin the people per frame (see ``_dyn_sectors``)."""
 FOG_START_M = 8.0
 """Beyond this planar depth surfaces fade gently towards the sky colour (an RGB cue of distance)."""
 FOG_LENGTH_M = 15.0
@@ -98,8 +107,7 @@ _LUT = _srgb_lut()
 
 
 # ---- ray vs primitive -----------------------------------------------------------------------
-# Scalar-argument helpers only: passing arrays into a helper called per ray costs reference
-# counting and a fat call, which dominated an earlier version. Each returns (t, face) with
+# Scalar-argument helpers only (see the module docstring). Each returns (t, face) with
 # t = inf on a miss; t is the first non-negative crossing of the surface (the exit when the
 # origin is inside). Box faces: 2 * axis + (1 if the + side else 0). Cylinder faces: 0 side,
 # 1 top cap, 2 bottom cap. Sphere: 0.
@@ -388,6 +396,76 @@ def _lut_index(x: float, n: int) -> int:
     return int(x * n + 0.5)
 
 
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _pseudo_angle(x: float, y: float) -> float:
+    """A cheap stand-in for atan2(y, x) in [0, 4): monotone in the angle (the "diamond angle")."""
+    if y >= 0.0:
+        if x >= 0.0:
+            return y / (x + y) if x + y > 0.0 else 0.0
+        return 1.0 - x / (y - x)
+    if x < 0.0:
+        return 2.0 - y / (-x - y)
+    return 3.0 + x / (x - y)
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _dyn_sectors(
+    dyn: FloatArray, ox: float, oy: float
+) -> tuple[FloatArray, npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """Per frame: bin the dynamic rows by the horizontal directions (seen from the shared origin)
+    in which their bounding circle lies, so a ray tests only the people in its direction sector.
+
+    Returns (squared bounding radius per row, CSR start over N_SECTORS + 1 sectors, row ids).
+    The extra last sector lists every row, for rays without a horizontal component. The sector
+    ranges are padded by one on each side, so round-off never drops a row a ray could hit.
+    """
+    nd = dyn.shape[0]
+    K = N_SECTORS
+    r2 = np.empty(nd, dtype=np.float64)
+    lo = np.empty(nd, dtype=np.int64)
+    hi = np.empty(nd, dtype=np.int64)
+    for k in range(nd):
+        ahx = 0.5 * (dyn[k, _AMAX] - dyn[k, _AMIN])
+        ahy = 0.5 * (dyn[k, _AMAX + 1] - dyn[k, _AMIN + 1])
+        rad = math.sqrt(ahx * ahx + ahy * ahy) * (1.0 + 1e-9) + 1e-9
+        r2[k] = rad * rad
+        ex = dyn[k, _CX] - ox
+        ey = dyn[k, _CX + 1] - oy
+        d2 = ex * ex + ey * ey
+        lo[k] = 0
+        hi[k] = K - 1
+        if d2 > rad * rad:
+            dist = math.sqrt(d2)
+            sa = rad / dist
+            ca = math.sqrt(max(0.0, 1.0 - sa * sa))
+            p0 = _pseudo_angle(ex * ca + ey * sa, ey * ca - ex * sa)
+            p1 = _pseudo_angle(ex * ca - ey * sa, ey * ca + ex * sa)
+            s0 = math.floor(p0 * (K / 4.0)) - 1
+            s1 = math.floor(p1 * (K / 4.0)) + 1
+            if p1 < p0:
+                s1 += K
+            if s1 - s0 + 1 < K:
+                lo[k] = s0
+                hi[k] = s1
+    start = np.zeros(K + 2, dtype=np.int64)
+    for k in range(nd):
+        for sct in range(lo[k], hi[k] + 1):
+            start[sct % K + 1] += 1
+    start[K + 1] = nd
+    for sct in range(K + 1):
+        start[sct + 1] += start[sct]
+    items = np.empty(start[K + 1], dtype=np.int64)
+    fill = start[: K + 1].copy()
+    for k in range(nd):
+        for sct in range(lo[k], hi[k] + 1):
+            m = sct % K
+            items[fill[m]] = k
+            fill[m] += 1
+        items[fill[K]] = k
+        fill[K] += 1
+    return r2, start, items
+
+
 # ---- the frame kernel -----------------------------------------------------------------------
 
 
@@ -396,6 +474,7 @@ def _render_kernel(
     prims: FloatArray,
     cell_start: npt.NDArray[np.int64],
     cell_items: npt.NDArray[np.int32],
+    item_box: FloatArray,
     gx0: float,
     gy0: float,
     cs: float,
@@ -417,9 +496,10 @@ def _render_kernel(
     hit_ids: npt.NDArray[np.int64],
     hit_geo: FloatArray,
 ) -> None:
-    """Trace every pixel: planes, then people (brute force), then static rows (grid or all).
+    """Trace every pixel: planes, then people (their direction sector), then static rows (grid
+    walk, or all of them when ``use_grid`` is false: the brute-force reference).
 
-    Written as one flat function on purpose (see the note above the intersection helpers).
+    Written as one flat function on purpose (see the module docstring).
     ``hit_ids`` (H, W, 3) receives (source, index, face) and ``hit_geo`` (H, W, 4) the raw t and
     the outward normal when ``want_hits``.
     """
@@ -427,12 +507,8 @@ def _render_kernel(
     W = rays.shape[1]
     n_static = prims.shape[0]
     stamp = np.full(n_static, -1, dtype=np.int64)
-    nd = dyn.shape[0]
-    dyn_r2 = np.empty(nd, dtype=np.float64)
-    for k in range(nd):
-        ahx = 0.5 * (dyn[k, _AMAX] - dyn[k, _AMIN])
-        ahy = 0.5 * (dyn[k, _AMAX + 1] - dyn[k, _AMIN + 1])
-        dyn_r2[k] = (ahx * ahx + ahy * ahy) * (1.0 + 1e-9) + 1e-12
+    dyn_r2, sec_start, sec_items = _dyn_sectors(dyn, origin[0], origin[1])
+    has_dyn = dyn.shape[0] > 0
     n_lut = lut.shape[0] - 1
     ox = origin[0]
     oy = origin[1]
@@ -446,8 +522,8 @@ def _render_kernel(
     # Per-frame DDA constants for an origin inside the grid: its cell, and the offsets from the
     # origin to that cell's borders and to the grid's borders.
     inside = gx0 <= ox < gx1 and gy0 <= oy < gy1
-    ix_o = min(max(int(math.floor((ox - gx0) * inv_cs)), 0), nx - 1)
-    iy_o = min(max(int(math.floor((oy - gy0) * inv_cs)), 0), ny - 1)
+    ix_o = min(max(math.floor((ox - gx0) * inv_cs), 0), nx - 1)
+    iy_o = min(max(math.floor((oy - gy0) * inv_cs), 0), ny - 1)
     bx_lo = gx0 + ix_o * cs - ox
     bx_hi = gx0 + (ix_o + 1) * cs - ox
     by_lo = gy0 + iy_o * cs - oy
@@ -480,9 +556,13 @@ def _render_kernel(
                         src = SRC_PLANE
                         idx = k
                         face = 0
-            # People: brute force behind a bounding-circle reject on the horizontal projection.
+            # People: the rows binned in this ray's direction sector, behind a bounding-circle reject.
             a2 = dx * dx + dy * dy
-            for k in range(nd):
+            sct = N_SECTORS
+            if has_dyn and a2 > 0.0:
+                sct = min(math.floor(_pseudo_angle(dx, dy) * (N_SECTORS / 4.0)), N_SECTORS - 1)
+            for j in range(sec_start[sct], sec_start[sct + 1]):
+                k = sec_items[j]
                 ex = dyn[k, _CX] - ox
                 ey = dyn[k, _CX + 1] - oy
                 cr = ex * dy - ey * dx
@@ -577,8 +657,8 @@ def _render_kernel(
                     walk = False
                 if t0 > t1:
                     walk = False
-                ix = min(max(int(math.floor((ox + t0 * dx - gx0) * inv_cs)), 0), nx - 1)
-                iy = min(max(int(math.floor((oy + t0 * dy - gy0) * inv_cs)), 0), ny - 1)
+                ix = min(max(math.floor((ox + t0 * dx - gx0) * inv_cs), 0), nx - 1)
+                iy = min(max(math.floor((oy + t0 * dy - gy0) * inv_cs), 0), ny - 1)
                 # Per axis: the t of the next cell border, the t between borders, and the index step.
                 if dx > 0.0:
                     step_x = 1
@@ -617,8 +697,8 @@ def _render_kernel(
                         stamp[k] = ray_id
                         if (
                             _aabb_entry(
-                                prims[k, _AMIN], prims[k, _AMIN + 1], prims[k, _AMIN + 2], prims[k, _AMAX],
-                                prims[k, _AMAX + 1], prims[k, _AMAX + 2], ox, oy, oz, inv_x, inv_y, inv_z, dx, dy, dz,
+                                item_box[j, 0], item_box[j, 1], item_box[j, 2], item_box[j, 3],
+                                item_box[j, 4], item_box[j, 5], ox, oy, oz, inv_x, inv_y, inv_z, dx, dy, dz,
                             )
                             >= best_t
                         ):  # fmt: skip
@@ -780,6 +860,8 @@ class SceneGrid:
     prims: FloatArray
     cell_start: npt.NDArray[np.int64]
     cell_items: npt.NDArray[np.int32]
+    item_box: FloatArray
+    """(len(cell_items), 6) AABB of each listed primitive (see :class:`sim.grid.GridCells`)."""
     origin: tuple[float, float]
     cell_size: float
     nx: int
@@ -793,7 +875,8 @@ class RayHit(NamedTuple):
     """Ray parameter of the hit (np.inf on a miss); planar depth for an x=1 camera ray."""
     source: int
     """SRC_NONE, SRC_PLANE (index into planes), SRC_STATIC (grid.prims row) or SRC_DYNAMIC."""
-    index: int
+    row: int
+    """Row in the planes, grid.prims or dynamic_prims array (per ``source``); -1 on a miss."""
     face: int
     """Box: 2 * axis + (1 for the + side); cylinder: 0 side, 1 top, 2 bottom; else 0."""
     normal: tuple[float, float, float]
@@ -802,6 +885,8 @@ class RayHit(NamedTuple):
 
 def _prims(a: np.ndarray, name: str) -> FloatArray:
     arr = np.ascontiguousarray(a, dtype=np.float64)
+    if arr.size == 0:
+        return np.zeros((0, N_COLS), dtype=np.float64)
     if arr.ndim != 2 or arr.shape[1] != N_COLS:
         raise ValueError(f"{name} must have shape (N, {N_COLS}), got {arr.shape}")
     return arr
@@ -845,6 +930,7 @@ def build_grid(static_prims: np.ndarray, cell_size_m: float = 1.0) -> SceneGrid:
         prims=prims,
         cell_start=cells.cell_start,
         cell_items=cells.cell_items,
+        item_box=cells.item_box,
         origin=(cells.origin_x, cells.origin_y),
         cell_size=cells.cell_size,
         nx=cells.nx,
@@ -878,7 +964,7 @@ def _render(
         rgb = _NO_RGB
     ids, geo = hits if hits is not None else (_NO_IDS, _NO_GEO)
     _render_kernel(
-        grid.prims, grid.cell_start, grid.cell_items, float(grid.origin[0]), float(grid.origin[1]),
+        grid.prims, grid.cell_start, grid.cell_items, grid.item_box, float(grid.origin[0]), float(grid.origin[1]),
         float(grid.cell_size), int(grid.nx), int(grid.ny), use_grid, dyn, pl, lt, o, r, d,
         float(max_range_m), want_rgb, hits is not None, depth, rgb, _LUT, ids, geo,
     )  # fmt: skip
@@ -915,7 +1001,7 @@ def render_depth_bruteforce(
 ) -> npt.NDArray[np.float32]:
     """:func:`render_depth` testing every static primitive per ray: the reference the grid must match."""
     prims = _prims(static_prims, "static_prims")
-    flat = SceneGrid(prims, np.zeros(2, np.int64), np.zeros(0, np.int32), (0.0, 0.0), 1.0, 1, 1)
+    flat = SceneGrid(prims, np.zeros(2, np.int64), np.zeros(0, np.int32), np.zeros((0, 6)), (0.0, 0.0), 1.0, 1, 1)
     return _render(flat, False, dynamic_prims, planes, None, origin, rotation, rays, max_range_m)[1]
 
 
@@ -982,8 +1068,17 @@ def nearest_obstacle_distance(grid: SceneGrid, dynamic_prims: np.ndarray, point:
 
 def _benchmark_world(n_prims: int, seed: int) -> tuple[FloatArray, FloatArray, FloatArray]:
     """A ~20 x 20 m room: four walls plus random boxes/cylinders/spheres (static, planes, light)."""
-    from sim.scene import Box, Cylinder, Material, Sphere, Texture, World, compile_primitives
-    from sim.scene import light_array, planes_array
+    from sim.scene import (
+        Box,
+        Cylinder,
+        Material,
+        Sphere,
+        Texture,
+        World,
+        compile_primitives,
+        light_array,
+        planes_array,
+    )
 
     rng = np.random.default_rng(seed)
     tex = [t for t in Texture]
@@ -997,51 +1092,69 @@ def _benchmark_world(n_prims: int, seed: int) -> tuple[FloatArray, FloatArray, F
     sphs: list[Sphere] = []
     for _ in range(n_prims - len(boxes)):
         x, y = rng.uniform(-9.0, 9.0, size=2)
-        m = Material(tuple(rng.uniform(0.2, 0.9, 3)), tex[int(rng.integers(len(tex)))], float(rng.uniform(0.2, 1.0)))
+        col = rng.uniform(0.2, 0.9, 3)
+        m = Material(
+            (float(col[0]), float(col[1]), float(col[2])),
+            tex[int(rng.integers(len(tex)))],
+            float(rng.uniform(0.2, 1.0)),
+        )
         u = rng.uniform()
         if u < 0.6:
             size = (float(rng.uniform(0.3, 2.0)), float(rng.uniform(0.3, 2.0)), float(rng.uniform(0.3, 2.5)))
-            boxes.append(Box((x, y, size[2] / 2), size, float(rng.uniform(0, 180)), m))  # type: ignore[arg-type]
+            boxes.append(Box((x, y, size[2] / 2), size, float(rng.uniform(0, 180)), m))
         elif u < 0.85:
             r = float(rng.uniform(0.05, 0.4))
-            cyls.append(Cylinder((x, y), r, 0.0, float(rng.uniform(0.5, 3.0)), m))  # type: ignore[arg-type]
+            cyls.append(Cylinder((x, y), r, 0.0, float(rng.uniform(0.5, 3.0)), m))
         else:
             r = float(rng.uniform(0.1, 0.5))
-            sphs.append(Sphere((x, y, float(rng.uniform(0.3, 2.5))), r, m))  # type: ignore[arg-type]
+            sphs.append(Sphere((x, y, float(rng.uniform(0.3, 2.5))), r, m))
     world = World("bench", tuple(boxes), tuple(cyls), tuple(sphs))
     return compile_primitives(world.boxes, world.cylinders, world.spheres), planes_array(world), light_array(world)
 
 
-def benchmark(n_prims: int = 80, frames: int = 200, seed: int = 0) -> dict[str, float]:
-    """Mean ms per frame: 84x84 depth (grid and brute force) and 320x240 RGB-D, after JIT."""
+def benchmark(n_prims: int = 80, people: int = 0, frames: int = 200, seed: int = 0) -> dict[str, float]:
+    """ms per frame after JIT: 84x84 depth (grid and brute force) and 320x240 RGB-D.
+
+    Each figure is the best of five batches (the CPUs are shared), over 16 random level poses in
+    the room of :func:`_benchmark_world`, with ``people`` walkers (two dynamic rows each).
+    """
     from flight.camera import CameraModel
+    from sim.scene import Human
 
     static, planes, light = _benchmark_world(n_prims, seed)
     grid = build_grid(static)
-    dyn = np.zeros((0, N_COLS))
+    rng = np.random.default_rng(seed + 1)
+    rows = [np.stack([cylinder_row(b), sphere_row(h)]) for b, h in
+            (Human((0.0, 0.0)).primitives_at(*rng.uniform(-9.0, 9.0, 2)) for _ in range(people))]  # fmt: skip
+    dyn = np.concatenate(rows) if rows else np.zeros((0, N_COLS))
     cam84 = CameraModel().resized(84, 84)
     rays84 = cam84.ray_directions()
     rays_full = CameraModel().ray_directions()
-    rng = np.random.default_rng(seed + 1)
     poses = [
-        cam84.pose_in_world((*rng.uniform(-8.0, 8.0, 2), rng.uniform(0.5, 2.5)), 0.0, 0.0, rng.uniform(-math.pi, math.pi))
+        cam84.pose_in_world(
+            (*rng.uniform(-8.0, 8.0, 2), rng.uniform(0.5, 2.5)), 0.0, 0.0, rng.uniform(-math.pi, math.pi)
+        )
         for _ in range(16)
     ]
 
     def timed(fn: Callable[[FloatArray, FloatArray], object], n: int) -> float:
         fn(*poses[0])
-        t0 = time.perf_counter()
-        for i in range(n):
-            fn(*poses[i % len(poses)])
-        return (time.perf_counter() - t0) / n * 1e3
+        per_batch = max(n // 5, 1)
+        best = math.inf
+        for _ in range(5):
+            t0 = time.perf_counter()
+            for i in range(per_batch):
+                fn(*poses[i % len(poses)])
+            best = min(best, (time.perf_counter() - t0) / per_batch * 1e3)
+        return best
 
     out = {
         "depth84_grid_ms": timed(lambda o, r: render_depth(grid, dyn, planes, o, r, rays84, 10.0), frames),
         "depth84_brute_ms": timed(
-            lambda o, r: render_depth_bruteforce(static, dyn, planes, o, r, rays84, 10.0), max(frames // 4, 1)
+            lambda o, r: render_depth_bruteforce(static, dyn, planes, o, r, rays84, 10.0), max(frames // 4, 5)
         ),
         "rgbd320x240_ms": timed(
-            lambda o, r: render_rgbd(grid, dyn, planes, light, o, r, rays_full, 10.0), max(frames // 20, 1)
+            lambda o, r: render_rgbd(grid, dyn, planes, light, o, r, rays_full, 10.0), max(frames // 10, 5)
         ),
     }
     out["speedup"] = out["depth84_brute_ms"] / out["depth84_grid_ms"]
@@ -1050,5 +1163,6 @@ def benchmark(n_prims: int = 80, frames: int = 200, seed: int = 0) -> dict[str, 
 
 if __name__ == "__main__":
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 80
-    for key, val in benchmark(n).items():
+    walkers = int(sys.argv[2]) if len(sys.argv) > 2 else 0
+    for key, val in benchmark(n, walkers).items():
         print(f"{key}: {val:.3f}")

@@ -74,7 +74,7 @@ def texture_factor(tex: int, u: float, v: float) -> float:
     if tex == PLAIN:
         return 1.0
     if tex == CHECKER:
-        k = int(math.floor(u)) + int(math.floor(v))
+        k = math.floor(u) + math.floor(v)
         return 1.05 if (k & 1) == 0 else 0.7
     if tex == STRIPES:
         return 1.05 if _frac(u) < 0.5 else 0.7
@@ -84,7 +84,7 @@ def texture_factor(tex: int, u: float, v: float) -> float:
         uu = u + 0.5 * (int(row) & 1)
         if _frac(uu) < 0.05 or _frac(vv) < 0.1:
             return 0.6
-        return 0.85 + 0.2 * hash2(int(math.floor(uu)), int(row))
+        return 0.85 + 0.2 * hash2(math.floor(uu), int(row))
     if tex == NOISE:
         return 0.6 + 0.5 * fbm2(2.0 * u, 2.0 * v)
     if tex == WOOD:
@@ -93,7 +93,7 @@ def texture_factor(tex: int, u: float, v: float) -> float:
     if tex == TILES:
         if _frac(u) < 0.04 or _frac(v) < 0.04:
             return 0.6
-        return 0.85 + 0.2 * hash2(int(math.floor(u)), int(math.floor(v)))
+        return 0.85 + 0.2 * hash2(math.floor(u), math.floor(v))
     if tex == MARBLE:
         return 0.83 + 0.25 * math.sin(_TWO_PI * (u + 2.0 * fbm2(2.0 * u, 2.0 * v)))
     if tex == DOTS:
