@@ -44,6 +44,35 @@ def _add_bench(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--no-pin", action="store_true", help="do not pin the process to one core")
     s.add_argument("--json", action="store_true")
+    st = bench_sub.add_parser("stream", help="camera transports: glass-to-receive latency and delivered fps")
+    st.add_argument("--duration", type=float, default=6.0, help="measured seconds per transport")
+    st.add_argument("--load", type=int, default=1, help="busy processes standing in for the plugin (0: none)")
+    st.add_argument("--json", action="store_true")
+
+
+def _add_sitl(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "sitl",
+        help="a PX4-like MAVLink vehicle with a camera stream over the simulated world",
+        description="Starts world, vehicle and camera stream and prints where to connect: MAVSDK "
+        "udpin://0.0.0.0:14540, a ground station on UDP 14550, RTP/H.264 video on UDP 5600 (SDP file "
+        "printed) and JPEG/UDP on 5601. Runs until Ctrl-C/SIGTERM or --duration.",
+    )
+    p.add_argument("--world", default="Env-1", help="world name or .toml path (default Env-1)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the start pose and the people")
+    p.add_argument("--speedup", type=float, default=1.0,
+                   help="simulated seconds per wall second for world and vehicle timers (keep <= 4 with MAVSDK)")
+    p.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds")
+    p.add_argument("--api-port", type=int, default=14540, help="offboard-API link (MAVSDK) remote port")
+    p.add_argument("--gcs-port", type=int, default=14550, help="ground-station link remote port (0: none)")
+    p.add_argument("--camera-width", type=int, default=320)
+    p.add_argument("--camera-height", type=int, default=240)
+    p.add_argument("--fps", type=float, default=30.0, help="camera frames per second")
+    p.add_argument("--rtp-port", type=int, default=5600, help="RTP/H.264 port (0: no RTP stream)")
+    p.add_argument("--sdp", type=Path, default=None, help="where to write the SDP file for RTP receivers")
+    p.add_argument("--jpeg-url", default="jpeg+udp://127.0.0.1:5601", help="JPEG/UDP destination ('' = off)")
+    p.add_argument("--depth-url", default="", help="true-depth stream destination, e.g. depth+udp://127.0.0.1:5602")
+    p.add_argument("--no-video", action="store_true", help="no camera stream at all")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -52,6 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     _add_sim(sub)
     _add_bench(sub)
+    _add_sitl(sub)
     return parser
 
 
@@ -95,6 +125,19 @@ def _dispatch(args: argparse.Namespace) -> int:
                 for name in CATALOG:
                     print(f"UavOA/{name}-v0")
             return 0
+    if args.command == "sitl":
+        return _run_sitl(args)
+    if args.command == "bench" and args.bench_command == "stream":
+        import json
+
+        from sim.stream.bench import measure_transports
+
+        result = measure_transports(duration_s=args.duration, cpu_load=max(0, args.load))
+        if args.json:
+            print(json.dumps(result))
+        else:
+            print(json.dumps(result, indent=2))
+        return 0
     if args.command == "bench" and args.bench_command == "sim":
         from sim.bench import BenchSimConfig
         from sim.bench import main as bench_main
@@ -103,6 +146,29 @@ def _dispatch(args: argparse.Namespace) -> int:
                               pin_core=not args.no_pin)
         return bench_main(bcfg, as_json=args.json)
     raise AssertionError(f"unhandled command {args}")  # argparse guarantees a known subcommand
+
+
+def _run_sitl(args: argparse.Namespace) -> int:
+    from sim.sitl.runner import run_sitl
+    from sim.sitl.vehicle import SitlConfig
+    from sim.stream.service import CameraStreamConfig, CameraStreamer, camera_service
+
+    cfg = SitlConfig(world=args.world, seed=args.seed, speedup=args.speedup, api_port=args.api_port,
+                     gcs_port=args.gcs_port or None)
+    services = []
+    if not args.no_video:
+        cam = CameraStreamConfig(
+            width=args.camera_width, height=args.camera_height, fps=args.fps,
+            rtp_port=args.rtp_port or None, sdp_path=args.sdp,
+            jpeg_url=args.jpeg_url or None, depth_url=args.depth_url or None,
+        )
+
+        def announce(streamer: CameraStreamer) -> None:
+            for line in streamer.describe():
+                print(line, flush=True)
+
+        services.append(camera_service(cam, on_start=announce))
+    return run_sitl(cfg, duration_s=args.duration, services=services)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

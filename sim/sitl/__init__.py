@@ -1,0 +1,25 @@
+"""Software in the loop: the simulated world as a PX4-like MAVLink vehicle (and, later, its camera).
+
+* :mod:`sim.sitl.px4` -- PX4's modes, parameters and commander rules (pure logic);
+* :mod:`sim.sitl.clock` -- the simulated clock (``speedup``) and which timers stay wall-clock;
+* :mod:`sim.sitl.vehicle` -- :class:`SitlVehicle`, the MAVLink 2 endpoint flying the world;
+* :mod:`sim.sitl.runner` -- :func:`run_sitl`, start it, print where to connect, run until stopped.
+"""
+
+from sim.sitl.clock import FakeClock, SimClock
+from sim.sitl.px4 import COLLISION_TEXT, PARAMS, Commander, CommanderConfig, FlightMode, ParamStore
+from sim.sitl.vehicle import SitlConfig, SitlVehicle, VehicleSnapshot
+
+__all__ = [
+    "COLLISION_TEXT",
+    "PARAMS",
+    "Commander",
+    "CommanderConfig",
+    "FakeClock",
+    "FlightMode",
+    "ParamStore",
+    "SimClock",
+    "SitlConfig",
+    "SitlVehicle",
+    "VehicleSnapshot",
+]

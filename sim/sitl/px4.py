@@ -1,0 +1,1072 @@
+"""What makes the SITL vehicle behave like PX4: modes, parameters and the commander's rules.
+
+Pure logic, no sockets and no clock of its own: every method takes the simulated time ``now``
+(seconds) explicitly, so the whole state machine is unit-testable with a fake clock
+(:class:`sim.sitl.clock.FakeClock`) and a fake vehicle (:class:`Observation`).
+
+Modes
+=====
+PX4 puts its mode in HEARTBEAT ``custom_mode = main_mode << 16 | sub_mode << 24``
+(:func:`encode_custom_mode`).  The modes this vehicle flies (:class:`FlightMode`):
+
+=================  ==========  =========  ==============================================================
+mode               main_mode   sub_mode   behaviour here
+=================  ==========  =========  ==============================================================
+POSCTL             3 POSCTL    0          no RC exists, so it holds position like AUTO.LOITER
+AUTO.TAKEOFF       4 AUTO      2          climb to ``MIS_TAKEOFF_ALT`` at ``MPC_TKO_SPEED``, then HOLD
+AUTO.LOITER        4 AUTO      3          "Hold": P loop on the position/yaw captured on entry
+AUTO.RTL           4 AUTO      5          fly home at ``rtl_speed_m_s`` (1 m/s) at the current height
+                                          (at least ``rtl_min_altitude_m``), then land there
+AUTO.LAND          4 AUTO      6          descend at ``MPC_LAND_SPEED`` (0.5 m/s) until landed
+OFFBOARD           6 OFFBOARD 0           fly the streamed setpoints (:class:`OffboardSetpoint`)
+=================  ==========  =========  ==============================================================
+
+A fresh vehicle is on the ground, disarmed, in AUTO.LOITER (a PX4 without RC ends up in Hold too).
+After any disarm, a vehicle left in TAKEOFF/LAND/RTL returns to Hold, so it can be armed again.
+
+Rules (PX4's, with the figures used here)
+=========================================
+* **Offboard entry**: refused unless setpoints have streamed at > 2 Hz for the last 0.5 s
+  (:class:`SetpointStream`: no gap over 0.5 s, the unbroken stream at least 0.5 s old).
+* **Offboard loss**: in OFFBOARD, no setpoint for ``COM_OF_LOSS_T`` -> ``COM_OBL_RC_ACT``
+  (Hold by default); a failsafe Hold lands after a further ``failsafe_land_delay_s`` (5 s).
+* **Data-link loss**: with ``NAV_DLL_ACT != 0``, no HEARTBEAT from any client for ``COM_DL_LOSS_T``
+  while flying -> that action.
+* **Auto-disarm**: landed for ``COM_DISARM_LAND`` after a flight, or for ``COM_DISARM_PRFLT``
+  (10 s) after arming without taking off.
+* **Arming**: refused after a crash (until reboot, ``MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN`` /
+  ``action.reboot()``, or a restart), when falling disarmed, or in OFFBOARD without a stream.
+  Disarming in the air is refused unless forced (``param2 = 21196``); a forced disarm cuts the motors.
+* **Collision** (:meth:`Commander.collision`): the vehicle announces :data:`COLLISION_TEXT`
+  once, cuts its motors (it falls to the floor) and stays crashed.
+
+Every event goes to :attr:`Commander.events` as an :class:`Event` that the vehicle sends as
+STATUSTEXT.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import struct
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+from flight.actions import VelocityCommand
+
+__all__ = [
+    "COLLISION_TEXT",
+    "DISARM_FORCE_MAGIC",
+    "PARAMS",
+    "AutoSubMode",
+    "Commander",
+    "CommanderConfig",
+    "Control",
+    "Event",
+    "FlightMode",
+    "LandDetector",
+    "LandedState",
+    "MainMode",
+    "Observation",
+    "OffboardSetpoint",
+    "ParamSpec",
+    "ParamStore",
+    "ParamType",
+    "Result",
+    "SetpointKind",
+    "SetpointStream",
+    "Severity",
+    "body_to_world_velocity",
+    "decode_custom_mode",
+    "encode_custom_mode",
+    "world_to_body_velocity",
+    "wrap_pi",
+]
+
+COLLISION_TEXT = "Collision detected: vehicle crashed"
+"""The one STATUSTEXT a collision produces (the plugin counts collisions by this exact text)."""
+
+DISARM_FORCE_MAGIC = 21196
+"""``COMPONENT_ARM_DISARM`` param2 that forces a disarm in the air (as in PX4)."""
+
+
+# ---- MAVLink enums this module speaks (values as in common.xml) ----------------------------------
+class Result(enum.IntEnum):
+    """MAV_RESULT of a COMMAND_ACK."""
+
+    ACCEPTED = 0
+    TEMPORARILY_REJECTED = 1
+    DENIED = 2
+    UNSUPPORTED = 3
+    FAILED = 4
+
+
+class Severity(enum.IntEnum):
+    """MAV_SEVERITY of a STATUSTEXT."""
+
+    EMERGENCY = 0
+    ALERT = 1
+    CRITICAL = 2
+    ERROR = 3
+    WARNING = 4
+    NOTICE = 5
+    INFO = 6
+    DEBUG = 7
+
+
+class LandedState(enum.IntEnum):
+    """MAV_LANDED_STATE of EXTENDED_SYS_STATE."""
+
+    UNDEFINED = 0
+    ON_GROUND = 1
+    IN_AIR = 2
+    TAKEOFF = 3
+    LANDING = 4
+
+
+class ParamType(enum.IntEnum):
+    """MAV_PARAM_TYPE of the two types PX4 uses."""
+
+    INT32 = 6
+    REAL32 = 9
+
+
+# ---- modes -----------------------------------------------------------------------------------
+class MainMode(enum.IntEnum):
+    """PX4_CUSTOM_MAIN_MODE."""
+
+    MANUAL = 1
+    ALTCTL = 2
+    POSCTL = 3
+    AUTO = 4
+    ACRO = 5
+    OFFBOARD = 6
+    STABILIZED = 7
+    RATTITUDE = 8
+
+
+class AutoSubMode(enum.IntEnum):
+    """PX4_CUSTOM_SUB_MODE_AUTO."""
+
+    READY = 1
+    TAKEOFF = 2
+    LOITER = 3
+    MISSION = 4
+    RTL = 5
+    LAND = 6
+
+
+class FlightMode(enum.Enum):
+    """The modes this vehicle flies; the value is PX4's (main_mode, sub_mode)."""
+
+    POSCTL = (MainMode.POSCTL, 0)
+    TAKEOFF = (MainMode.AUTO, AutoSubMode.TAKEOFF)
+    HOLD = (MainMode.AUTO, AutoSubMode.LOITER)
+    RTL = (MainMode.AUTO, AutoSubMode.RTL)
+    LAND = (MainMode.AUTO, AutoSubMode.LAND)
+    OFFBOARD = (MainMode.OFFBOARD, 0)
+
+    @property
+    def main_mode(self) -> int:
+        return int(self.value[0])
+
+    @property
+    def sub_mode(self) -> int:
+        return int(self.value[1])
+
+    @property
+    def custom_mode(self) -> int:
+        """HEARTBEAT ``custom_mode``."""
+        return encode_custom_mode(self.main_mode, self.sub_mode)
+
+    @property
+    def px4_name(self) -> str:
+        """PX4's name: ``POSCTL``, ``AUTO.LOITER``, ``OFFBOARD`` ..."""
+        return _PX4_NAMES[self]
+
+    @property
+    def is_auto(self) -> bool:
+        return self.main_mode == MainMode.AUTO
+
+    @classmethod
+    def from_px4(cls, main_mode: int, sub_mode: int) -> FlightMode | None:
+        """The mode for a (main, sub) pair, or None when this vehicle does not fly it.
+
+        A sub mode of 0 with POSCTL or OFFBOARD is the mode itself (PX4 ignores it there).
+        """
+        for mode in cls:
+            if mode.main_mode == main_mode and (mode.sub_mode == sub_mode or not mode.is_auto):
+                return mode
+        return None
+
+
+_PX4_NAMES = {
+    FlightMode.POSCTL: "POSCTL",
+    FlightMode.TAKEOFF: "AUTO.TAKEOFF",
+    FlightMode.HOLD: "AUTO.LOITER",
+    FlightMode.RTL: "AUTO.RTL",
+    FlightMode.LAND: "AUTO.LAND",
+    FlightMode.OFFBOARD: "OFFBOARD",
+}
+_MODE_LABELS = {
+    FlightMode.POSCTL: "Position",
+    FlightMode.TAKEOFF: "Takeoff",
+    FlightMode.HOLD: "Hold",
+    FlightMode.RTL: "Return",
+    FlightMode.LAND: "Land",
+    FlightMode.OFFBOARD: "Offboard",
+}
+
+
+def encode_custom_mode(main_mode: int, sub_mode: int) -> int:
+    """PX4's ``custom_mode``: ``main_mode << 16 | sub_mode << 24`` (each 0..255)."""
+    if not (0 <= main_mode <= 255 and 0 <= sub_mode <= 255):
+        raise ValueError(f"main/sub mode must be 0..255, got {main_mode!r}/{sub_mode!r}")
+    return (int(main_mode) << 16) | (int(sub_mode) << 24)
+
+
+def decode_custom_mode(custom_mode: int) -> tuple[int, int]:
+    """(main_mode, sub_mode) of a PX4 ``custom_mode``."""
+    return (int(custom_mode) >> 16) & 0xFF, (int(custom_mode) >> 24) & 0xFF
+
+
+# ---- parameters ------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ParamSpec:
+    """One PX4 parameter as this vehicle has it."""
+
+    name: str
+    type: ParamType
+    default: float
+    minimum: float
+    maximum: float
+    unit: str
+    description: str
+    values: tuple[int, ...] = ()
+    """For enumerated INT32 parameters: the only values accepted (others are refused)."""
+
+    def accept(self, value: float) -> float | None:
+        """The value stored for a requested ``value``: clamped to [minimum, maximum] (INT32:
+        rounded), or None when it is refused (non-finite, not an integer for INT32, not one of
+        :attr:`values`)."""
+        if not isinstance(value, int | float) or not math.isfinite(value):
+            return None
+        if self.type is ParamType.INT32:
+            if value != int(value):
+                return None
+            v = int(value)
+            if self.values:
+                return float(v) if v in self.values else None
+            return float(min(int(self.maximum), max(int(self.minimum), v)))
+        v32 = struct.unpack("<f", struct.pack("<f", min(self.maximum, max(self.minimum, float(value)))))[0]
+        return float(v32)
+
+
+PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "MIS_TAKEOFF_ALT",
+        ParamType.REAL32,
+        1.2,
+        0.3,
+        10.0,
+        "m",
+        "Take-off altitude above home (the floor). PX4's default is 2.5 m; 1.2 m here because the drone "
+        "flies indoors at its 1.2 m avoidance altitude. action.set_takeoff_altitude writes this.",
+    ),
+    ParamSpec(
+        "MPC_TKO_SPEED",
+        ParamType.REAL32,
+        1.0,
+        0.5,
+        3.0,
+        "m/s",
+        "Climb rate of AUTO.TAKEOFF (PX4 default 1.5 m/s; 1.0 here, indoors).",
+    ),
+    ParamSpec(
+        "MPC_LAND_SPEED",
+        ParamType.REAL32,
+        0.5,
+        0.2,
+        1.5,
+        "m/s",
+        "Descent rate of AUTO.LAND and of the landing phase of RTL (PX4 default 0.7 m/s; 0.5 here).",
+    ),
+    ParamSpec(
+        "MPC_XY_VEL_MAX",
+        ParamType.REAL32,
+        12.0,
+        0.0,
+        20.0,
+        "m/s",
+        "Largest horizontal speed of any setpoint (PX4 default 12). The airframe's own limit "
+        "(DynamicsConfig.max_horizontal_speed_m_s, 5 m/s) clamps further.",
+    ),
+    ParamSpec(
+        "COM_OF_LOSS_T",
+        ParamType.REAL32,
+        1.0,
+        0.0,
+        60.0,
+        "s",
+        "Offboard loss timeout: in OFFBOARD, this long without a setpoint triggers COM_OBL_RC_ACT.",
+    ),
+    ParamSpec(
+        "COM_OBL_RC_ACT",
+        ParamType.INT32,
+        5,
+        -1,
+        7,
+        "",
+        "Offboard loss failsafe action: -1 disabled (hover), 0 Position, 1 Altitude, 2 Manual, 3 Return, "
+        "4 Land, 5 Hold, 6 Terminate, 7 Disarm. PX4's default is 0 (Position, needs RC); 5 (Hold) here: "
+        "there is no RC, and Position without sticks holds anyway. 0-2 act as Hold; 6 and 7 cut the "
+        "motors. A failsafe Hold lands after a further delay.",
+        values=(-1, 0, 1, 2, 3, 4, 5, 6, 7),
+    ),
+    ParamSpec(
+        "COM_DISARM_LAND",
+        ParamType.REAL32,
+        2.0,
+        -1.0,
+        20.0,
+        "s",
+        "Auto-disarm this long after landing (<= 0 disables).",
+    ),
+    ParamSpec(
+        "COM_DISARM_PRFLT",
+        ParamType.REAL32,
+        10.0,
+        -1.0,
+        60.0,
+        "s",
+        "Auto-disarm when armed on the ground this long without taking off (<= 0 disables).",
+    ),
+    ParamSpec(
+        "NAV_DLL_ACT",
+        ParamType.INT32,
+        0,
+        0,
+        6,
+        "",
+        "Data-link loss failsafe action: 0 disabled, 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm.",
+        values=(0, 1, 2, 3, 5, 6),
+    ),
+    ParamSpec(
+        "COM_DL_LOSS_T",
+        ParamType.INT32,
+        10,
+        5,
+        300,
+        "s",
+        "Data-link loss timeout: no HEARTBEAT from any client this long triggers NAV_DLL_ACT.",
+    ),
+    ParamSpec(
+        "COM_RCL_EXCEPT",
+        ParamType.INT32,
+        0,
+        0,
+        15,
+        "",
+        "RC-loss exceptions bitmask (bit 0 Mission, 1 Hold, 2 Offboard, 3 External). Stored and reported "
+        "only: this vehicle simulates no RC, so the RC-loss failsafe never fires.",
+    ),
+)
+"""The parameter table, in PARAM_REQUEST_LIST order."""
+
+
+class ParamStore:
+    """Current values of :data:`PARAMS` and their MAVLink (PX4 byte-wise) encoding."""
+
+    def __init__(self, specs: Iterable[ParamSpec] = PARAMS) -> None:
+        self.specs: tuple[ParamSpec, ...] = tuple(specs)
+        self._by_name = {s.name: s for s in self.specs}
+        self._index = {s.name: i for i, s in enumerate(self.specs)}
+        self._values = {s.name: float(s.default) for s in self.specs}
+
+    def __len__(self) -> int:
+        return len(self.specs)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._by_name
+
+    def spec(self, name: str) -> ParamSpec:
+        return self._by_name[name]
+
+    def index(self, name: str) -> int:
+        return self._index[name]
+
+    def by_index(self, index: int) -> ParamSpec | None:
+        return self.specs[index] if 0 <= index < len(self.specs) else None
+
+    def get(self, name: str) -> float:
+        """The value (INT32 values are whole floats)."""
+        return self._values[name]
+
+    def get_int(self, name: str) -> int:
+        return int(self._values[name])
+
+    def set(self, name: str, value: float) -> bool:
+        """Store ``value`` (clamped as :meth:`ParamSpec.accept` says). False when refused or unknown."""
+        spec = self._by_name.get(name)
+        if spec is None:
+            return False
+        accepted = spec.accept(value)
+        if accepted is None:
+            return False
+        self._values[name] = accepted
+        return True
+
+    def reset(self) -> None:
+        """Every parameter back to its default."""
+        self._values = {s.name: float(s.default) for s in self.specs}
+
+    def as_dict(self) -> dict[str, float]:
+        return dict(self._values)
+
+    # PX4 encodes parameters byte-wise: an INT32's four bytes travel in the float field.
+    @staticmethod
+    def encode(spec: ParamSpec, value: float) -> float:
+        """The float to put in PARAM_VALUE.param_value for ``value``."""
+        if spec.type is ParamType.INT32:
+            return float(struct.unpack("<f", struct.pack("<i", int(value)))[0])
+        return float(value)
+
+    @staticmethod
+    def decode(wire_value: float, wire_type: int) -> float | None:
+        """The value a PARAM_SET carries (byte-wise), or None for a type PX4 does not use."""
+        try:
+            raw = struct.pack("<f", wire_value)
+        except (OverflowError, struct.error, TypeError):
+            return None
+        if wire_type == ParamType.INT32:
+            return float(struct.unpack("<i", raw)[0])
+        if wire_type == ParamType.REAL32:
+            return float(struct.unpack("<f", raw)[0])
+        return None
+
+
+# ---- small pieces ----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Event:
+    """Something the vehicle announces (as STATUSTEXT)."""
+
+    time_s: float
+    severity: Severity
+    text: str
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What the commander sees of the vehicle (world ENU frame, see :mod:`sim.dynamics`)."""
+
+    position: tuple[float, float, float]
+    """CG position (m), z above the floor."""
+    velocity: tuple[float, float, float]
+    """Velocity ENU (m/s)."""
+    yaw: float
+    """Yaw ENU (rad), counter-clockwise from east."""
+    on_ground: bool
+    """Legs touching the floor."""
+
+
+@dataclass(frozen=True)
+class Control:
+    """What the commander wants flown this step."""
+
+    command: VelocityCommand
+    motors_armed: bool
+
+
+class SetpointKind(enum.Enum):
+    BODY_VELOCITY = "body_velocity"
+    """forward/right/down m/s in the heading-aligned level frame + yaw speed (deg/s, clockwise)."""
+    LOCAL_VELOCITY = "local_velocity"
+    """north/east/down m/s + yaw rate (rad/s, clockwise) or yaw (rad, NED heading)."""
+    LOCAL_POSITION = "local_position"
+    """north/east/down m in the local frame + optional yaw (rad, NED heading)."""
+
+
+@dataclass(frozen=True)
+class OffboardSetpoint:
+    """The last accepted offboard setpoint."""
+
+    kind: SetpointKind
+    values: tuple[float, float, float]
+    """Velocities (m/s) or positions (m) in the kind's frame."""
+    yaw_rate_rad_s: float | None = None
+    """Yaw rate, positive clockwise seen from above (NED), or None."""
+    yaw_ned_rad: float | None = None
+    """Yaw (heading, NED) to hold, or None."""
+
+
+def wrap_pi(angle: float) -> float:
+    """Angle wrapped into [-pi, pi)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def world_to_body_velocity(ve: float, vn: float, vu: float, yaw: float) -> tuple[float, float, float]:
+    """ENU velocity -> (forward, right, down) in the heading-aligned level frame of yaw ``yaw`` (ENU)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return ve * c + vn * s, ve * s - vn * c, -vu
+
+
+def body_to_world_velocity(forward: float, right: float, down: float, yaw: float) -> tuple[float, float, float]:
+    """Inverse of :func:`world_to_body_velocity`: (ve, vn, vu)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return forward * c + right * s, forward * s - right * c, -down
+
+
+def _clamp(v: float, lo: float, hi: float) -> float:
+    return lo if v < lo else hi if v > hi else v
+
+
+def _limit_norm(x: float, y: float, limit: float) -> tuple[float, float]:
+    n = math.hypot(x, y)
+    if n > limit:
+        k = limit / n if n > 0.0 else 0.0
+        return x * k, y * k
+    return x, y
+
+
+# ---- the offboard stream rule ----------------------------------------------------------------
+class SetpointStream:
+    """Setpoint arrivals: "streaming at > ``min_rate_hz`` for the last ``window_s``" and loss.
+
+    The stream is *healthy* when no gap between setpoints exceeded ``1 / min_rate_hz`` since it
+    (re)started, it started at least ``window_s`` ago, and the last setpoint is at most
+    ``1 / min_rate_hz`` old.
+    """
+
+    def __init__(self, min_rate_hz: float = 2.0, window_s: float = 0.5) -> None:
+        self.max_gap_s = 1.0 / min_rate_hz
+        self.window_s = window_s
+        self.last_s: float | None = None
+        self.started_s: float | None = None
+        self.count = 0
+
+    def record(self, now: float) -> None:
+        if self.last_s is None or now - self.last_s > self.max_gap_s:
+            self.started_s = now
+        self.last_s = max(now, self.last_s) if self.last_s is not None else now
+        self.count += 1
+
+    def healthy(self, now: float) -> bool:
+        if self.last_s is None or self.started_s is None:
+            return False
+        return now - self.last_s <= self.max_gap_s and now - self.started_s >= self.window_s
+
+    def age(self, now: float) -> float:
+        """Seconds since the last setpoint (inf if none)."""
+        return math.inf if self.last_s is None else max(0.0, now - self.last_s)
+
+    def reset(self) -> None:
+        self.last_s = None
+        self.started_s = None
+
+
+# ---- landing detector ------------------------------------------------------------------------
+class LandDetector:
+    """Landed / airborne with hysteresis from the legs' contact and the vertical speed."""
+
+    def __init__(self, land_time_s: float = 0.3, takeoff_time_s: float = 0.1, max_land_speed_m_s: float = 0.5):
+        self.land_time_s = land_time_s
+        self.takeoff_time_s = takeoff_time_s
+        self.max_land_speed_m_s = max_land_speed_m_s
+        self.landed = True
+        self._since: float | None = None
+
+    def reset(self, landed: bool) -> None:
+        self.landed = landed
+        self._since = None
+
+    def update(self, now: float, on_ground: bool, vertical_speed_m_s: float) -> str | None:
+        """Feed one observation; returns ``"takeoff"`` or ``"landing"`` on a transition, else None."""
+        if self.landed:
+            candidate = not on_ground
+            hold = self.takeoff_time_s
+        else:
+            candidate = on_ground and abs(vertical_speed_m_s) < self.max_land_speed_m_s
+            hold = self.land_time_s
+        if not candidate:
+            self._since = None
+            return None
+        if self._since is None:
+            self._since = now
+        if now - self._since >= hold:
+            self.landed = not self.landed
+            self._since = None
+            return "landing" if self.landed else "takeoff"
+        return None
+
+
+# ---- the commander ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class CommanderConfig:
+    """Gains and figures of the modes the commander flies itself (not PX4 parameters)."""
+
+    hold_gain_xy_per_s: float = 1.0
+    """Horizontal speed per metre of position error in Hold/Takeoff/Land/RTL (1/s)."""
+    hold_gain_z_per_s: float = 1.0
+    """Vertical speed per metre of height error (1/s)."""
+    hold_max_xy_m_s: float = 1.0
+    """Largest horizontal correction speed in Hold (m/s)."""
+    hold_max_z_m_s: float = 0.5
+    """Largest vertical correction speed in Hold (m/s)."""
+    yaw_gain_per_s: float = 2.0
+    """Yaw rate per radian of heading error (1/s)."""
+    max_yaw_correction_deg_s: float = 60.0
+    """Largest yaw rate of the heading hold (deg/s)."""
+    braking_time_s: float = 0.3
+    """Hold captures ``position + velocity x braking_time_s`` (a short stopping distance)."""
+    takeoff_accept_m: float = 0.08
+    """Takeoff is complete within this height of the target (m)."""
+    rtl_speed_m_s: float = 1.0
+    """Horizontal speed of the return leg of RTL (m/s)."""
+    rtl_accept_radius_m: float = 0.25
+    """RTL starts landing within this distance of home (m)."""
+    rtl_min_altitude_m: float = 0.5
+    """RTL returns at the current height but at least this high (m above the floor)."""
+    ground_idle_down_m_s: float = 0.3
+    """Down speed commanded while armed and landed (keeps the vehicle on its legs)."""
+    failsafe_land_delay_s: float = 5.0
+    """A failsafe Hold (offboard or data-link loss) lands after this many seconds."""
+    land_detect_s: float = 0.3
+    """Time on the legs, slowly, before "landed"."""
+
+
+class Commander:
+    """The PX4-like commander: arming, modes, failsafes and the commands it flies itself.
+
+    Drive it with :meth:`update` once per physics step; the vehicle forwards MAVLink commands to
+    :meth:`arm`, :meth:`disarm`, :meth:`takeoff`, :meth:`land`, :meth:`set_mode` ... and offboard
+    setpoints to :meth:`setpoint`.  New events accumulate in :attr:`events` (the caller drains them).
+    """
+
+    def __init__(self, params: ParamStore | None = None, config: CommanderConfig | None = None) -> None:
+        self.params = params if params is not None else ParamStore()
+        self.config = config if config is not None else CommanderConfig()
+        self.events: list[Event] = []
+        self.stream = SetpointStream()
+        self.detector = LandDetector(land_time_s=self.config.land_detect_s)
+        self.collisions = 0
+        """Collisions since the vehicle started (a reboot does not clear the count)."""
+        self.reset(0.0, None)
+
+    # ---- lifecycle ----------------------------------------------------------------------
+    def reset(self, now: float, obs: Observation | None) -> None:
+        """Back to power-on: disarmed, Hold, landed (if on the ground), no crash, no failsafe."""
+        self.mode = FlightMode.HOLD
+        self.armed = False
+        self.crashed = False
+        self.has_flown = False
+        self.armed_at: float | None = None
+        self.failsafe: str | None = None
+        self.failsafe_since: float | None = None
+        self.offboard_setpoint: OffboardSetpoint | None = None
+        self.stream.reset()
+        self.last_link_heartbeat_s: float | None = None
+        self.link_lost = False
+        self.takeoff_target_z = self.params.get("MIS_TAKEOFF_ALT")
+        self._rtl_landing = False
+        self._hold: tuple[float, float, float, float] | None = None
+        self._last_obs = obs
+        landed = True if obs is None else obs.on_ground
+        self.detector.reset(landed)
+        self._landed_since: float | None = now if landed else None
+        self.home: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+        if obs is not None:
+            self.set_home(obs)
+
+    def set_home(self, obs: Observation) -> None:
+        """Home = the floor point below the vehicle, with its heading (as PX4 sets it on arming)."""
+        self.home = (obs.position[0], obs.position[1], 0.0, obs.yaw)
+
+    def _event(self, now: float, text: str, severity: Severity = Severity.INFO) -> None:
+        self.events.append(Event(now, severity, text))
+
+    def drain_events(self) -> list[Event]:
+        out, self.events = self.events, []
+        return out
+
+    # ---- read-outs ----------------------------------------------------------------------
+    @property
+    def landed(self) -> bool:
+        return self.detector.landed
+
+    @property
+    def landed_state(self) -> LandedState:
+        if self.landed:
+            if self.armed and self.mode is FlightMode.TAKEOFF:
+                return LandedState.TAKEOFF
+            return LandedState.ON_GROUND
+        if self.mode is FlightMode.TAKEOFF:
+            return LandedState.TAKEOFF
+        if self.mode is FlightMode.LAND or (self.mode is FlightMode.RTL and self._rtl_landing):
+            return LandedState.LANDING
+        return LandedState.IN_AIR
+
+    def armable(self, now: float) -> bool:
+        """What SYS_STATUS reports as the pre-arm check."""
+        return not self.crashed and (self.mode is not FlightMode.OFFBOARD or self.stream.healthy(now))
+
+    # ---- commands -----------------------------------------------------------------------
+    def arm(self, now: float) -> Result:
+        if self.armed:
+            return Result.ACCEPTED
+        if self.crashed:
+            self._event(now, "Arming denied: vehicle crashed, reboot first", Severity.CRITICAL)
+            return Result.DENIED
+        if not self.landed:
+            self._event(now, "Arming denied: not landed", Severity.CRITICAL)
+            return Result.DENIED
+        if self.mode is FlightMode.OFFBOARD and not self.stream.healthy(now):
+            self._event(now, "Arming denied: no offboard setpoints", Severity.CRITICAL)
+            return Result.DENIED
+        self.armed = True
+        self.armed_at = now
+        self.has_flown = False
+        self._landed_since = now
+        self.failsafe = None
+        self.link_lost = False
+        if self._last_obs is not None:
+            self.set_home(self._last_obs)
+            self._capture_hold(self._last_obs)
+        self._event(now, "Armed by external command")
+        return Result.ACCEPTED
+
+    def disarm(self, now: float, force: bool = False) -> Result:
+        if not self.armed:
+            return Result.ACCEPTED
+        if not self.landed and not force:
+            self._event(now, "Disarming denied: not landed", Severity.CRITICAL)
+            return Result.DENIED
+        self._disarm(now, "Disarmed by external command" if not force else "Forced disarm: motors off")
+        return Result.ACCEPTED
+
+    def _disarm(self, now: float, text: str, severity: Severity = Severity.INFO) -> None:
+        self.armed = False
+        self.armed_at = None
+        self.failsafe = None
+        self._rtl_landing = False
+        if self.mode in (FlightMode.TAKEOFF, FlightMode.LAND, FlightMode.RTL):
+            self.mode = FlightMode.HOLD
+        self._event(now, text, severity)
+
+    def takeoff(self, now: float, altitude_m: float | None = None) -> Result:
+        """AUTO.TAKEOFF to ``altitude_m`` above home (None/NaN: ``MIS_TAKEOFF_ALT``)."""
+        if self.crashed:
+            return Result.DENIED
+        if not self.armed:
+            self._event(now, "Takeoff denied: vehicle disarmed", Severity.CRITICAL)
+            return Result.DENIED
+        spec = self.params.spec("MIS_TAKEOFF_ALT")
+        if altitude_m is None or not math.isfinite(altitude_m):
+            alt = self.params.get("MIS_TAKEOFF_ALT")
+        else:
+            alt = _clamp(float(altitude_m), spec.minimum, spec.maximum)
+        self.takeoff_target_z = self.home[2] + alt
+        if self.landed:
+            self._landed_since = now  # the pre-flight disarm timer restarts with the take-off command
+        self._enter(now, FlightMode.TAKEOFF)
+        self._event(now, f"Takeoff to {alt:.2f} m")
+        return Result.ACCEPTED
+
+    def land(self, now: float) -> Result:
+        if self.crashed:
+            return Result.DENIED
+        self._enter(now, FlightMode.LAND)
+        if self.armed and not self.landed:
+            self._event(now, "Landing at current position")
+        return Result.ACCEPTED
+
+    def return_to_launch(self, now: float) -> Result:
+        if self.crashed:
+            return Result.DENIED
+        self._enter(now, FlightMode.RTL)
+        if self.armed:
+            self._event(now, "Returning to home")
+        return Result.ACCEPTED
+
+    def hold(self, now: float) -> Result:
+        return self.set_mode(now, FlightMode.HOLD)
+
+    def set_mode(self, now: float, mode: FlightMode) -> Result:
+        """DO_SET_MODE to one of :class:`FlightMode`."""
+        if self.crashed:
+            self._event(now, "Mode change denied: vehicle crashed", Severity.CRITICAL)
+            return Result.DENIED
+        if mode is FlightMode.TAKEOFF:
+            return self.takeoff(now, None)
+        if mode is FlightMode.LAND:
+            return self.land(now)
+        if mode is FlightMode.RTL:
+            return self.return_to_launch(now)
+        if mode is FlightMode.OFFBOARD:
+            if not self.stream.healthy(now):
+                self._event(now, "Offboard denied: no setpoint stream (>2 Hz)", Severity.CRITICAL)
+                return Result.DENIED
+            if self.mode is not FlightMode.OFFBOARD:
+                self._enter(now, mode)
+            return Result.ACCEPTED
+        if mode is not self.mode or self.failsafe is not None:
+            self._enter(now, mode)
+        return Result.ACCEPTED
+
+    def _enter(self, now: float, mode: FlightMode, failsafe: str | None = None) -> None:
+        previous = self.mode
+        self.mode = mode
+        self.failsafe = failsafe
+        self.failsafe_since = now if failsafe is not None else None
+        self._rtl_landing = False
+        if self._last_obs is not None:
+            self._capture_hold(self._last_obs)
+        if mode is not previous and failsafe is None and self.armed:
+            self._event(now, f"{_MODE_LABELS[mode]} mode")
+
+    def _capture_hold(self, obs: Observation) -> None:
+        bt = self.config.braking_time_s
+        x, y, z = obs.position
+        ve, vn, vu = obs.velocity
+        self._hold = (x + ve * bt, y + vn * bt, z + vu * bt, obs.yaw)
+
+    def setpoint(self, now: float, sp: OffboardSetpoint) -> bool:
+        """An offboard setpoint arrived.  False (ignored) when any value is not finite."""
+        vals = [*sp.values]
+        if sp.yaw_rate_rad_s is not None:
+            vals.append(sp.yaw_rate_rad_s)
+        if sp.yaw_ned_rad is not None:
+            vals.append(sp.yaw_ned_rad)
+        if not all(isinstance(v, int | float) and math.isfinite(v) for v in vals):
+            return False
+        big = 1.0e4
+        clamped = tuple(_clamp(float(v), -big, big) for v in sp.values)
+        yaw_rate = None if sp.yaw_rate_rad_s is None else _clamp(float(sp.yaw_rate_rad_s), -big, big)
+        yaw = None if sp.yaw_ned_rad is None else wrap_pi(_clamp(float(sp.yaw_ned_rad), -big, big))
+        self.offboard_setpoint = OffboardSetpoint(sp.kind, (clamped[0], clamped[1], clamped[2]), yaw_rate, yaw)
+        self.stream.record(now)
+        return True
+
+    def link_heartbeat(self, now: float) -> None:
+        """A HEARTBEAT from a client (ground station / API) arrived."""
+        self.last_link_heartbeat_s = now
+        if self.link_lost:
+            self.link_lost = False
+            self._event(now, "Data link regained")
+
+    def collision(self, now: float) -> bool:
+        """The vehicle hit something.  Announces :data:`COLLISION_TEXT` once; True if it was new."""
+        if self.crashed:
+            return False
+        self.crashed = True
+        self.collisions += 1
+        self._event(now, COLLISION_TEXT, Severity.CRITICAL)
+        self.armed = False
+        self.armed_at = None
+        self.failsafe = None
+        return True
+
+    def reboot(self, now: float) -> Result:
+        """PREFLIGHT_REBOOT: allowed only disarmed; the caller re-places the vehicle and calls :meth:`reset`."""
+        if self.armed:
+            self._event(now, "Reboot denied: vehicle armed", Severity.CRITICAL)
+            return Result.DENIED
+        return Result.ACCEPTED
+
+    # ---- the step -----------------------------------------------------------------------
+    def update(self, now: float, obs: Observation) -> Control:
+        """Advance the rules to ``now`` with the vehicle as ``obs``; the command to fly next."""
+        self._last_obs = obs
+        p = self.params
+        transition = self.detector.update(now, obs.on_ground, obs.velocity[2])
+        if transition == "takeoff":
+            self._landed_since = None
+            if self.armed:
+                self.has_flown = True
+                self._event(now, "Takeoff detected")
+        elif transition == "landing":
+            self._landed_since = now
+            if self.armed:
+                self._event(now, "Landing detected")
+                if self.mode is FlightMode.TAKEOFF:
+                    self._enter(now, FlightMode.HOLD)
+
+        if self.armed:
+            self._auto_disarm(now)
+        if self.armed:
+            self._offboard_loss(now)
+            self._link_loss(now)
+            self._failsafe_escalation(now)
+        elif self.mode is FlightMode.OFFBOARD and self.stream.age(now) > p.get("COM_OF_LOSS_T"):
+            self.mode = FlightMode.HOLD
+            self._event(now, "Offboard signal lost")
+
+        if not self.armed or self.crashed:
+            return Control(VelocityCommand.zero(), False)
+        return Control(self._fly(now, obs), True)
+
+    def _auto_disarm(self, now: float) -> None:
+        if not self.landed or self._landed_since is None:
+            return
+        if self.has_flown:
+            timeout = self.params.get("COM_DISARM_LAND")
+            text = "Auto-disarmed after landing"
+        else:
+            timeout = self.params.get("COM_DISARM_PRFLT")
+            text = "Auto-disarmed: no takeoff"
+        if timeout <= 0.0:
+            return
+        since = self._landed_since if self.armed_at is None else max(self._landed_since, self.armed_at)
+        if now - since >= timeout:
+            self._disarm(now, text)
+
+    def _failsafe_action(self, now: float, action: str, reason: str) -> None:
+        """Apply one failsafe action: hold / rtl / land / kill."""
+        if action == "kill":
+            self._disarm(now, f"Failsafe: {reason}, motors off", Severity.CRITICAL)
+            return
+        mode = {"hold": FlightMode.HOLD, "rtl": FlightMode.RTL, "land": FlightMode.LAND}[action]
+        self._enter(now, mode, failsafe=reason)
+        self._event(now, f"Failsafe: {reason}, {_MODE_LABELS[mode]}", Severity.CRITICAL)
+
+    def _offboard_loss(self, now: float) -> None:
+        if self.mode is not FlightMode.OFFBOARD:
+            return
+        if self.stream.age(now) <= self.params.get("COM_OF_LOSS_T"):
+            return
+        act = self.params.get_int("COM_OBL_RC_ACT")
+        if act == -1:
+            return  # disabled: keep flying the last setpoint... PX4 would too
+        action = {3: "rtl", 4: "land", 6: "kill", 7: "kill"}.get(act, "hold")
+        if self.landed and action in ("hold", "rtl", "land"):
+            self._enter(now, FlightMode.HOLD)
+            self._event(now, "Offboard signal lost")
+            return
+        self._failsafe_action(now, action, "offboard lost")
+
+    def _link_loss(self, now: float) -> None:
+        act = self.params.get_int("NAV_DLL_ACT")
+        if act == 0 or self.link_lost or self.landed or self.last_link_heartbeat_s is None:
+            return
+        if now - self.last_link_heartbeat_s <= self.params.get("COM_DL_LOSS_T"):
+            return
+        self.link_lost = True
+        action = {1: "hold", 2: "rtl", 3: "land", 5: "kill", 6: "kill"}.get(act, "hold")
+        self._failsafe_action(now, action, "data link lost")
+
+    def _failsafe_escalation(self, now: float) -> None:
+        if (
+            self.failsafe is not None
+            and self.mode is FlightMode.HOLD
+            and self.failsafe_since is not None
+            and not self.landed
+            and now - self.failsafe_since >= self.config.failsafe_land_delay_s
+        ):
+            reason = self.failsafe
+            self._enter(now, FlightMode.LAND, failsafe=reason)
+            self._event(now, f"Failsafe: {reason}, landing", Severity.CRITICAL)
+
+    # ---- the controllers the commander flies itself ---------------------------------------
+    def _fly(self, now: float, obs: Observation) -> VelocityCommand:
+        cfg = self.config
+        mode = self.mode
+        if mode is FlightMode.OFFBOARD:
+            return self._fly_offboard(obs)
+        if self._hold is None:
+            self._capture_hold(obs)
+        assert self._hold is not None
+        hx, hy, hz, hyaw = self._hold
+        if mode is FlightMode.TAKEOFF:
+            target_z = self.takeoff_target_z
+            if obs.position[2] >= target_z - cfg.takeoff_accept_m:
+                self._enter(now, FlightMode.HOLD)
+                self._hold = (hx, hy, target_z, hyaw)
+                self._hold = (hx, hy, target_z, hyaw)
+                return self._track(obs, hx, hy, target_z, hyaw)
+            climb = self.params.get("MPC_TKO_SPEED")
+            return self._track(obs, hx, hy, target_z, hyaw, max_up=climb)
+        if mode is FlightMode.LAND or (mode is FlightMode.RTL and self._rtl_landing):
+            return self._descend(obs, hx, hy, hyaw)
+        if mode is FlightMode.RTL:
+            home_x, home_y = self.home[0], self.home[1]
+            z = max(hz, self.home[2] + cfg.rtl_min_altitude_m)
+            if math.hypot(obs.position[0] - home_x, obs.position[1] - home_y) <= cfg.rtl_accept_radius_m:
+                self._rtl_landing = True
+                self._hold = (home_x, home_y, z, hyaw)
+                self._event(now, "RTL: landing at home")
+                return self._descend(obs, home_x, home_y, hyaw)
+            return self._track(obs, home_x, home_y, z, hyaw, max_xy=cfg.rtl_speed_m_s)
+        # HOLD / POSCTL
+        if self.landed:
+            return VelocityCommand(0.0, 0.0, cfg.ground_idle_down_m_s, 0.0)
+        return self._track(obs, hx, hy, hz, hyaw)
+
+    def _descend(self, obs: Observation, x: float, y: float, yaw: float) -> VelocityCommand:
+        land_speed = self.params.get("MPC_LAND_SPEED")
+        if self.landed:
+            return VelocityCommand(0.0, 0.0, land_speed, 0.0)
+        cmd = self._track(obs, x, y, obs.position[2], yaw)
+        return VelocityCommand(cmd.forward_m_s, cmd.right_m_s, land_speed, cmd.yawspeed_deg_s)
+
+    def _xy_limit(self, wanted: float) -> float:
+        return max(0.0, min(wanted, self.params.get("MPC_XY_VEL_MAX")))
+
+    def _track(
+        self,
+        obs: Observation,
+        x: float,
+        y: float,
+        z: float,
+        yaw: float | None,
+        max_xy: float | None = None,
+        max_up: float | None = None,
+    ) -> VelocityCommand:
+        """P loop to a position (and heading, ENU yaw) -> body velocity command."""
+        cfg = self.config
+        px, py, pz = obs.position
+        ve = cfg.hold_gain_xy_per_s * (x - px)
+        vn = cfg.hold_gain_xy_per_s * (y - py)
+        ve, vn = _limit_norm(ve, vn, self._xy_limit(cfg.hold_max_xy_m_s if max_xy is None else max_xy))
+        up_limit = cfg.hold_max_z_m_s if max_up is None else max_up
+        vu = _clamp(cfg.hold_gain_z_per_s * (z - pz), -cfg.hold_max_z_m_s, up_limit)
+        fwd, right, down = world_to_body_velocity(ve, vn, vu, obs.yaw)
+        return VelocityCommand(fwd, right, down, self._yaw_hold(obs.yaw, yaw))
+
+    def _yaw_hold(self, yaw_now: float, yaw_target: float | None) -> float:
+        if yaw_target is None:
+            return 0.0
+        cfg = self.config
+        err = wrap_pi(yaw_target - yaw_now)  # ENU, counter-clockwise positive
+        rate = -math.degrees(cfg.yaw_gain_per_s * err)  # clockwise positive
+        return _clamp(rate, -cfg.max_yaw_correction_deg_s, cfg.max_yaw_correction_deg_s)
+
+    def _fly_offboard(self, obs: Observation) -> VelocityCommand:
+        sp = self.offboard_setpoint
+        if sp is None:
+            return VelocityCommand.zero()
+        vmax = self._xy_limit(math.inf)
+        yawspeed = 0.0 if sp.yaw_rate_rad_s is None else math.degrees(sp.yaw_rate_rad_s)
+        if sp.yaw_ned_rad is not None and sp.yaw_rate_rad_s is None:
+            yawspeed = self._yaw_hold(obs.yaw, math.pi / 2.0 - sp.yaw_ned_rad)
+        if sp.kind is SetpointKind.BODY_VELOCITY:
+            fwd, right = _limit_norm(sp.values[0], sp.values[1], vmax)
+            return VelocityCommand(fwd, right, sp.values[2], yawspeed)
+        if sp.kind is SetpointKind.LOCAL_VELOCITY:
+            vn, ve, vd = sp.values
+            ve, vn = _limit_norm(ve, vn, vmax)
+            fwd, right, down = world_to_body_velocity(ve, vn, -vd, obs.yaw)
+            return VelocityCommand(fwd, right, down, yawspeed)
+        # LOCAL_POSITION: local NED position -> world ENU target
+        n, e, d = sp.values
+        target_yaw = None if sp.yaw_ned_rad is None else math.pi / 2.0 - sp.yaw_ned_rad
+        cmd = self._track(obs, e, n, -d, target_yaw, max_xy=min(vmax, 3.0))
+        if sp.yaw_rate_rad_s is not None and sp.yaw_ned_rad is None:
+            return cmd._replace(yawspeed_deg_s=yawspeed)
+        return cmd
+
+
+def default_params() -> dict[str, float]:
+    """Parameter name -> default value (documentation and tests)."""
+    return {s.name: float(s.default) for s in PARAMS}
+
+
+__all__ += ["default_params"]

@@ -1,0 +1,10 @@
+"""Camera streams of the SITL: RTP/H.264 through ffmpeg (PX4 convention) and JPEG / true depth over UDP.
+
+The receivers live in :mod:`gcs_plugin.video`; ``python -m sim.stream.bench`` measures both transports.
+"""
+
+from sim.stream.errors import StreamError
+from sim.stream.jpeg_udp import DepthUdpSender, JpegUdpSender, parse_frame_url
+from sim.stream.rtp import DEFAULT_RTP_PORT, RtpH264Streamer
+
+__all__ = ["DEFAULT_RTP_PORT", "DepthUdpSender", "JpegUdpSender", "RtpH264Streamer", "StreamError", "parse_frame_url"]
