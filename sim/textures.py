@@ -13,17 +13,20 @@ import math
 
 from numba import njit
 
-PLAIN = 0
-CHECKER = 1
-STRIPES = 2
-BRICK = 3
-NOISE = 4
-WOOD = 5
-TILES = 6
-MARBLE = 100
-DOTS = 101
-WAVES = 102
-HEX = 103
+from sim.scene import Texture
+
+# plain ints (numba compiles them as constants); the ids are defined once, by sim.scene.Texture
+PLAIN = int(Texture.PLAIN)
+CHECKER = int(Texture.CHECKER)
+STRIPES = int(Texture.STRIPES)
+BRICK = int(Texture.BRICK)
+NOISE = int(Texture.NOISE)
+WOOD = int(Texture.WOOD)
+TILES = int(Texture.TILES)
+MARBLE = int(Texture.MARBLE)
+DOTS = int(Texture.DOTS)
+WAVES = int(Texture.WAVES)
+HEX = int(Texture.HEX)
 
 _TWO_PI = 2.0 * math.pi
 
