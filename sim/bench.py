@@ -74,7 +74,7 @@ def bench_world(name: str, cfg: BenchSimConfig) -> dict[str, Any]:
         static = compile_primitives(env.world.boxes, env.world.cylinders, env.world.spheres)
         cam = env.config.camera.resized(84, 84)
         rays = cam.ray_directions()
-        origin, rot = env.camera_pose(cam)
+        origin, rot = env.camera_pose()
         planes = env.sim.planes
         dyn = env.crowd.primitives
         reps = 200

@@ -107,7 +107,7 @@ class UavOAEnv(gym.Env[Any, np.int64]):
         self._energy_at_reset = self._state.energy_wh
         self._steps = 0
         self._distance_travelled = 0.0
-        self._last_d = self._distance(self._state.position)
+        self._last_d = self.distance_to_obstacle(self._state.position)
         return self._observe(), self._info(collision=False, command=VelocityCommand.zero())
 
     def step(self, action: np.int64 | int) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
@@ -126,7 +126,7 @@ class UavOAEnv(gym.Env[Any, np.int64]):
         after = self._state.position
         self._distance_travelled += math.hypot(after[0] - before[0], after[1] - before[1])
         self._steps += 1
-        d = self._distance(after)
+        d = self.distance_to_obstacle(after)
         self._last_d = d
         collision = is_collision(d, DRONE_RADIUS_M)
         reward = step_reward(act, d)
@@ -171,11 +171,9 @@ class UavOAEnv(gym.Env[Any, np.int64]):
         """The static scene as the ray caster sees it."""
         return self.sim.grid
 
-    def camera_pose(self, camera: CameraModel | None = None) -> tuple[FloatArray, FloatArray]:
+    def camera_pose(self) -> tuple[FloatArray, FloatArray]:
         """Camera origin and camera-to-world rotation at the current vehicle state."""
-        s = self.vehicle_state
-        cam = camera or self.config.camera
-        return cam.pose_in_world(s.position, s.roll, s.pitch, s.yaw)
+        return self.sim.camera_pose(self.vehicle_state)
 
     def render_camera(self, width: int, height: int) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.float32]]:
         """RGB (H, W, 3) and metric depth (H, W) from the drone's camera at any resolution."""
@@ -184,9 +182,6 @@ class UavOAEnv(gym.Env[Any, np.int64]):
     def distance_to_obstacle(self, point: npt.ArrayLike) -> float:
         """``d`` at any point: nearest obstacle surface, walls and people included, floor excluded."""
         return self.sim.distance_to_obstacle(point)
-
-    def _distance(self, position: npt.ArrayLike) -> float:
-        return self.sim.distance_to_obstacle(position)
 
     def _observe(self) -> Any:
         n = self.config.observation.size
@@ -216,7 +211,7 @@ class UavOAEnv(gym.Env[Any, np.int64]):
         for _ in range(self.config.spawn_attempts):
             x = float(self.np_random.uniform(*region.x))
             y = float(self.np_random.uniform(*region.y))
-            if self._distance((x, y, z)) >= self.config.spawn_clearance_m:
+            if self.distance_to_obstacle((x, y, z)) >= self.config.spawn_clearance_m:
                 yaw = float(self.np_random.uniform(*region.yaw))
                 return x, y, yaw
         raise SimError(
