@@ -17,3 +17,10 @@ class VideoError(PluginError):
         self.url = str(url)
         self.problem = problem
         super().__init__(f"video {self.url}: {problem}")
+
+
+class LinkError(PluginError):
+    """The vehicle link failed: no autopilot, a refused command, a lost connection.
+
+    MAVSDK's own errors (``ActionError``, ``OffboardError``, ...) are chained as the cause.
+    """

@@ -1,0 +1,322 @@
+"""The vehicle link: MAVSDK 4 (``mavsdk.asyncio``) to one PX4 autopilot, wrapped as our own API.
+
+* Connects with any MAVSDK URL (``udpin://0.0.0.0:14540`` by default, serial, tcp, udp) and locks
+  onto one autopilot: the first seen, or the one with ``sysid``. Other systems MAVSDK discovers are
+  logged and never commanded.
+* Keeps the newest telemetry in a thread-safe :class:`TelemetrySnapshot` (position, velocity,
+  attitude, heading, armed, flight mode, landed state, battery, health, status texts).
+* Sends velocity setpoints from any thread with :meth:`VehicleLink.send_velocity`: the supervisor
+  thread must be able to command a hover even when the asyncio loop is frozen. Offboard therefore
+  goes through MAVSDK's synchronous plugin (``mavsdk.plugins.offboard.Offboard``, the class
+  ``OffboardAsync`` wraps), one instance for setpoints, start and stop: MAVSDK keeps the setpoint per
+  plugin instance, so ``start()`` on another instance would answer NO_SETPOINT_SET.
+* Every MAVSDK failure surfaces as :class:`gcs_plugin.errors.LinkError` with the cause chained.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import math
+import threading
+import time
+from collections import deque
+from collections.abc import AsyncIterator, Callable
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from flight.actions import VelocityCommand
+from gcs_plugin.errors import LinkError
+
+log = logging.getLogger(__name__)
+
+DEFAULT_URL = "udpin://0.0.0.0:14540"
+
+
+@dataclass(frozen=True)
+class TelemetrySnapshot:
+    """The newest telemetry; ``time`` fields are ``time.monotonic()`` of reception."""
+
+    position_ned: tuple[float, float, float] = (math.nan, math.nan, math.nan)
+    velocity_ned: tuple[float, float, float] = (math.nan, math.nan, math.nan)
+    roll_deg: float = math.nan
+    pitch_deg: float = math.nan
+    yaw_deg: float = math.nan
+    heading_deg: float = math.nan
+    armed: bool = False
+    flight_mode: str = "UNKNOWN"
+    landed_state: str = "UNKNOWN"
+    battery_remaining: float | None = None
+    """0..1 (MAVSDK reports percent)."""
+    battery_voltage_v: float | None = None
+    battery_current_a: float | None = None
+    health_ok: bool = False
+    armable: bool = False
+    home_ok: bool = False
+    position_time: float | None = None
+    status_texts: tuple[str, ...] = ()
+    """The last status texts the autopilot sent (newest last)."""
+
+    @property
+    def altitude_m(self) -> float:
+        """Height above the local origin (m, up)."""
+        return -self.position_ned[2]
+
+
+@dataclass(frozen=True)
+class LinkConfig:
+    """How to reach the vehicle."""
+
+    url: str = DEFAULT_URL
+    """Any MAVSDK connection URL."""
+    sysid: int | None = None
+    """Autopilot system id to lock onto (None: the first one seen)."""
+    connect_timeout_s: float = 15.0
+    """How long to wait for the autopilot's first heartbeat."""
+
+
+@dataclass
+class _State:
+    snap: TelemetrySnapshot = field(default_factory=TelemetrySnapshot)
+    texts: deque[str] = field(default_factory=lambda: deque(maxlen=50))
+
+
+class VehicleLink:
+    """An async context manager: ``async with VehicleLink(cfg) as link: ...``."""
+
+    def __init__(self, config: LinkConfig | None = None) -> None:
+        self.config = config or LinkConfig()
+        self._sdk: Any = None
+        self._system: Any = None
+        self.telemetry: Any = None
+        self.action: Any = None
+        self.param: Any = None
+        self._offboard_sync: Any = None
+        self._send_lock = threading.Lock()
+        self._state_lock = threading.Lock()
+        self._state = _State()
+        self._tasks: list[asyncio.Task[None]] = []
+        self.sysid: int | None = None
+        self.text_listeners: list[Callable[[str], None]] = []
+        """Called (on the event loop) with every status text the autopilot sends."""
+
+    # ---- life cycle ---------------------------------------------------------------------------
+    async def __aenter__(self) -> VehicleLink:
+        await self.open()
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        await self.close()
+
+    async def open(self) -> None:
+        """Connect and lock onto the autopilot; raises LinkError naming the URL on failure."""
+        from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+        from mavsdk.asyncio.plugins.action import ActionAsync
+        from mavsdk.asyncio.plugins.param import ParamAsync
+        from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+        from mavsdk.plugins.offboard import Offboard
+
+        cfg = self.config
+        try:
+            self._sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+            await self._sdk.add_any_connection(cfg.url)
+        except Exception as err:
+            await self.close()
+            raise LinkError(f"cannot open the MAVLink connection {cfg.url!r}: {err}") from err
+        try:
+            self._system = await self._pick_system(cfg)
+        except Exception:
+            await self.close()
+            raise
+        system = self._system
+        self.sysid = int(await system.get_system_id())
+        self.telemetry = TelemetryAsync(system)
+        self.action = ActionAsync(system)
+        self.param = ParamAsync(system)
+        # the synchronous plugin OffboardAsync wraps (built the same way), usable from any thread
+        self._offboard_sync = Offboard(system._system)
+        self._start_subscriptions()
+        log.info("link: locked onto autopilot sysid %s on %s", self.sysid, cfg.url)
+
+    async def _pick_system(self, cfg: LinkConfig) -> Any:
+        deadline = time.monotonic() + cfg.connect_timeout_s
+        if cfg.sysid is None:
+            system = await self._sdk.first_autopilot(timeout_s=cfg.connect_timeout_s)
+            if system is None:
+                raise LinkError(f"no autopilot heard on {cfg.url} within {cfg.connect_timeout_s:g} s")
+            return system
+        while time.monotonic() < deadline:
+            for system in await self._sdk.get_systems():
+                sid = int(await system.get_system_id())
+                if sid == cfg.sysid and await system.has_autopilot():
+                    return system
+                log.warning("link: ignoring system %s (waiting for sysid %s)", sid, cfg.sysid)
+            await asyncio.sleep(0.2)
+        raise LinkError(f"no autopilot with sysid {cfg.sysid} on {cfg.url} within {cfg.connect_timeout_s:g} s")
+
+    async def close(self) -> None:
+        """Stop the telemetry tasks and release MAVSDK (idempotent)."""
+        for task in self._tasks:
+            task.cancel()
+        for task in self._tasks:
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await task
+        self._tasks.clear()
+        if self._sdk is not None:
+            try:
+                self._sdk.destroy()
+            except Exception as err:  # pragma: no cover - best effort at shutdown
+                log.debug("link: destroy failed: %s", err)
+            self._sdk = None
+
+    # ---- telemetry ----------------------------------------------------------------------------
+    def _update(self, **changes: Any) -> None:
+        with self._state_lock:
+            self._state.snap = replace(self._state.snap, **changes)
+
+    @property
+    def snapshot(self) -> TelemetrySnapshot:
+        """The newest telemetry (thread-safe)."""
+        with self._state_lock:
+            return self._state.snap
+
+    def _start_subscriptions(self) -> None:
+        t = self.telemetry
+
+        async def each(stream: Callable[[], AsyncIterator[Any]], apply: Callable[[Any], None]) -> None:
+            try:
+                async for item in stream():
+                    apply(item)
+            except asyncio.CancelledError:
+                raise
+            except Exception as err:
+                log.warning("link: telemetry stream %s ended: %s", getattr(stream, "__name__", stream), err)
+
+        def pv(item: Any) -> None:
+            p, v = item.position, item.velocity
+            self._update(position_ned=(p.north_m, p.east_m, p.down_m),
+                         velocity_ned=(v.north_m_s, v.east_m_s, v.down_m_s), position_time=time.monotonic())
+
+        def battery(item: Any) -> None:
+            pct = item.remaining_percent
+            self._update(battery_remaining=None if not math.isfinite(pct) else pct / 100.0,
+                         battery_voltage_v=item.voltage_v, battery_current_a=item.current_battery_a)
+
+        def health(item: Any) -> None:
+            ok = bool(item.is_local_position_ok and item.is_home_position_ok and item.is_global_position_ok)
+            self._update(health_ok=ok, armable=bool(item.is_armable), home_ok=bool(item.is_home_position_ok))
+
+        def text(item: Any) -> None:
+            msg = str(item.text)
+            with self._state_lock:
+                self._state.texts.append(msg)
+                self._state.snap = replace(self._state.snap, status_texts=tuple(self._state.texts))
+            log.info("vehicle: %s", msg)
+            for listener in list(self.text_listeners):
+                listener(msg)
+
+        subs: list[tuple[Callable[[], AsyncIterator[Any]], Callable[[Any], None]]] = [
+            (t.subscribe_position_velocity_ned, pv),
+            (t.subscribe_attitude_euler,
+             lambda e: self._update(roll_deg=e.roll_deg, pitch_deg=e.pitch_deg, yaw_deg=e.yaw_deg)),
+            (t.subscribe_heading, lambda h: self._update(heading_deg=h.heading_deg)),
+            (t.subscribe_armed, lambda a: self._update(armed=bool(a))),
+            (t.subscribe_flight_mode, lambda m: self._update(flight_mode=m.name)),
+            (t.subscribe_landed_state, lambda s: self._update(landed_state=s.name)),
+            (t.subscribe_battery, battery),
+            (t.subscribe_health, health),
+            (t.subscribe_status_text, text),
+        ]
+        loop = asyncio.get_running_loop()
+        self._tasks = [loop.create_task(each(stream, apply)) for stream, apply in subs]
+
+    async def wait_until(self, predicate: Callable[[TelemetrySnapshot], bool], timeout_s: float,
+                         what: str, progress: Callable[[str], None] | None = None) -> TelemetrySnapshot:
+        """Poll the snapshot until ``predicate`` holds; LinkError naming ``what`` on timeout."""
+        deadline = time.monotonic() + timeout_s
+        last_note = 0.0
+        while True:
+            snap = self.snapshot
+            if predicate(snap):
+                return snap
+            now = time.monotonic()
+            if now >= deadline:
+                raise LinkError(f"timed out after {timeout_s:g} s waiting for {what} (mode {snap.flight_mode}, "
+                                f"landed {snap.landed_state}, armed {snap.armed})")
+            if progress is not None and now - last_note >= 5.0:
+                progress(f"waiting for {what} ({deadline - now:.0f} s left)")
+                last_note = now
+            await asyncio.sleep(0.05)
+
+    # ---- commands -----------------------------------------------------------------------------
+    async def _call(self, what: str, coro: Any) -> Any:
+        try:
+            return await coro
+        except Exception as err:
+            raise LinkError(f"{what} failed: {err}") from err
+
+    async def arm(self) -> None:
+        await self._call("arm", self.action.arm())
+
+    async def disarm(self) -> None:
+        await self._call("disarm", self.action.disarm())
+
+    async def set_takeoff_altitude(self, altitude_m: float) -> None:
+        await self._call("set takeoff altitude", self.action.set_takeoff_altitude(float(altitude_m)))
+
+    async def takeoff(self) -> None:
+        await self._call("takeoff", self.action.takeoff())
+
+    async def land(self) -> None:
+        await self._call("land", self.action.land())
+
+    async def hold(self) -> None:
+        await self._call("hold", self.action.hold())
+
+    async def return_to_launch(self) -> None:
+        await self._call("return to launch", self.action.return_to_launch())
+
+    async def start_offboard(self) -> None:
+        """Switch to OFFBOARD (a setpoint must have been sent with :meth:`send_velocity`)."""
+        await self._call("offboard start", asyncio.to_thread(self._offboard().start))
+
+    async def stop_offboard(self) -> None:
+        """Leave OFFBOARD for Hold."""
+        await self._call("offboard stop", asyncio.to_thread(self._offboard().stop))
+
+    def stop_offboard_blocking(self) -> None:
+        """:meth:`stop_offboard` for threads (the supervisor); raises LinkError."""
+        try:
+            self._offboard().stop()
+        except Exception as err:
+            raise LinkError(f"offboard stop failed: {err}") from err
+
+    def _offboard(self) -> Any:
+        if self._offboard_sync is None:
+            raise LinkError("the link is not open")
+        return self._offboard_sync
+
+    async def get_param(self, name: str) -> float | int:
+        """A parameter's value (tries float, then int)."""
+        try:
+            return float(await self.param.get_param_float(name))
+        except Exception:
+            return int(await self._call(f"read parameter {name}", self.param.get_param_int(name)))
+
+    def send_velocity(self, cmd: VelocityCommand) -> None:
+        """Set the body-velocity setpoint MAVSDK streams at 20 Hz (thread-safe, loop-independent).
+
+        Non-finite commands are refused: a vehicle never receives NaN from us.
+        """
+        from mavsdk.plugins.offboard import VelocityBodyYawspeed
+
+        if not cmd.is_finite():
+            raise LinkError(f"refusing a non-finite velocity command {cmd}")
+        offboard = self._offboard()
+        sp = VelocityBodyYawspeed(cmd.forward_m_s, cmd.right_m_s, cmd.down_m_s, cmd.yawspeed_deg_s)
+        with self._send_lock:
+            try:
+                offboard.set_velocity_body(sp)
+            except Exception as err:
+                raise LinkError(f"offboard set_velocity_body failed: {err}") from err

@@ -1,0 +1,68 @@
+"""gcs_plugin.link against the SITL vehicle: real MAVSDK over real UDP loopback."""
+
+from __future__ import annotations
+
+import asyncio
+import threading
+
+import pytest
+
+from flight.actions import VelocityCommand
+from gcs_plugin.errors import LinkError
+from gcs_plugin.link import LinkConfig, VehicleLink
+from sim.sitl.vehicle import SitlConfig, SitlVehicle
+
+PORT = 14760
+
+
+def test_link_flies_the_sitl_vehicle_from_another_thread() -> None:
+    cfg = SitlConfig(world="Env-1", api_port=PORT, api_local_port=0, gcs_port=None, speedup=1.0)
+    with SitlVehicle(cfg) as vehicle:
+
+        async def flight() -> tuple[float, float]:
+            async with VehicleLink(LinkConfig(url=f"udpin://0.0.0.0:{PORT}", connect_timeout_s=10)) as link:
+                assert link.sysid == 1
+                await link.wait_until(lambda s: s.armable and s.home_ok, 10, "armable")
+                assert (await link.get_param("MIS_TAKEOFF_ALT")) == pytest.approx(1.2)
+                await link.set_takeoff_altitude(1.2)
+                await link.arm()
+                await link.takeoff()
+                await link.wait_until(lambda s: s.altitude_m > 1.0, 15, "take-off altitude")
+                link.send_velocity(VelocityCommand.zero())
+                await asyncio.sleep(0.7)
+                await link.start_offboard()
+                start = vehicle.state.position
+                # the setpoint is set from a plain thread, not the event loop
+                worker = threading.Thread(target=link.send_velocity, args=(VelocityCommand(1.0, 0.0, 0.0, 0.0),))
+                worker.start()
+                worker.join()
+                await asyncio.sleep(2.5)
+                end = vehicle.state.position
+                with pytest.raises(LinkError, match="non-finite"):
+                    link.send_velocity(VelocityCommand(float("nan"), 0, 0, 0))
+                link.send_velocity(VelocityCommand.zero())
+                await link.stop_offboard()
+                await link.land()
+                await link.wait_until(lambda s: not s.armed, 30, "disarm after landing")
+                return (end[0] - start[0], end[1] - start[1])
+
+        dx, dy = asyncio.run(flight())
+        assert (dx**2 + dy**2) ** 0.5 > 1.2  # ~2 m at 1 m/s after the acceleration
+
+
+def test_no_autopilot_is_a_clear_error() -> None:
+    async def connect() -> None:
+        async with VehicleLink(LinkConfig(url=f"udpin://0.0.0.0:{PORT + 1}", connect_timeout_s=1.5)):
+            pass
+
+    with pytest.raises(LinkError, match="no autopilot"):
+        asyncio.run(connect())
+
+
+def test_bad_url_is_a_clear_error() -> None:
+    async def connect() -> None:
+        async with VehicleLink(LinkConfig(url="udpin://:14540", connect_timeout_s=1.0)):
+            pass
+
+    with pytest.raises(LinkError, match="udpin://:14540"):
+        asyncio.run(connect())
