@@ -75,6 +75,31 @@ def _add_sitl(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--no-video", action="store_true", help="no camera stream at all")
 
 
+def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "fly",
+        help="fly a PX4 vehicle off-board from its camera: depth + controller -> velocity commands",
+        description="Connects through MAVSDK, takes off to the avoidance altitude, avoids obstacles in offboard "
+        "mode for --duration seconds under the safety supervisor, then lands. Ctrl-C, SIGTERM or the stop "
+        "file land it at any time.",
+    )
+    p.add_argument("--url", default="udpin://0.0.0.0:14540", help="MAVSDK connection URL (serial, tcp, udp)")
+    p.add_argument("--sysid", type=int, default=None, help="lock onto this autopilot system id (default: first)")
+    p.add_argument("--video", default="jpeg+udp://0.0.0.0:5601",
+                   help="camera: an .sdp (RTP/H.264), udp://, rtsp://, a file, /dev/videoN, or jpeg+udp://")
+    p.add_argument("--depth-source", choices=("predicted", "true"), default="predicted",
+                   help="depth from the network (default) or the SITL's true-depth stream")
+    p.add_argument("--depth-url", default="depth+udp://0.0.0.0:5602", help="true-depth stream (--depth-source true)")
+    p.add_argument("--policy", choices=("darqn", "drqn", "d3qn", "dqn", "straight", "random"), default="darqn")
+    p.add_argument("--checkpoint", type=Path, default=None, help="controller weights (default: shipped)")
+    p.add_argument("--depth-checkpoint", type=Path, default=None, help="depth weights (default: shipped)")
+    p.add_argument("--duration", type=float, default=60.0, help="seconds of avoidance before landing")
+    p.add_argument("--altitude", type=float, default=1.2, help="avoidance altitude (m)")
+    p.add_argument("--stop-file", type=Path, default=None, help="land when this file appears")
+    p.add_argument("--seed", type=int, default=None, help="seed of the random policy")
+    p.add_argument("--json", action="store_true", help="print the flight summary as one JSON line")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The whole command line."""
     parser = argparse.ArgumentParser(prog="uav-oa", description=__doc__.splitlines()[0] if __doc__ else None)
@@ -82,6 +107,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_sim(sub)
     _add_bench(sub)
     _add_sitl(sub)
+    _add_fly(sub)
     return parser
 
 
@@ -127,6 +153,8 @@ def _dispatch(args: argparse.Namespace) -> int:
             return 0
     if args.command == "sitl":
         return _run_sitl(args)
+    if args.command == "fly":
+        return _run_fly(args)
     if args.command == "bench" and args.bench_command == "stream":
         import json
 
@@ -146,6 +174,40 @@ def _dispatch(args: argparse.Namespace) -> int:
                               pin_core=not args.no_pin)
         return bench_main(bcfg, as_json=args.json)
     raise AssertionError(f"unhandled command {args}")  # argparse guarantees a known subcommand
+
+
+def _run_fly(args: argparse.Namespace) -> int:
+    import asyncio
+    import json
+    import logging
+    import threading
+
+    from flight.commands import CommandConfig
+    from gcs_plugin.fly import FlightHooks, FlyConfig, install_signal_stop, run_flight
+    from gcs_plugin.link import LinkConfig
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s", stream=sys.stderr)
+    if not (args.duration > 0 and args.duration < 1e6):
+        raise ValueError(f"--duration must be > 0 seconds, got {args.duration}")
+    cfg = FlyConfig(
+        link=LinkConfig(url=args.url, sysid=args.sysid), video_url=args.video, depth_source=args.depth_source,
+        depth_url=args.depth_url, policy=args.policy, checkpoint=args.checkpoint,
+        depth_checkpoint=args.depth_checkpoint, duration_s=args.duration,
+        commands=CommandConfig(altitude_m=args.altitude), stop_file=args.stop_file, seed=args.seed,
+    )
+    stop = threading.Event()
+    restore = install_signal_stop(stop)
+    try:
+        summary = asyncio.run(run_flight(cfg, FlightHooks(stop=stop)))
+    finally:
+        restore()
+    result = summary.as_dict()
+    if args.json:
+        print(json.dumps(result))
+    else:
+        for key in ("steps", "collisions", "distance_m", "latency_ms_p50", "latency_ms_p99", "end_reason"):
+            print(f"{key}: {result[key]}")
+    return 0
 
 
 def _run_sitl(args: argparse.Namespace) -> int:
@@ -174,13 +236,14 @@ def _run_sitl(args: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Console-script entry point."""
     from flight.errors import FlightError
+    from gcs_plugin.errors import PluginError
     from sim.errors import SimError
 
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return _dispatch(args)
-    except (FlightError, SimError, ValueError, FileNotFoundError) as err:
+    except (FlightError, SimError, PluginError, ValueError, FileNotFoundError) as err:
         print(f"uav-oa: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -93,6 +93,7 @@ class VehicleLink:
         self.action: Any = None
         self.param: Any = None
         self._offboard_sync: Any = None
+        self._action_sync: Any = None
         self._send_lock = threading.Lock()
         self._state_lock = threading.Lock()
         self._state = _State()
@@ -115,6 +116,7 @@ class VehicleLink:
         from mavsdk.asyncio.plugins.action import ActionAsync
         from mavsdk.asyncio.plugins.param import ParamAsync
         from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+        from mavsdk.plugins.action import Action
         from mavsdk.plugins.offboard import Offboard
 
         cfg = self.config
@@ -136,6 +138,7 @@ class VehicleLink:
         self.param = ParamAsync(system)
         # the synchronous plugin OffboardAsync wraps (built the same way), usable from any thread
         self._offboard_sync = Offboard(system._system)
+        self._action_sync = Action(system._system)
         self._start_subscriptions()
         log.info("link: locked onto autopilot sysid %s on %s", self.sysid, cfg.url)
 
@@ -291,6 +294,24 @@ class VehicleLink:
             self._offboard().stop()
         except Exception as err:
             raise LinkError(f"offboard stop failed: {err}") from err
+
+    def land_blocking(self) -> None:
+        """Land, callable from any thread (the supervisor); raises LinkError."""
+        if self._action_sync is None:
+            raise LinkError("the link is not open")
+        try:
+            self._action_sync.land()
+        except Exception as err:
+            raise LinkError(f"land failed: {err}") from err
+
+    def return_to_launch_blocking(self) -> None:
+        """Return to launch, callable from any thread (the supervisor); raises LinkError."""
+        if self._action_sync is None:
+            raise LinkError("the link is not open")
+        try:
+            self._action_sync.return_to_launch()
+        except Exception as err:
+            raise LinkError(f"return to launch failed: {err}") from err
 
     def _offboard(self) -> Any:
         if self._offboard_sync is None:

@@ -1,0 +1,96 @@
+"""Controllers the plugin can fly: the paper's baselines and the Q-networks, behind one interface.
+
+A controller sees the History of the last L observations at each decision and returns the action,
+with the Q-values and attention weights when it has them (for the recorder and the live view).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import NamedTuple, Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from flight.actions import Action
+from flight.policy import make_baseline
+from gcs_plugin.errors import PluginError
+
+POLICIES = ("darqn", "drqn", "d3qn", "dqn", "straight", "random")
+"""Values of ``--policy``."""
+NETWORK_POLICIES = ("darqn", "drqn", "d3qn", "dqn")
+
+
+class Decision(NamedTuple):
+    """One decision."""
+
+    action: Action
+    q_values: npt.NDArray[np.float32] | None
+    attention: npt.NDArray[np.float32] | None
+
+
+class Controller(Protocol):
+    """Chooses an action from the history (frames (L, 84, 84) oldest first, mask (L,))."""
+
+    name: str
+
+    def reset(self) -> None: ...
+
+    def decide(self, frames: npt.NDArray[np.float32], mask: npt.NDArray[np.bool_]) -> Decision: ...
+
+
+class BaselineController:
+    """Straight or random (the paper's network-free baselines)."""
+
+    def __init__(self, name: str, seed: int | None = None) -> None:
+        self.name = name
+        self._policy = make_baseline(name, seed)
+
+    def reset(self) -> None:
+        self._policy.reset()
+
+    def decide(self, frames: npt.NDArray[np.float32], mask: npt.NDArray[np.bool_]) -> Decision:
+        return Decision(self._policy.act(frames[-1]), None, None)
+
+
+def shipped_weights(name: str) -> Path:
+    """Where the shipped weights of a network policy live (``models/weights/<name>.pt``)."""
+    return Path(__file__).resolve().parent.parent / "models" / "weights" / f"{name}.pt"
+
+
+class NetworkController:
+    """A Q-network flown incrementally: one encoder pass per decision (``models.control``)."""
+
+    def __init__(self, name: str, checkpoint: Path | None = None) -> None:
+        from models.control.networks import IncrementalPolicy
+        from models.control.trainer import load_policy
+
+        path = checkpoint if checkpoint is not None else shipped_weights(name)
+        if not path.exists():
+            raise PluginError(f"policy {name!r}: no weights at {path} (train them with `uav-oa train control "
+                              f"--algo {name}` or pass --checkpoint)")
+        try:
+            network = load_policy(path, algo=name)
+        except Exception as err:  # CheckpointError and torch's own: name the file
+            raise PluginError(f"policy {name!r}: cannot load {path}: {err}") from err
+        self.name = name
+        self.path = path
+        self._policy = IncrementalPolicy(network)
+
+    def reset(self) -> None:
+        self._policy.reset()
+
+    def decide(self, frames: npt.NDArray[np.float32], mask: npt.NDArray[np.bool_]) -> Decision:
+        out = self._policy.step(frames[-1])
+        q = out.q[0].detach().cpu().numpy().astype(np.float32)
+        att = None if out.attention is None else out.attention[0].detach().cpu().numpy().astype(np.float32)
+        return Decision(Action(int(np.argmax(q))), q, att)
+
+
+def make_controller(name: str, checkpoint: Path | None = None, seed: int | None = None) -> Controller:
+    """A controller by ``--policy`` name; networks load ``checkpoint`` (or the shipped weights)."""
+    if name in ("straight", "random"):
+        return BaselineController(name, seed)
+    if name in NETWORK_POLICIES:
+        return NetworkController(name, checkpoint)
+    raise PluginError(f"unknown policy {name!r}; choose one of {', '.join(POLICIES)}")

@@ -1,0 +1,350 @@
+"""``uav-oa fly``: the flight state machine around the pipeline and the supervisor.
+
+connect -> wait until healthy and armable (progress every 5 s) -> check the PX4 parameters a flight
+needs -> set the take-off altitude -> arm (retried every ``arm_retry_s`` until ``ready_timeout_s``)
+-> take off to the avoidance altitude -> stream zero setpoints (> 0.5 s) -> start offboard ->
+avoid -> on any stop: zero velocity, stop offboard (Hold), land, wait for disarm. ``finally``
+makes the vehicle safe on every exception, and the supervisor thread can land it on its own.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import os
+import signal
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flight.actions import VelocityCommand
+from flight.camera import CameraModel
+from flight.commands import CommandConfig
+from flight.metrics import path_length
+from flight.safety import Decision, SupervisorConfig, SupervisorInputs
+from gcs_plugin.controllers import Controller, make_controller
+from gcs_plugin.errors import LinkError, PluginError
+from gcs_plugin.link import LinkConfig, TelemetrySnapshot, VehicleLink
+from gcs_plugin.pipeline import CommandGate, DecisionLoop, DepthFn, Perception
+from gcs_plugin.supervision import SupervisorThread
+from gcs_plugin.video import FrameSource
+
+log = logging.getLogger(__name__)
+
+REQUIRED_PARAMS: dict[str, tuple[str, Callable[[float], bool]]] = {
+    "COM_RCL_EXCEPT": ("bit 2 (offboard) set, so offboard flies without RC", lambda v: int(v) & 4 != 0),
+    "COM_OF_LOSS_T": ("<= 1.0 s, so a dead ground station is noticed fast", lambda v: 0 < v <= 1.0),
+    "COM_OBL_RC_ACT": ("a hold or land action (5 Hold, 4 Land) on offboard loss", lambda v: int(v) in (4, 5)),
+    "NAV_DLL_ACT": ("a data-link-loss action (not 0 = disabled)", lambda v: int(v) != 0),
+}
+"""PX4 parameters a real flight needs, what they should be, and the check."""
+
+
+@dataclass(frozen=True)
+class FlyConfig:
+    """One flight."""
+
+    link: LinkConfig = field(default_factory=LinkConfig)
+    video_url: str = "jpeg+udp://0.0.0.0:5601"
+    """Camera source: an .sdp (RTP/H.264, PX4's UDP 5600), udp:// MPEG-TS, rtsp://, a file, a V4L2
+    device or the SITL's jpeg+udp://."""
+    depth_source: str = "predicted"
+    """``predicted`` (the depth network on the camera) or ``true`` (the SITL's true-depth stream)."""
+    depth_url: str = "depth+udp://0.0.0.0:5602"
+    """The true-depth stream (``depth_source = true``)."""
+    policy: str = "darqn"
+    checkpoint: Path | None = None
+    """Controller weights (default: the shipped ones)."""
+    depth_checkpoint: Path | None = None
+    """Depth-network weights (default: the shipped ones)."""
+    duration_s: float = 60.0
+    """Avoidance time before landing."""
+    camera: CameraModel = field(default_factory=CameraModel)
+    commands: CommandConfig = field(default_factory=CommandConfig)
+    supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
+    ready_timeout_s: float = 60.0
+    """Longest wait for health/armable (a real PX4 SITL takes ~35 s) and arming."""
+    arm_retry_s: float = 2.0
+    """Arming is retried this often until ``ready_timeout_s``."""
+    takeoff_timeout_s: float = 30.0
+    land_timeout_s: float = 60.0
+    video_open_timeout_s: float = 10.0
+    stop_file: Path | None = None
+    """Operator stop: the flight lands when this file appears."""
+    seed: int | None = None
+    """Seed of the random policy."""
+
+
+@dataclass
+class FlightSummary:
+    """What a flight did (``uav-oa demo --json`` prints it)."""
+
+    steps: int = 0
+    collisions: int = 0
+    distance_m: float = 0.0
+    energy_wh: float | None = None
+    energy_wh_per_m: float | None = None
+    latency_ms_p50: float | None = None
+    latency_ms_p99: float | None = None
+    duration_s: float = 0.0
+    end_reason: str = ""
+    transitions: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    bag: str | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+@dataclass
+class FlightHooks:
+    """Test and UI hooks (all optional)."""
+
+    on_status: Callable[[str], None] | None = None
+    on_airborne: Callable[[FlightRun], None] | None = None
+    """Called once avoidance has started (the failsafe tests freeze things from here)."""
+    stop: threading.Event = field(default_factory=threading.Event)
+    """Set to stop the flight (operator stop)."""
+
+
+class FlightRun:
+    """The moving parts of one flight, exposed for hooks and tests."""
+
+    def __init__(self, link: VehicleLink, perception: Perception, decisions: DecisionLoop, gate: CommandGate,
+                 supervisor: SupervisorThread) -> None:
+        self.link = link
+        self.perception = perception
+        self.decisions = decisions
+        self.gate = gate
+        self.supervisor = supervisor
+
+
+def _collision_text() -> str:
+    from sim.sitl.px4 import COLLISION_TEXT
+
+    return COLLISION_TEXT
+
+
+def make_depth_fn(config: FlyConfig) -> DepthFn | None:
+    """The depth function for ``depth_source`` (None: the frames already are true depth)."""
+    if config.depth_source == "true":
+        return None
+    if config.depth_source != "predicted":
+        raise PluginError(f"depth source must be 'predicted' or 'true', got {config.depth_source!r}")
+    try:
+        from models.depth.estimator import DepthEstimator  # type: ignore[import-not-found]
+    except ImportError as err:
+        raise PluginError(f"predicted depth needs the depth network (models.depth): {err}") from err
+    estimator = DepthEstimator.load(config.depth_checkpoint, camera=config.camera)
+    fn: DepthFn = estimator.predict
+    return fn
+
+
+async def check_parameters(link: VehicleLink) -> list[str]:
+    """Warnings for PX4 parameters that a real flight needs set differently (README lists them)."""
+    warnings = []
+    for name, (meaning, ok) in REQUIRED_PARAMS.items():
+        try:
+            value = await asyncio.wait_for(link.get_param(name), timeout=5.0)
+        except Exception as err:
+            warnings.append(f"could not read {name} ({err}); it should be {meaning}")
+            continue
+        if not ok(float(value)):
+            warnings.append(f"{name} = {value}: it should be {meaning}")
+    return warnings
+
+
+async def _arm_with_retries(link: VehicleLink, config: FlyConfig, status: Callable[[str], None]) -> None:
+    deadline = time.monotonic() + config.ready_timeout_s
+    attempt = 0
+    while True:
+        attempt += 1
+        try:
+            await link.arm()
+            return
+        except LinkError as err:
+            if time.monotonic() + config.arm_retry_s > deadline:
+                raise LinkError(f"arming refused {attempt} times over {config.ready_timeout_s:g} s: {err}") from err
+            status(f"arming refused ({err}); retry {attempt} in {config.arm_retry_s:g} s")
+            await asyncio.sleep(config.arm_retry_s)
+
+
+def _distance(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
+    return math.hypot(a[0] - b[0], a[1] - b[1])
+
+
+async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> FlightSummary:
+    """Fly once; every exit path leaves the vehicle landed (or landing) and the threads stopped."""
+    hk = hooks or FlightHooks()
+    summary = FlightSummary()
+
+    def status(msg: str) -> None:
+        log.info("fly: %s", msg)
+        if hk.on_status is not None:
+            hk.on_status(msg)
+
+    controller: Controller = make_controller(config.policy, config.checkpoint, config.seed)
+    depth_fn = make_depth_fn(config)
+    source_url = config.depth_url if config.depth_source == "true" else config.video_url
+    source = FrameSource(source_url, open_timeout_s=config.video_open_timeout_s).start()
+    collision_text = _collision_text()
+    collisions = 0
+    fault: list[str] = []
+    t_start = time.monotonic()
+    offboard_started = False
+    run: FlightRun | None = None
+    try:
+        status(f"video: waiting for the first frame from {source_url}")
+        try:
+            await asyncio.to_thread(source.wait_next, None, config.video_open_timeout_s)
+        except Exception as err:
+            raise PluginError(f"no frame from {source_url} within {config.video_open_timeout_s:g} s: {err}") from err
+        async with VehicleLink(config.link) as link:
+
+            def on_text(text: str) -> None:
+                nonlocal collisions
+                if text == collision_text:
+                    collisions += 1
+                    fault.append("collision reported by the vehicle")
+
+            link.text_listeners.append(on_text)
+            status(f"connected to autopilot sysid {link.sysid}; waiting until healthy and armable")
+            await link.wait_until(lambda s: s.health_ok and s.armable, config.ready_timeout_s,
+                                  "health and armable", progress=status)
+            summary.warnings = await check_parameters(link)
+            for w in summary.warnings:
+                log.warning("PX4 parameter: %s", w)
+            await link.set_takeoff_altitude(config.commands.altitude_m)
+            await _arm_with_retries(link, config, status)
+            status("armed; taking off")
+            await link.takeoff()
+            target = config.commands.altitude_m
+            await link.wait_until(lambda s: s.altitude_m >= 0.9 * target, config.takeoff_timeout_s,
+                                  f"take-off to {target:g} m", progress=status)
+            home = link.snapshot.position_ned
+            gate = CommandGate(link.send_velocity)
+            perception = Perception(source, config.camera, depth_fn).start()
+            decisions = DecisionLoop(perception, controller, gate, lambda: link.snapshot.altitude_m, config.commands)
+            stop_event = hk.stop
+            flight_start = time.monotonic()
+
+            def inputs(now: float) -> SupervisorInputs:
+                snap: TelemetrySnapshot = link.snapshot
+                latest = perception.latest
+                telemetry_age = None if snap.position_time is None else now - snap.position_time
+                vehicle_fault = fault[0] if fault else None
+                if vehicle_fault is None and telemetry_age is not None and telemetry_age > 3.0:
+                    vehicle_fault = f"no telemetry for {telemetry_age:.1f} s"
+                if vehicle_fault is None and offboard_started and snap.flight_mode not in ("OFFBOARD", "UNKNOWN"):
+                    vehicle_fault = f"vehicle left offboard (mode {snap.flight_mode})"
+                stop = stop_event.is_set() or (config.stop_file is not None and config.stop_file.exists())
+                return SupervisorInputs(
+                    now=now,
+                    last_frame_time=None if latest is None else latest.frame.receive_time,
+                    last_command_time=decisions.last_command_time,
+                    flight_start_time=flight_start,
+                    distance_from_home_m=_distance(snap.position_ned, home),
+                    battery_remaining=snap.battery_remaining,
+                    operator_stop=stop,
+                    vehicle_fault=vehicle_fault,
+                )
+
+            def on_latch(decision: Decision, reason: str) -> None:
+                gate.set_decision(decision)
+                if decision is Decision.RTL:
+                    link.return_to_launch_blocking()
+                else:
+                    link.land_blocking()
+
+            supervisor = SupervisorThread(inputs, gate.set_decision, on_latch, config.supervisor,
+                                          on_transition=lambda tr: summary.transitions.append(
+                                              f"{tr.previous.value}->{tr.decision.value}: {tr.reason}"))
+            run = FlightRun(link, perception, decisions, gate, supervisor)
+            positions: list[tuple[float, float, float]] = []
+            try:
+                link.send_velocity(VelocityCommand.zero())
+                await asyncio.sleep(0.7)  # PX4 wants a setpoint stream before OFFBOARD
+                await link.start_offboard()
+                offboard_started = True
+                status(f"offboard; avoiding with {controller.name} for {config.duration_s:g} s")
+                decisions.start()
+                supervisor.start()
+                if hk.on_airborne is not None:
+                    hk.on_airborne(run)
+                while time.monotonic() - flight_start < config.duration_s and not supervisor.latched.is_set():
+                    positions.append(link.snapshot.position_ned)
+                    await asyncio.sleep(0.1)
+                summary.end_reason = supervisor.supervisor.reason if supervisor.latched.is_set() else "duration"
+            finally:
+                supervisor.stop()
+                decisions.stop()
+                perception.stop()
+                gate.set_decision(Decision.LAND)
+                status(f"ending flight ({summary.end_reason or 'error'}): hold, land, disarm")
+                await _make_safe(link, offboard_started, config, status)
+                summary.steps = decisions.decisions
+                lat = np.asarray(decisions.latencies) * 1e3
+                if lat.size:
+                    summary.latency_ms_p50 = float(np.percentile(lat, 50))
+                    summary.latency_ms_p99 = float(np.percentile(lat, 99))
+                summary.distance_m = path_length(np.asarray(positions)[:, :2]) if len(positions) > 1 else 0.0
+    finally:
+        source.close()
+        summary.collisions = collisions
+        summary.duration_s = time.monotonic() - t_start
+    return summary
+
+
+async def _make_safe(link: VehicleLink, offboard_started: bool, config: FlyConfig,
+                     status: Callable[[str], None]) -> None:
+    """Zero velocity, leave offboard, land, wait for disarm; each step tolerates the previous failing."""
+    try:
+        link.send_velocity(VelocityCommand.zero())
+    except LinkError as err:
+        log.error("could not send zero velocity: %s", err)
+    if offboard_started:
+        try:
+            await asyncio.wait_for(link.stop_offboard(), timeout=5.0)
+        except Exception as err:
+            log.error("could not stop offboard: %s", err)
+    snap = link.snapshot
+    if snap.armed and snap.landed_state != "ON_GROUND":
+        try:
+            await asyncio.wait_for(link.land(), timeout=5.0)
+        except Exception as err:
+            log.error("could not command land: %s", err)
+    try:
+        await link.wait_until(lambda s: not s.armed, config.land_timeout_s, "landing and disarm", progress=status)
+        status("landed and disarmed")
+    except LinkError as err:
+        log.error("%s", err)
+
+
+def install_signal_stop(stop: threading.Event) -> Callable[[], None]:
+    """SIGINT/SIGTERM set ``stop`` (a safe landing follows); returns a function restoring the handlers."""
+    previous: dict[int, Any] = {}
+
+    def handler(signum: int, _frame: object) -> None:
+        log.warning("signal %s: stopping the flight (land)", signum)
+        stop.set()
+
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, handler)
+
+    def restore() -> None:
+        for sig, h in previous.items():
+            signal.signal(sig, h)
+
+    return restore
+
+
+def stop_file_default() -> Path:
+    """Where an operator can drop a file to stop the flight (``uav-oa fly --stop-file``)."""
+    return Path(os.environ.get("TMPDIR", "/tmp")) / "uav-oa.stop"

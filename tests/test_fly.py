@@ -1,0 +1,120 @@
+"""``gcs_plugin.fly`` end to end against the SITL: real MAVSDK, real UDP video, real threads.
+
+The controller here is a baseline flying on the SITL's true-depth stream, so these tests do not
+depend on trained networks; the failsafes are the point.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import pytest
+
+from flight.actions import VelocityCommand
+from flight.safety import SupervisorConfig
+from gcs_plugin.fly import FlightHooks, FlightRun, FlightSummary, FlyConfig, run_flight
+from gcs_plugin.link import LinkConfig
+from sim.scene import Box, Region, World
+from sim.sitl.vehicle import SitlConfig, SitlVehicle
+from sim.stream.service import CameraStreamConfig, CameraStreamer
+
+
+def open_hall() -> World:
+    walls = (
+        Box((0.0, 20.0, 1.5), (40.4, 0.4, 3.0), kind="wall"),
+        Box((0.0, -20.0, 1.5), (40.4, 0.4, 3.0), kind="wall"),
+        Box((20.0, 0.0, 1.5), (0.4, 40.4, 3.0), kind="wall"),
+        Box((-20.0, 0.0, 1.5), (0.4, 40.4, 3.0), kind="wall"),
+    )
+    return World(name="Hall", boxes=walls, spawn=Region((-1.0, 1.0), (-1.0, 1.0), (0.0, 0.0)))
+
+
+@contextmanager
+def sitl(port: int, video_port: int) -> Iterator[tuple[SitlVehicle, CameraStreamer]]:
+    cfg = SitlConfig(world=open_hall(), api_port=port, api_local_port=0, gcs_port=None)
+    with SitlVehicle(cfg) as vehicle:
+        cam = CameraStreamConfig(rtp_port=None, jpeg_url=None, depth_url=f"depth+udp://127.0.0.1:{video_port}",
+                                 width=160, height=120, fps=20)
+        streamer = CameraStreamer(vehicle, cam).start()
+        try:
+            yield vehicle, streamer
+        finally:
+            streamer.stop()
+
+
+def fly_config(port: int, video_port: int, **kw: object) -> FlyConfig:
+    base: dict[str, object] = {
+        "link": LinkConfig(url=f"udpin://0.0.0.0:{port}", connect_timeout_s=10),
+        "depth_source": "true",
+        "depth_url": f"depth+udp://127.0.0.1:{video_port}",
+        "policy": "straight",
+        "duration_s": 4.0,
+        "ready_timeout_s": 20.0,
+        "land_timeout_s": 30.0,
+    }
+    base.update(kw)
+    return FlyConfig(**base)  # type: ignore[arg-type]
+
+
+def test_flies_forward_then_lands_and_disarms() -> None:
+    with sitl(14780, 5780) as (vehicle, _stream):
+        start = vehicle.state.position
+        summary = asyncio.run(run_flight(fly_config(14780, 5780)))
+        end = vehicle.state.position
+        assert summary.end_reason == "duration"
+        assert summary.steps >= 15  # 4 s at 0.2 s
+        assert summary.collisions == 0
+        assert not vehicle.armed and vehicle.state.on_ground
+        moved = ((end[0] - start[0]) ** 2 + (end[1] - start[1]) ** 2) ** 0.5
+        assert moved > 0.5 * 1.0 * 4.0 * 0.6
+        assert summary.distance_m == pytest.approx(moved, rel=0.35, abs=0.5)
+        assert summary.latency_ms_p99 is not None and summary.latency_ms_p99 < 250
+
+
+def _first_zero_after(run: FlightRun, t0: float) -> float | None:
+    for t, cmd, why in run.gate.sent:
+        if t >= t0 and cmd == VelocityCommand.zero() and why != "controller":
+            return t - t0
+    return None
+
+
+@pytest.mark.parametrize("fault", ["video", "inference", "loop"])
+def test_failsafe_hovers_within_half_a_second_then_lands(fault: str) -> None:
+    """Stop the video / freeze inference / freeze the asyncio loop (and the video) mid-flight."""
+    port, vport = {"video": (14782, 5782), "inference": (14784, 5784), "loop": (14786, 5786)}[fault]
+    marks: dict[str, object] = {}
+    with sitl(port, vport) as (vehicle, stream):
+
+        def on_airborne(run: FlightRun) -> None:
+            marks["run"] = run
+            loop = asyncio.get_running_loop()
+
+            def inject() -> None:
+                marks["t"] = time.monotonic()
+                if fault == "inference":
+                    run.decisions.frozen.set()
+                    return
+                stream.stop()
+                if fault == "loop":
+                    time.sleep(3.5)  # the event loop is frozen for 3.5 s: only the supervisor thread acts
+                    marks["mode_while_frozen"] = vehicle.mode
+
+            loop.call_later(1.5, inject)
+
+        cfg = fly_config(port, vport, duration_s=30.0,
+                         supervisor=SupervisorConfig(stale_frame_s=0.3, slow_inference_s=0.3, hover_to_land_s=2.0))
+        summary: FlightSummary = asyncio.run(run_flight(cfg, FlightHooks(on_airborne=on_airborne)))
+        run = marks["run"]
+        assert isinstance(run, FlightRun)
+        t0 = marks["t"]
+        assert isinstance(t0, float)
+        delay = _first_zero_after(run, t0)
+        assert delay is not None and delay <= 0.5, f"hover after {delay} s"
+        assert "hover lasted" in summary.end_reason, summary.end_reason
+        assert any("->hover" in t for t in summary.transitions) and any("->land" in t for t in summary.transitions)
+        if fault == "loop":
+            assert "LAND" in str(marks["mode_while_frozen"]).upper(), marks["mode_while_frozen"]
+        assert not vehicle.armed
