@@ -108,6 +108,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_bench(sub)
     _add_sitl(sub)
     _add_fly(sub)
+    from gcs_plugin.analysis.cli import add_analyze_parser
+
+    add_analyze_parser(sub)
     return parser
 
 
@@ -155,6 +158,10 @@ def _dispatch(args: argparse.Namespace) -> int:
         return _run_sitl(args)
     if args.command == "fly":
         return _run_fly(args)
+    if args.command == "analyze":
+        from gcs_plugin.analysis.cli import main_analyze
+
+        return main_analyze(args)
     if args.command == "bench" and args.bench_command == "stream":
         import json
 

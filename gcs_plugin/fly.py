@@ -26,10 +26,11 @@ import numpy as np
 from flight.actions import VelocityCommand
 from flight.camera import CameraModel
 from flight.commands import CommandConfig
-from flight.metrics import path_length
+from flight.metrics import energy_per_metre, path_length
 from flight.safety import Decision, SupervisorConfig, SupervisorInputs
 from gcs_plugin.controllers import Controller, make_controller
 from gcs_plugin.errors import LinkError, PluginError
+from gcs_plugin.flight_log import FlightLog
 from gcs_plugin.link import LinkConfig, TelemetrySnapshot, VehicleLink
 from gcs_plugin.pipeline import CommandGate, DecisionLoop, DepthFn, Perception
 from gcs_plugin.supervision import SupervisorThread
@@ -79,6 +80,8 @@ class FlyConfig:
     """Operator stop: the flight lands when this file appears."""
     seed: int | None = None
     """Seed of the random policy."""
+    bag: Path | None = None
+    """Where the flight's ROS 2 bag (MCAP) is written; None: no bag."""
 
 
 @dataclass
@@ -138,7 +141,7 @@ def make_depth_fn(config: FlyConfig) -> DepthFn | None:
     if config.depth_source != "predicted":
         raise PluginError(f"depth source must be 'predicted' or 'true', got {config.depth_source!r}")
     try:
-        from models.depth.estimator import DepthEstimator  # type: ignore[import-not-found]
+        from models.depth.estimator import DepthEstimator
     except ImportError as err:
         raise PluginError(f"predicted depth needs the depth network (models.depth): {err}") from err
     estimator = DepthEstimator.load(config.depth_checkpoint, camera=config.camera)
@@ -183,9 +186,13 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
     """Fly once; every exit path leaves the vehicle landed (or landing) and the threads stopped."""
     hk = hooks or FlightHooks()
     summary = FlightSummary()
+    flight_log = FlightLog(config.bag).open() if config.bag is not None else None
+    summary.bag = None if config.bag is None else str(config.bag)
 
     def status(msg: str) -> None:
         log.info("fly: %s", msg)
+        if flight_log is not None:
+            flight_log.event("state", msg, time.monotonic())
         if hk.on_status is not None:
             hk.on_status(msg)
 
@@ -212,6 +219,8 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
                 if text == collision_text:
                     collisions += 1
                     fault.append("collision reported by the vehicle")
+                    if flight_log is not None:
+                        flight_log.event("collision", text, time.monotonic())
 
             link.text_listeners.append(on_text)
             status(f"connected to autopilot sysid {link.sysid}; waiting until healthy and armable")
@@ -229,8 +238,10 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
                                   f"take-off to {target:g} m", progress=status)
             home = link.snapshot.position_ned
             gate = CommandGate(link.send_velocity)
-            perception = Perception(source, config.camera, depth_fn).start()
-            decisions = DecisionLoop(perception, controller, gate, lambda: link.snapshot.altitude_m, config.commands)
+            perception = Perception(source, config.camera, depth_fn,
+                                    on_result=None if flight_log is None else flight_log.perceived).start()
+            decisions = DecisionLoop(perception, controller, gate, lambda: link.snapshot.altitude_m, config.commands,
+                                     on_decision=None if flight_log is None else flight_log.decision)
             stop_event = hk.stop
             flight_start = time.monotonic()
 
@@ -262,9 +273,15 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
                 else:
                     link.land_blocking()
 
+            def on_transition(tr: Any) -> None:
+                summary.transitions.append(f"{tr.previous.value}->{tr.decision.value}: {tr.reason}")
+                if flight_log is not None:
+                    kind = "state" if tr.decision is Decision.FLY else "failsafe"
+                    flight_log.event(kind, f"{tr.previous.value} -> {tr.decision.value}: {tr.reason}", tr.time,
+                                     decision=tr.decision.value)
+
             supervisor = SupervisorThread(inputs, gate.set_decision, on_latch, config.supervisor,
-                                          on_transition=lambda tr: summary.transitions.append(
-                                              f"{tr.previous.value}->{tr.decision.value}: {tr.reason}"))
+                                          on_transition=on_transition)
             run = FlightRun(link, perception, decisions, gate, supervisor)
             positions: list[tuple[float, float, float]] = []
             try:
@@ -277,8 +294,13 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
                 supervisor.start()
                 if hk.on_airborne is not None:
                     hk.on_airborne(run)
+                ticks = 0
                 while time.monotonic() - flight_start < config.duration_s and not supervisor.latched.is_set():
-                    positions.append(link.snapshot.position_ned)
+                    snap = link.snapshot
+                    positions.append(snap.position_ned)
+                    if flight_log is not None:
+                        flight_log.telemetry(snap, time.monotonic(), with_battery=ticks % 10 == 0)
+                    ticks += 1
                     await asyncio.sleep(0.1)
                 summary.end_reason = supervisor.supervisor.reason if supervisor.latched.is_set() else "duration"
             finally:
@@ -294,8 +316,14 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
                     summary.latency_ms_p50 = float(np.percentile(lat, 50))
                     summary.latency_ms_p99 = float(np.percentile(lat, 99))
                 summary.distance_m = path_length(np.asarray(positions)[:, :2]) if len(positions) > 1 else 0.0
+                if flight_log is not None and flight_log.energy_wh > 0:
+                    summary.energy_wh = flight_log.energy_wh
+                    summary.energy_wh_per_m = energy_per_metre(flight_log.energy_wh, summary.distance_m)
     finally:
         source.close()
+        if flight_log is not None:
+            flight_log.event("stop", summary.end_reason or "error", time.monotonic())
+            flight_log.close()
         summary.collisions = collisions
         summary.duration_s = time.monotonic() - t_start
     return summary

@@ -65,8 +65,10 @@ class Perception:
         camera: CameraModel,
         depth_fn: DepthFn | None,
         observation: ObservationConfig | None = None,
+        on_result: Callable[[Perceived], None] | None = None,
     ) -> None:
-        """``depth_fn`` None: frames already are true depth (``depth+udp://``)."""
+        """``depth_fn`` None: frames already are true depth (``depth+udp://``); ``on_result`` sees every
+        perceived frame on this thread (the recorder)."""
         self.source = source
         self.camera = camera
         self.depth_fn = depth_fn
@@ -79,6 +81,7 @@ class Perception:
         self.errors = 0
         self.frozen = threading.Event()
         """Test hook: while set, perception stalls (as a hung depth network would)."""
+        self.on_result = on_result
 
     def start(self) -> Perception:
         self._thread = threading.Thread(target=self._loop, name="perception", daemon=True)
@@ -124,6 +127,11 @@ class Perception:
             with self._lock:
                 self._latest = result
             self.frames += 1
+            if self.on_result is not None:
+                try:
+                    self.on_result(result)
+                except Exception as err:  # the recorder must never stop perception
+                    log.warning("perception listener failed: %s", err)
 
 
 class CommandGate:
@@ -169,6 +177,7 @@ class DecisionRecord:
 
     time: float
     frame: Frame
+    perceived: Perceived
     decision: Decision
     command: VelocityCommand
     sent: bool
@@ -229,7 +238,8 @@ class DecisionLoop:
         sent = self.gate.submit(command)
         now = time.monotonic()
         self.last_command_time = now
-        record = DecisionRecord(now, perceived.frame, decision, command, sent, now - perceived.frame.receive_time)
+        record = DecisionRecord(now, perceived.frame, perceived, decision, command, sent,
+                                now - perceived.frame.receive_time)
         self.latencies.append(record.latency_s)
         self.decisions += 1
         self.last = record

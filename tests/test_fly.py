@@ -10,11 +10,13 @@ import asyncio
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 
 import pytest
 
 from flight.actions import VelocityCommand
 from flight.safety import SupervisorConfig
+from gcs_plugin import topics
 from gcs_plugin.fly import FlightHooks, FlightRun, FlightSummary, FlyConfig, run_flight
 from gcs_plugin.link import LinkConfig
 from sim.scene import Box, Region, World
@@ -59,10 +61,11 @@ def fly_config(port: int, video_port: int, **kw: object) -> FlyConfig:
     return FlyConfig(**base)  # type: ignore[arg-type]
 
 
-def test_flies_forward_then_lands_and_disarms() -> None:
+def test_flies_forward_then_lands_and_disarms(tmp_path: Path) -> None:
+    bag = tmp_path / "flight"
     with sitl(14780, 5780) as (vehicle, _stream):
         start = vehicle.state.position
-        summary = asyncio.run(run_flight(fly_config(14780, 5780)))
+        summary = asyncio.run(run_flight(fly_config(14780, 5780, bag=bag)))
         end = vehicle.state.position
         assert summary.end_reason == "duration"
         assert summary.steps >= 15  # 4 s at 0.2 s
@@ -72,6 +75,15 @@ def test_flies_forward_then_lands_and_disarms() -> None:
         assert moved > 0.5 * 1.0 * 4.0 * 0.6
         assert summary.distance_m == pytest.approx(moved, rel=0.35, abs=0.5)
         assert summary.latency_ms_p99 is not None and summary.latency_ms_p99 < 250
+    # the bag opens with rosbags and has the flight in it
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([bag]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    for topic in (topics.CMD_VEL, topics.ODOMETRY, topics.ACTION, topics.DEPTH, topics.BATTERY, topics.EVENTS):
+        assert counts.get(topic.name, 0) > 0, (topic.name, counts)
+    assert counts[topics.CMD_VEL.name] >= summary.steps - 1
+    assert summary.energy_wh is not None and summary.energy_wh_per_m is not None and summary.energy_wh_per_m > 0
 
 
 def _first_zero_after(run: FlightRun, t0: float) -> float | None:

@@ -1,0 +1,241 @@
+"""Flight metrics from a bag's time series (pure: no I/O).
+
+Path length, Wh/m and the wobble count come from :mod:`flight.metrics` (the same code the evaluation
+uses). Everything is ``None`` where the bag cannot tell (no odometry, no battery, no depth, ...).
+
+* duration: first to last log time of the bag;
+* camera fps: frames / span of the camera topic; a *gap* is an interval longer than
+  ``gap_factor`` x the median interval (and at least ``min_gap_s``);
+* path length: horizontal polyline of the positions (odometry, else pose);
+* speed: horizontal norm of the world-frame velocity (3-D norm of a body-frame one), else from
+  differentiated positions;
+* yaw rate: differentiated unwrapped yaw (the histogram's unit is deg/s; ROS sign: positive = left);
+* actions: our action topic, else inferred from the commands' yaw rate
+  (:func:`~gcs_plugin.analysis.series.action_from_twist`); the wobble count takes the position at
+  each action time (interpolated);
+* energy: the integral (trapezoid, over log time) of ``voltage x max(-current, 0)``: the ROS
+  convention has current negative while discharging, and only discharge counts; Wh/m divides by the
+  path length;
+* minimum clearance: the smallest valid depth (finite, > 0) of any depth frame;
+* collisions, failsafes: our events (``kind`` = collision / failsafe);
+* latency: our commands' log time minus their ``header.stamp`` (the decision frame's receive time).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from flight.actions import Action
+from flight.metrics import WobbleConfig, energy_per_metre, path_length, wobble_count
+from gcs_plugin import topics
+from gcs_plugin.analysis.series import F64, I64, FlightData
+
+YAW_RATE_EDGES_DEG_S = (-180.0, -90.0, -60.0, -30.0, -15.0, -5.0, 5.0, 15.0, 30.0, 60.0, 90.0, 180.0)
+
+
+@dataclass(frozen=True)
+class MetricsConfig:
+    """Parameters of the bag metrics."""
+
+    gap_factor: float = 2.0
+    """A camera interval longer than this many median intervals is a gap."""
+    min_gap_s: float = 0.05
+    """... and longer than this (s)."""
+    yaw_rate_edges_deg_s: tuple[float, ...] = YAW_RATE_EDGES_DEG_S
+    """Bin edges of the yaw-rate histogram (deg/s); rates outside go to the outer bins."""
+    wobble: WobbleConfig = field(default_factory=WobbleConfig)
+    """The wobble definition of :mod:`flight.metrics`."""
+
+
+@dataclass(frozen=True)
+class Gap:
+    """A camera gap: it starts ``t_s`` after the bag's start and lasts ``gap_s``."""
+
+    t_s: float
+    gap_s: float
+
+
+@dataclass(frozen=True)
+class BagMetrics:
+    """What one bag measured; ``None`` where the bag cannot tell."""
+
+    duration_s: float | None
+    messages: int
+    camera_frames: int | None
+    camera_fps: float | None
+    camera_gaps: int | None
+    camera_max_gap_s: float | None
+    gaps: tuple[Gap, ...]
+    depth_frames: int | None
+    commands: int | None
+    command_rate_hz: float | None
+    path_length_m: float | None
+    speed_mean_m_s: float | None
+    speed_max_m_s: float | None
+    altitude_min_m: float | None
+    altitude_mean_m: float | None
+    altitude_max_m: float | None
+    yaw_rate_histogram: dict[str, list[float]] | None
+    action_histogram: dict[str, int] | None
+    action_source: str | None
+    wobble_count: int | None
+    energy_wh: float | None
+    energy_wh_per_m: float | None
+    min_clearance_m: float | None
+    min_clearance_t_s: float | None
+    collisions: int | None
+    failsafes: tuple[dict[str, Any], ...] | None
+    latency_ms_p50: float | None
+    latency_ms_p99: float | None
+    latency_ms_mean: float | None
+    latency_ms_max: float | None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict (tuples as lists)."""
+        out = asdict(self)
+        out["gaps"] = [asdict(g) for g in self.gaps]
+        out["failsafes"] = None if self.failsafes is None else list(self.failsafes)
+        return out
+
+
+def _span_rate(t: I64) -> float | None:
+    if t.size < 2 or t[-1] <= t[0]:
+        return None
+    return float((t.size - 1) / ((t[-1] - t[0]) * 1e-9))
+
+
+def camera_gaps(data: FlightData, config: MetricsConfig) -> tuple[Gap, ...]:
+    """The camera's gaps (see :class:`MetricsConfig`)."""
+    t = np.sort(data.camera_t)
+    if t.size < 3:
+        return ()
+    dt = np.diff(t).astype(np.float64) * 1e-9
+    limit = max(config.gap_factor * float(np.median(dt)), config.min_gap_s)
+    rel = data.rel(t[:-1])
+    return tuple(Gap(float(rel[i]), float(dt[i])) for i in np.flatnonzero(dt > limit))
+
+
+def speeds(data: FlightData) -> tuple[I64, F64]:
+    """(times, horizontal speed m/s) as described in the module docstring."""
+    if data.velocity_t.size:
+        v = data.velocity
+        s = np.linalg.norm(v[:, :2] if data.velocity_world else v, axis=1)
+        return data.velocity_t, s
+    if data.position_t.size >= 2:
+        dt = np.diff(data.position_t).astype(np.float64) * 1e-9
+        d = np.linalg.norm(np.diff(data.position[:, :2], axis=0), axis=1)
+        ok = dt > 0
+        return data.position_t[1:][ok], d[ok] / dt[ok]
+    return np.zeros(0, np.int64), np.zeros(0)
+
+
+def yaw_rates(data: FlightData) -> tuple[I64, F64]:
+    """(times, yaw rate rad/s): differentiated unwrapped yaw, else the twists' ``angular.z``."""
+    if data.yaw.size >= 2:
+        dt = np.diff(data.position_t).astype(np.float64) * 1e-9
+        dyaw = np.diff(np.unwrap(data.yaw))
+        ok = dt > 0
+        return data.position_t[1:][ok], dyaw[ok] / dt[ok]
+    finite = np.isfinite(data.angular_z)
+    return data.velocity_t[finite], data.angular_z[finite]
+
+
+def energy_wh(data: FlightData) -> float | None:
+    """Discharged energy (Wh): the integral of ``V x max(-I, 0)`` over log time; None without data."""
+    if data.battery_t.size < 2:
+        return None
+    ok = np.isfinite(data.voltage) & np.isfinite(data.current)
+    if ok.sum() < 2:
+        return None
+    t = data.battery_t[ok].astype(np.float64) * 1e-9
+    power = data.voltage[ok] * np.maximum(-data.current[ok], 0.0)
+    return float(np.sum(0.5 * (power[1:] + power[:-1]) * np.diff(t)) / 3600.0)
+
+
+def positions_at(data: FlightData, t_ns: I64) -> F64 | None:
+    """Positions interpolated at the given times, or None without positions."""
+    if data.position_t.size == 0:
+        return None
+    x = data.position_t.astype(np.float64)
+    q = t_ns.astype(np.float64)
+    return np.stack([np.interp(q, x, data.position[:, k]) for k in range(3)], axis=1)
+
+
+def latencies_ms(data: FlightData) -> F64:
+    """Frame -> command latencies (ms) of our commands (log time - header stamp)."""
+    if data.kinds.get("command") != topics.CMD_VEL.name or data.command_t.size == 0:
+        return np.zeros(0)
+    ok = data.command_stamp > 0
+    return (data.command_t[ok] - data.command_stamp[ok]).astype(np.float64) * 1e-6
+
+
+def compute(data: FlightData, config: MetricsConfig | None = None) -> BagMetrics:
+    """Every metric of :class:`BagMetrics` for one recording."""
+    cfg = config or MetricsConfig()
+    has = data.kinds
+    duration = None if data.start_ns is None or data.end_ns is None else (data.end_ns - data.start_ns) * 1e-9
+    gaps = camera_gaps(data, cfg) if "camera" in has else ()
+    length = path_length(data.position) if data.position_t.size else None
+    _, spd = speeds(data)
+    _, rates = yaw_rates(data)
+    yaw_hist = None
+    if rates.size:
+        edges = np.asarray(cfg.yaw_rate_edges_deg_s, dtype=np.float64)
+        counts, _ = np.histogram(np.clip(np.degrees(rates), edges[0], edges[-1]), bins=edges)
+        yaw_hist = {"edges_deg_s": [float(e) for e in edges], "counts": [float(c) for c in counts]}
+    actions = [int(a) for a in data.actions]
+    action_hist = {a.name: actions.count(int(a)) for a in Action} if data.action_source else None
+    wobbles = None
+    if data.action_source:
+        wobbles = wobble_count(actions, positions_at(data, data.action_t), cfg.wobble)
+    energy = energy_wh(data)
+    clearance = clearance_t = None
+    finite = np.isfinite(data.depth_min_m)
+    if finite.any():
+        i = int(np.argmin(np.where(finite, data.depth_min_m, np.inf)))
+        clearance, clearance_t = float(data.depth_min_m[i]), float(data.rel(data.depth_t[i : i + 1])[0])
+    collisions = failsafes = None
+    if "events" in has:
+        collisions = sum(e.kind == "collision" for e in data.events)
+        failsafes = tuple(
+            {"t_s": float(data.rel([e.t_ns])[0]), "message": e.message, **e.values}
+            for e in data.events
+            if e.kind == "failsafe"
+        )
+    lat = latencies_ms(data)
+    alt = data.altitude[np.isfinite(data.altitude)]
+    return BagMetrics(
+        duration_s=duration,
+        messages=int(sum(data.topic_counts.values())),
+        camera_frames=int(data.camera_t.size) if "camera" in has else None,
+        camera_fps=_span_rate(np.sort(data.camera_t)) if "camera" in has else None,
+        camera_gaps=len(gaps) if "camera" in has else None,
+        camera_max_gap_s=max((g.gap_s for g in gaps), default=0.0) if "camera" in has else None,
+        gaps=gaps,
+        depth_frames=int(data.depth_t.size) if "depth" in has else None,
+        commands=int(data.command_t.size) if "command" in has else None,
+        command_rate_hz=_span_rate(data.command_t) if "command" in has else None,
+        path_length_m=length,
+        speed_mean_m_s=float(np.mean(spd)) if spd.size else None,
+        speed_max_m_s=float(np.max(spd)) if spd.size else None,
+        altitude_min_m=float(alt.min()) if alt.size else None,
+        altitude_mean_m=float(alt.mean()) if alt.size else None,
+        altitude_max_m=float(alt.max()) if alt.size else None,
+        yaw_rate_histogram=yaw_hist,
+        action_histogram=action_hist,
+        action_source=data.action_source,
+        wobble_count=wobbles,
+        energy_wh=energy,
+        energy_wh_per_m=energy_per_metre(energy, length) if length is not None else None,
+        min_clearance_m=clearance,
+        min_clearance_t_s=clearance_t,
+        collisions=collisions,
+        failsafes=failsafes,
+        latency_ms_p50=float(np.percentile(lat, 50)) if lat.size else None,
+        latency_ms_p99=float(np.percentile(lat, 99)) if lat.size else None,
+        latency_ms_mean=float(np.mean(lat)) if lat.size else None,
+        latency_ms_max=float(np.max(lat)) if lat.size else None,
+    )

@@ -1,0 +1,516 @@
+"""Open any flight bag and find its topics by message type.
+
+Accepted ``BAG`` paths (no ROS installation needed; rosbags' :class:`~rosbags.highlevel.AnyReader` does
+the reading, with the message definitions stored in the bag):
+
+* ROS 1 ``.bag`` files (several files = the split parts of one recording);
+* ROS 2 bags: a bag folder (``metadata.yaml`` + ``.db3`` or ``.mcap`` files, also split bags such as
+  those of :class:`gcs_plugin.recorder.BagRecorder`), or a single ``.mcap`` or ``.db3`` file.
+
+Several paths are the parts of **one** recording; analyse flights one at a time. Mixing ROS 1 and
+ROS 2 parts is refused. To convert between ROS 1 and ROS 2, use ``rosbags-convert`` (it ships with
+rosbags: ``rosbags-convert --src flight.bag --dst flight_ros2`` and back with ``--dst flight.bag``);
+analysis reads both as they are, so it does not wrap it.
+
+Damaged input: a file that rosbags cannot open or stops reading (truncated MCAP or ROS 1 bag, a corrupt
+chunk) is salvaged (:mod:`gcs_plugin.analysis.salvage`) into a temporary copy and read from there; the
+unfinished segment a killed recorder leaves (``.open_<i>/``) is salvaged and read too. A bag without
+message definitions (e.g. ROS 2 Foxy/Galactic sqlite3) is read with the standard definitions (Humble or
+Noetic), and a topic whose type has no definition at all is skipped. Everything lost or assumed is one
+line of :attr:`FlightBag.skipped`; what cannot be read at all raises :class:`AnalysisError` naming the
+bag and the problem.
+
+Topic kinds (:data:`KINDS`) are found by message type, then by name (our topics of
+:mod:`gcs_plugin.topics` first, then MAVROS names such as ``/mavros/local_position/pose``,
+``/mavros/altitude``, ``/mavros/battery``, ``/mavros/setpoint_velocity/cmd_vel``); ``--topic KIND=NAME``
+overrides (:func:`assign_kinds`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sqlite3
+import tempfile
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import Any, NamedTuple
+
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.rosbag1 import ReaderError as Reader1Error
+from rosbags.rosbag2 import ReaderError as Reader2Error
+from rosbags.typesys import Stores, get_typestore
+
+from gcs_plugin import topics
+from gcs_plugin.analysis.errors import AnalysisError
+from gcs_plugin.analysis.names import KINDS
+from gcs_plugin.analysis.salvage import salvage
+
+KIND_TYPES: dict[str, tuple[str, ...]] = {
+    "camera": ("sensor_msgs/Image", "sensor_msgs/CompressedImage"),
+    "depth": ("sensor_msgs/Image",),
+    "command": ("geometry_msgs/TwistStamped", "geometry_msgs/Twist"),
+    "velocity": ("geometry_msgs/TwistStamped", "geometry_msgs/Twist"),
+    "odometry": ("nav_msgs/Odometry",),
+    "pose": ("geometry_msgs/PoseStamped", "geometry_msgs/PoseWithCovarianceStamped"),
+    "altitude": ("mavros_msgs/Altitude", "std_msgs/Float64", "std_msgs/Float32"),
+    "battery": ("sensor_msgs/BatteryState",),
+    "action": ("std_msgs/UInt8", "std_msgs/Int8", "std_msgs/Int32", "std_msgs/UInt32"),
+    "q_values": ("std_msgs/Float32MultiArray", "std_msgs/Float64MultiArray"),
+    "attention": ("std_msgs/Float32MultiArray", "std_msgs/Float64MultiArray"),
+    "events": ("diagnostic_msgs/DiagnosticArray",),
+}
+"""Message types (ROS 1 spelling) each kind accepts."""
+
+OUR_TOPICS = {
+    "camera": topics.CAMERA, "depth": topics.DEPTH, "command": topics.CMD_VEL, "odometry": topics.ODOMETRY,
+    "battery": topics.BATTERY, "action": topics.ACTION, "q_values": topics.Q_VALUES, "attention": topics.ATTENTION,
+    "events": topics.EVENTS,
+}
+DEPTH_ENCODINGS = frozenset({"32FC1", "16UC1", "mono16", "TYPE_32FC1", "TYPE_16UC1"})
+STORAGE_ERRORS: tuple[type[BaseException], ...] = (
+    AnyReaderError, Reader1Error, Reader2Error, sqlite3.Error, OSError, ValueError, KeyError, EOFError,
+    AssertionError, IndexError,
+)
+"""What rosbags' storage layer raises on a damaged file (it asserts on some malformed records)."""
+
+
+def normalize_type(msgtype: str) -> str:
+    """``sensor_msgs/msg/Image`` -> ``sensor_msgs/Image`` (ROS 1 spelling, for comparisons)."""
+    parts = msgtype.split("/")
+    if len(parts) == 3 and parts[1] == "msg":
+        return f"{parts[0]}/{parts[2]}"
+    return msgtype
+
+
+class TopicSummary(NamedTuple):
+    """One topic of a bag, as ``--list`` prints it."""
+
+    name: str
+    msgtype: str
+    message_count: int
+    start_ns: int | None
+    end_ns: int | None
+
+    @property
+    def rate_hz(self) -> float | None:
+        """Mean message rate over the topic's own time span."""
+        n = self.message_count
+        if n < 2 or self.start_ns is None or self.end_ns is None or self.end_ns <= self.start_ns:
+            return None
+        return (n - 1) / ((self.end_ns - self.start_ns) * 1e-9)
+
+
+@dataclass(frozen=True)
+class _Source:
+    paths: tuple[Path, ...]
+    ros_version: int
+    partials: tuple[Path, ...]
+    """Unfinished recorder segments (``.open_<i>/*.mcap``) to salvage."""
+    storage_files: tuple[Path, ...]
+    """Every storage file (for salvage)."""
+
+
+def _resolve(paths: Sequence[Path | str]) -> _Source:
+    if not paths:
+        raise AnalysisError("no bag given")
+    resolved: list[Path] = []
+    partials: list[Path] = []
+    files: list[Path] = []
+    versions: set[int] = set()
+    for raw in paths:
+        path = Path(raw)
+        if not path.exists():
+            raise AnalysisError(f"{path}: no such file or folder")
+        if path.is_dir():
+            if not (path / "metadata.yaml").is_file():
+                found = sorted([*path.glob("*.mcap"), *path.glob("*.db3")])
+                if not found:
+                    raise AnalysisError(f"{path}: a folder without metadata.yaml or .mcap/.db3 files is not a bag")
+                resolved.extend(found)
+                files.extend(found)
+            else:
+                resolved.append(path)
+                files.extend(sorted([*path.glob("*.mcap"), *path.glob("*.db3")]))
+            partials.extend(sorted(path.glob(".open_*/*.mcap")))
+            versions.add(2)
+        elif path.suffix == ".bag":
+            resolved.append(path)
+            files.append(path)
+            versions.add(1)
+        elif path.suffix in (".mcap", ".db3"):
+            resolved.append(path)
+            files.append(path)
+            versions.add(2)
+        else:
+            raise AnalysisError(f"{path}: not a bag (expected a .bag, .mcap or .db3 file or a ROS 2 bag folder)")
+    if len(versions) > 1:
+        raise AnalysisError("cannot read ROS 1 and ROS 2 bags as one recording; convert with rosbags-convert first")
+    return _Source(tuple(resolved), versions.pop(), tuple(partials), tuple(files))
+
+
+class _SalvageRetryError(Exception):
+    """A storage error while reading: the bag is to be reopened from salvaged copies."""
+
+    def __init__(self, err: BaseException) -> None:
+        super().__init__(str(err))
+        self.err = err
+
+
+class FlightBag:
+    """One recording, opened for analysis (a context manager).
+
+    ``salvage_all=True`` reads every MCAP / ROS 1 storage file through :mod:`~.salvage` (used after a
+    storage error). Use :func:`read_bag` to get the retry on damage for free.
+    """
+
+    def __init__(self, paths: Sequence[Path | str], *, salvage_all: bool = False, reason: str = "") -> None:
+        self.source = _resolve(paths)
+        self.name = ", ".join(str(p) for p in paths)
+        self.salvage_all = salvage_all
+        self.reason = reason
+        """Why the bag is read from salvaged copies (rosbags' own error)."""
+        self.skipped: list[str] = []
+        self._reader: AnyReader | None = None
+        self._tmp: tempfile.TemporaryDirectory[str] | None = None
+        self._undefined: set[str] = set()
+        self._bad_messages: dict[str, int] = {}
+
+    @property
+    def ros_version(self) -> int:
+        """1 or 2."""
+        return self.source.ros_version
+
+    # -- opening -----------------------------------------------------------------------------------
+    def open(self) -> FlightBag:
+        """Open (all or nothing); raises :class:`AnalysisError` naming the bag and what is wrong."""
+        try:
+            self._open()
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def _tmpdir(self) -> Path:
+        if self._tmp is None:
+            self._tmp = tempfile.TemporaryDirectory(prefix="uav-oa-salvage-")
+        return Path(self._tmp.name)
+
+    def _salvaged(self, file: Path, why: str) -> Path | None:
+        dst = self._tmpdir() / f"{len(list(self._tmpdir().iterdir()))}"
+        dst.mkdir()
+        try:
+            result = salvage(file, dst)
+        except Exception as err:  # best effort: whatever stops a salvage, the file is reported as lost
+            self.skipped.append(f"{file}: {why}; salvage failed: {err}")
+            return None
+        lost = "; ".join(result.problems) or "nothing lost"
+        self.skipped.append(f"{file}: {why}; salvaged {result.messages} messages ({lost})")
+        return result.output
+
+    def _open(self) -> None:
+        paths: list[Path] = list(self.source.paths)
+        if self.salvage_all:
+            paths = []
+            for file in self.source.storage_files:
+                if file.suffix == ".db3":
+                    paths.append(file)
+                    continue
+                out = self._salvaged(file, f"unreadable by rosbags ({self.reason})" if self.reason else "unreadable")
+                if out is not None:
+                    paths.append(out)
+            if not paths:
+                raise AnalysisError(f"{self.name}: nothing could be read or salvaged: " + "; ".join(self.skipped))
+            self.skipped.append(f"{self.name}: read from salvaged copies")
+        for partial in self.source.partials:
+            out = self._salvaged(partial, "unfinished segment (the recorder was killed)")
+            if out is not None:
+                paths.append(out)
+        self._reader = self._any_reader(paths)
+        if self._reader.message_count == 0 and not any(c.msgcount for c in self._reader.connections):
+            self.skipped.append(f"{self.name}: the bag holds no messages")
+        store = self._reader.typestore
+        for conn in self._reader.connections:
+            if conn.msgtype not in store.fielddefs and conn.msgtype not in self._undefined:
+                self._undefined.add(conn.msgtype)
+                self.skipped.append(
+                    f"topic {conn.topic}: message type {conn.msgtype} has no definition in the bag; not read"
+                )
+
+    def _any_reader(self, paths: list[Path]) -> AnyReader:
+        try:
+            reader = AnyReader(paths)
+        except (AnyReaderError, FileNotFoundError) as err:
+            raise AnalysisError(f"{self.name}: {err}") from err
+        try:
+            reader.open()
+            return reader
+        except AnyReaderError as err:
+            if "no type definitions" not in str(err):
+                return self._open_damaged(paths, err)
+        except STORAGE_ERRORS as err:
+            return self._open_damaged(paths, err)
+        store = get_typestore(Stores.ROS2_HUMBLE if self.ros_version == 2 else Stores.ROS1_NOETIC)
+        distro = "ROS 2 Humble" if self.ros_version == 2 else "ROS 1 Noetic"
+        reader = AnyReader(paths, default_typestore=store)
+        try:
+            reader.open()
+        except STORAGE_ERRORS as err:
+            raise AnalysisError(f"{self.name}: {err}") from err
+        self.skipped.append(f"{self.name}: the bag stores no message definitions; standard {distro} ones assumed")
+        return reader
+
+    def _open_damaged(self, paths: list[Path], err: BaseException) -> AnyReader:
+        if self.salvage_all:
+            raise AnalysisError(f"{self.name}: unreadable even after salvage: {err}") from err
+        if not any(f.suffix in (".mcap", ".bag") for f in self.source.storage_files):
+            raise AnalysisError(f"{self.name}: unreadable ({_describe(err)})") from err
+        raise _SalvageRetryError(err)
+
+    def close(self) -> None:
+        """Close the reader and delete salvaged copies; idempotent."""
+        reader, self._reader = self._reader, None
+        if reader is not None:
+            with contextlib.suppress(Exception):
+                reader.close()
+        tmp, self._tmp = self._tmp, None
+        if tmp is not None:
+            tmp.cleanup()
+
+    def __enter__(self) -> FlightBag:
+        return self.open()
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+    # -- contents ----------------------------------------------------------------------------------
+    @property
+    def reader(self) -> AnyReader:
+        if self._reader is None:
+            raise AnalysisError(f"{self.name}: the bag is not open")
+        return self._reader
+
+    @property
+    def start_ns(self) -> int | None:
+        """Earliest log time, or None for an empty bag."""
+        return self.reader.start_time if self.reader.message_count else None
+
+    @property
+    def end_ns(self) -> int | None:
+        """Latest log time, or None for an empty bag."""
+        return self.reader.end_time - 1 if self.reader.message_count else None
+
+    def topic_types(self) -> dict[str, str]:
+        """Topic name -> message type (as stored; ROS 2 spelling ``pkg/msg/Type``)."""
+        return {c.topic: c.msgtype for c in self.reader.connections}
+
+    def undefined_topics(self) -> set[str]:
+        """Topics whose message type has no definition (they are not read)."""
+        return {c.topic for c in self.reader.connections if c.msgtype in self._undefined}
+
+    def topic_counts(self) -> dict[str, int]:
+        """Topic name -> message count from the index (no scan)."""
+        counts: dict[str, int] = {}
+        for c in self.reader.connections:
+            counts[c.topic] = counts.get(c.topic, 0) + c.msgcount
+        return counts
+
+    def summaries(self) -> list[TopicSummary]:
+        """Every topic with count and time span (one pass over the raw messages, nothing decoded)."""
+        first: dict[str, int] = {}
+        last: dict[str, int] = {}
+        count: dict[str, int] = {}
+        for topic, ts, _ in self._raw(self.reader.connections):
+            first.setdefault(topic, ts)
+            last[topic] = max(last.get(topic, ts), ts)
+            count[topic] = count.get(topic, 0) + 1
+        types = self.topic_types()
+        return [
+            TopicSummary(name, types[name], count.get(name, 0), first.get(name), last.get(name))
+            for name in sorted(types)
+        ]
+
+    def _raw(self, connections: Sequence[Any]) -> Iterator[tuple[str, int, bytes]]:
+        if not connections:
+            return
+        it = self.reader.messages(connections=connections)
+        last = None
+        while True:
+            try:
+                conn, ts, raw = next(it)
+            except StopIteration:
+                return
+            except STORAGE_ERRORS as err:
+                if not self.salvage_all and any(f.suffix in (".mcap", ".bag") for f in self.source.storage_files):
+                    # salvage reads .mcap and .bag files
+                    raise _SalvageRetryError(err) from err
+                when = "at the start" if last is None else f"after t={last * 1e-9:.3f} s (log time)"
+                self.skipped.append(f"{self.name}: reading stopped {when}: {_describe(err)}")
+                return
+            last = ts
+            yield conn.topic, ts, raw
+
+    def messages(self, topic: str) -> Iterator[tuple[int, Any]]:
+        """``(log_time_ns, message)`` of one topic in time order; undecodable messages are counted in
+        :attr:`skipped` (one line per topic, added by :meth:`finish`)."""
+        conns = [c for c in self.reader.connections if c.topic == topic and c.msgtype not in self._undefined]
+        for name, ts, raw in self._raw(conns):
+            msgtype = next(c.msgtype for c in conns if c.topic == name)
+            try:
+                msg = self.reader.deserialize(raw, msgtype)
+            except Exception:  # a message that does not match its definition: count it, go on
+                self._bad_messages[topic] = self._bad_messages.get(topic, 0) + 1
+                continue
+            yield ts, msg
+
+    def finish(self) -> list[str]:
+        """The skipped list, with one line per topic that had undecodable messages."""
+        lines = list(self.skipped)
+        for topic, n in sorted(self._bad_messages.items()):
+            lines.append(f"topic {topic}: {n} messages could not be decoded with the stored definition; skipped")
+        return lines
+
+    def first_message(self, topic: str) -> Any | None:
+        """The first decodable message of ``topic`` (used to tell depth images from camera images)."""
+        for _, msg in self.messages(topic):
+            return msg
+        return None
+
+
+def _describe(err: BaseException) -> str:
+    text = str(err) or type(err).__name__
+    if isinstance(err, AnyReaderError | Reader1Error | Reader2Error):
+        return text
+    return f"{type(err).__name__}: {text}"
+
+
+def read_bag(paths: Sequence[Path | str], use: Any) -> Any:
+    """``use(bag)`` on the open bag; on a storage error, once more on salvaged copies.
+
+    ``use`` must read everything it needs before it returns (the bag is closed afterwards).
+    """
+    try:
+        with FlightBag(paths) as bag:
+            return use(bag)
+    except _SalvageRetryError as retry:
+        first_error = _describe(retry.err)
+    with FlightBag(paths, salvage_all=True, reason=first_error) as bag:
+        try:
+            return use(bag)
+        except _SalvageRetryError as err:  # pragma: no cover - salvage_all never raises it
+            raise AnalysisError(f"{bag.name}: {err}") from err
+
+
+# ---- topic kinds ---------------------------------------------------------------------------------
+def _score(kind: str, name: str, msgtype: str, encoding: str | None) -> int | None:
+    """How well topic ``name`` fits ``kind`` (higher is better), or None if it does not."""
+    t = normalize_type(msgtype)
+    lname = name.lower()
+    ours = OUR_TOPICS.get(kind)
+    if ours is not None and name == ours.name and normalize_type(ours.msgtype) == t:
+        return 100
+    if t not in KIND_TYPES[kind]:
+        return None
+    depthish = "depth" in lname or (encoding is not None and encoding in DEPTH_ENCODINGS)
+    if kind == "camera":
+        if depthish or "compresseddepth" in lname:
+            return None
+        return 10 + sum(k in lname for k in ("image", "color", "rgb", "camera"))
+    if kind == "depth":
+        if t != "sensor_msgs/Image" or not depthish:
+            return None
+        return 10 + ("depth" in lname)
+    if kind == "command":
+        if any(k in lname for k in ("cmd", "setpoint")):
+            return 10
+        if "velocity" in lname or "odom" in lname:
+            return None
+        return 1
+    if kind == "velocity":
+        if "setpoint" in lname or "cmd" in lname:
+            return None
+        return 10 if "velocity" in lname else None
+    if kind in ("odometry", "pose"):
+        if "setpoint" in lname or "target" in lname:
+            return None
+        return 10 + ("local_position" in lname) + ("odom" in lname) + ("pose" in lname)
+    if kind == "altitude":
+        if t == "mavros_msgs/Altitude":
+            return 10
+        return 5 if "rel_alt" in lname or "altitude" in lname else None
+    if kind == "battery":
+        return 10 + ("battery" in lname)
+    return None  # action, q_values, attention, events: our topics only (or --topic)
+
+
+def assign_kinds(
+    types: Mapping[str, str],
+    counts: Mapping[str, int],
+    encodings: Mapping[str, str] | None = None,
+    overrides: Mapping[str, str] | None = None,
+) -> dict[str, str]:
+    """Kind -> topic name, for the kinds the bag has (pure: tested on tables).
+
+    ``types`` maps topic -> message type, ``counts`` topic -> message count (ties go to the topic with
+    more messages), ``encodings`` topic -> the first Image's encoding, ``overrides`` kind -> topic
+    (``--topic``; checked against :data:`KIND_TYPES`, raising :class:`AnalysisError`).
+    """
+    encodings = encodings or {}
+    chosen: dict[str, str] = {}
+    for kind, name in (overrides or {}).items():
+        if kind not in KINDS:
+            raise AnalysisError(f"--topic {kind}={name}: unknown kind {kind!r}; choose one of {', '.join(KINDS)}")
+        if name not in types:
+            raise AnalysisError(f"--topic {kind}={name}: the bag has no topic {name!r}")
+        if normalize_type(types[name]) not in KIND_TYPES[kind]:
+            raise AnalysisError(
+                f"--topic {kind}={name}: the topic has type {types[name]}, which analyze cannot use as {kind} "
+                f"(it takes {', '.join(KIND_TYPES[kind])})"
+            )
+        chosen[kind] = name
+    taken = set(chosen.values())
+    for kind in KINDS:
+        if kind in chosen:
+            continue
+        best: tuple[int, int, str] | None = None
+        for name, msgtype in types.items():
+            if name in taken:
+                continue
+            score = _score(kind, name, msgtype, encodings.get(name))
+            if score is None:
+                continue
+            key = (score, counts.get(name, 0), name)
+            if best is None or key[:2] > best[:2]:
+                best = key
+        if best is not None:
+            chosen[kind] = best[2]
+            taken.add(best[2])
+    return chosen
+
+
+def find_kinds(bag: FlightBag, overrides: Mapping[str, str] | None = None) -> dict[str, str]:
+    """:func:`assign_kinds` for an open bag (peeks at the first message of each Image topic)."""
+    types = {name: t for name, t in bag.topic_types().items() if name not in bag.undefined_topics()}
+    encodings: dict[str, str] = {}
+    for name, msgtype in types.items():
+        if normalize_type(msgtype) == "sensor_msgs/Image":
+            msg = bag.first_message(name)
+            if msg is not None:
+                encodings[name] = str(msg.encoding)
+    return assign_kinds(types, bag.topic_counts(), encodings, overrides)
+
+
+def parse_topic_overrides(items: Sequence[str]) -> dict[str, str]:
+    """``["camera=/cam/image", ...]`` -> ``{"camera": "/cam/image"}``; AnalysisError on a malformed item."""
+    out: dict[str, str] = {}
+    for item in items:
+        kind, sep, name = item.partition("=")
+        if not sep or not kind or not name:
+            raise AnalysisError(f"--topic {item!r}: expected KIND=NAME, e.g. camera=/camera/image_raw")
+        if kind not in KINDS:
+            raise AnalysisError(f"--topic {item}: unknown kind {kind!r}; choose one of {', '.join(KINDS)}")
+        out[kind] = name
+    return out

@@ -1,0 +1,318 @@
+"""Topics of an open bag -> time series (numpy arrays, log times in ns) that the metrics and plots use.
+
+Conventions of the result (:class:`FlightData`): positions are ENU metres in the bag's world frame
+(ours and MAVROS' ``local_position`` are ENU already); velocities are world-frame where the message
+allows it (Odometry twists are rotated out of the body frame with the pose's orientation); yaw is ENU
+(counter-clockwise from east) in radians; commands are ROS FLU ``(vx, vy, vz, wz)``; battery current
+has the ROS sign (negative while discharging). Camera frames are not kept (see :func:`iter_frames`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from flight.actions import Action
+from gcs_plugin import topics
+from gcs_plugin.analysis.reader import FlightBag, find_kinds
+
+F64 = npt.NDArray[np.float64]
+I64 = npt.NDArray[np.int64]
+U8 = npt.NDArray[np.uint8]
+F32 = npt.NDArray[np.float32]
+
+TURN_THRESHOLD_RAD_S = math.radians(5.0)
+"""A command turns (LEFT/RIGHT) when its yaw rate exceeds this; else it is STRAIGHT."""
+
+
+@dataclass(frozen=True)
+class Event:
+    """One of our diagnostics events."""
+
+    t_ns: int
+    kind: str
+    message: str
+    level: int
+    values: dict[str, str]
+
+
+def _empty_i() -> I64:
+    return np.zeros(0, dtype=np.int64)
+
+
+def _empty_f(cols: int = 0) -> F64:
+    return np.zeros((0, cols) if cols else 0, dtype=np.float64)
+
+
+@dataclass
+class FlightData:
+    """Everything analysis reads from one recording."""
+
+    name: str
+    ros_version: int
+    start_ns: int | None
+    end_ns: int | None
+    kinds: dict[str, str]
+    """Kind -> topic used."""
+    topic_types: dict[str, str]
+    topic_counts: dict[str, int]
+    camera_t: I64 = field(default_factory=_empty_i)
+    camera_stamp: I64 = field(default_factory=_empty_i)
+    depth_t: I64 = field(default_factory=_empty_i)
+    depth_min_m: F64 = field(default_factory=_empty_f)
+    command_t: I64 = field(default_factory=_empty_i)
+    command_stamp: I64 = field(default_factory=_empty_i)
+    """Header stamps of stamped commands (0 where unknown): ours are the decision frame's receive time."""
+    command: F64 = field(default_factory=lambda: _empty_f(4))
+    position_t: I64 = field(default_factory=_empty_i)
+    position: F64 = field(default_factory=lambda: _empty_f(3))
+    yaw: F64 = field(default_factory=_empty_f)
+    velocity_t: I64 = field(default_factory=_empty_i)
+    velocity: F64 = field(default_factory=lambda: _empty_f(3))
+    velocity_world: bool = True
+    angular_z: F64 = field(default_factory=_empty_f)
+    """Yaw rate (rad/s) at ``velocity_t`` (NaN where unknown)."""
+    altitude_t: I64 = field(default_factory=_empty_i)
+    altitude: F64 = field(default_factory=_empty_f)
+    battery_t: I64 = field(default_factory=_empty_i)
+    voltage: F64 = field(default_factory=_empty_f)
+    current: F64 = field(default_factory=_empty_f)
+    percentage: F64 = field(default_factory=_empty_f)
+    action_t: I64 = field(default_factory=_empty_i)
+    actions: I64 = field(default_factory=_empty_i)
+    action_source: str | None = None
+    """``"topic"`` (our action topic), ``"command"`` (inferred from the yaw rate of commands) or None."""
+    q_t: I64 = field(default_factory=_empty_i)
+    q_values: F64 = field(default_factory=lambda: _empty_f(3))
+    attention_t: I64 = field(default_factory=_empty_i)
+    attention: F64 = field(default_factory=lambda: _empty_f(1))
+    events: list[Event] = field(default_factory=list)
+    skipped: list[str] = field(default_factory=list)
+
+    def rel(self, t_ns: npt.ArrayLike) -> F64:
+        """Log times as seconds since the start of the bag."""
+        start = self.start_ns or 0
+        return (np.asarray(t_ns, dtype=np.int64) - start).astype(np.float64) * 1e-9
+
+
+# ---- message helpers ------------------------------------------------------------------------------
+def stamp_ns(msg: Any) -> int:
+    """``header.stamp`` in ns (0 when the message has no header)."""
+    header = getattr(msg, "header", None)
+    if header is None:
+        return 0
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
+    """ENU yaw (rad) of an orientation quaternion."""
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def rotate(q: tuple[float, float, float, float], v: tuple[float, float, float]) -> tuple[float, float, float]:
+    """Vector ``v`` rotated by unit quaternion ``q = (x, y, z, w)`` (body -> world)."""
+    x, y, z, w = q
+    vx, vy, vz = v
+    # t = 2 q_vec x v ; v' = v + w t + q_vec x t
+    tx, ty, tz = 2 * (y * vz - z * vy), 2 * (z * vx - x * vz), 2 * (x * vy - y * vx)
+    return (vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz), vz + w * tz + (x * ty - y * tx))
+
+
+def decode_image(msg: Any) -> U8:
+    """A ``sensor_msgs/Image`` or ``CompressedImage`` as RGB uint8 (H, W, 3); ValueError if it is not one."""
+    if hasattr(msg, "format"):
+        img = cv2.imdecode(np.asarray(msg.data, dtype=np.uint8), cv2.IMREAD_COLOR)
+        if img is None:
+            raise ValueError(f"compressed image ({msg.format}) does not decode")
+        return np.ascontiguousarray(img[:, :, ::-1])
+    enc = str(msg.encoding).lower()
+    h, w = int(msg.height), int(msg.width)
+    data = np.asarray(msg.data, dtype=np.uint8)
+    channels = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "8uc1": 1, "8uc3": 3}.get(enc)
+    if channels is None:
+        raise ValueError(f"image encoding {msg.encoding!r} is not a colour image")
+    step = int(msg.step) or w * channels
+    rows = data[: h * step].reshape(h, step)[:, : w * channels].reshape(h, w, channels)
+    if channels == 1:
+        return np.repeat(rows, 3, axis=2)
+    if enc.startswith("bgr"):
+        return np.ascontiguousarray(rows[:, :, 2::-1])
+    return np.ascontiguousarray(rows[:, :, :3])
+
+
+def decode_depth(msg: Any) -> F32:
+    """A depth ``sensor_msgs/Image`` as float32 metres (H, W); no return (0 or NaN) -> ``inf``."""
+    enc = str(msg.encoding).upper().removeprefix("TYPE_")
+    h, w = int(msg.height), int(msg.width)
+    data = np.asarray(msg.data, dtype=np.uint8)
+    order = ">" if int(msg.is_bigendian) else "<"
+    if enc == "32FC1":
+        dtype, scale = np.dtype(f"{order}f4"), 1.0
+    elif enc in ("16UC1", "MONO16"):
+        dtype, scale = np.dtype(f"{order}u2"), 1e-3
+    else:
+        raise ValueError(f"image encoding {msg.encoding!r} is not a depth image")
+    step = int(msg.step) or w * dtype.itemsize
+    rows = data[: h * step].reshape(h, step)[:, : w * dtype.itemsize]
+    depth = np.ascontiguousarray(rows).view(dtype).reshape(h, w).astype(np.float32) * np.float32(scale)
+    depth[~(depth > 0)] = np.inf
+    return depth
+
+
+def action_from_twist(wz: float, threshold: float = TURN_THRESHOLD_RAD_S) -> Action:
+    """STRAIGHT/LEFT/RIGHT of a FLU yaw rate (ROS: positive ``angular.z`` turns left)."""
+    if wz > threshold:
+        return Action.LEFT
+    if wz < -threshold:
+        return Action.RIGHT
+    return Action.STRAIGHT
+
+
+def _twist(msg: Any) -> Any:
+    return msg.twist if hasattr(msg, "twist") else msg
+
+
+# ---- extraction -----------------------------------------------------------------------------------
+def load_flight(bag: FlightBag, overrides: dict[str, str] | None = None) -> FlightData:
+    """Read every series analysis uses from an open bag."""
+    kinds = find_kinds(bag, overrides)
+    data = FlightData(
+        name=bag.name, ros_version=bag.ros_version, start_ns=bag.start_ns, end_ns=bag.end_ns, kinds=kinds,
+        topic_types=bag.topic_types(), topic_counts=bag.topic_counts(),
+    )
+    if "camera" in kinds:
+        t, s = [], []
+        for ts, msg in bag.messages(kinds["camera"]):
+            t.append(ts)
+            s.append(stamp_ns(msg))
+        data.camera_t, data.camera_stamp = np.asarray(t, np.int64), np.asarray(s, np.int64)
+    if "depth" in kinds:
+        t, mins = [], []
+        for ts, msg in bag.messages(kinds["depth"]):
+            try:
+                depth = decode_depth(msg)
+            except ValueError:
+                continue
+            finite = depth[np.isfinite(depth)]
+            t.append(ts)
+            mins.append(float(finite.min()) if finite.size else math.inf)
+        data.depth_t, data.depth_min_m = np.asarray(t, np.int64), np.asarray(mins, np.float64)
+    if "command" in kinds:
+        t, s, cmd = [], [], []
+        for ts, msg in bag.messages(kinds["command"]):
+            tw = _twist(msg)
+            t.append(ts)
+            s.append(stamp_ns(msg))
+            cmd.append((tw.linear.x, tw.linear.y, tw.linear.z, tw.angular.z))
+        data.command_t, data.command_stamp = np.asarray(t, np.int64), np.asarray(s, np.int64)
+        data.command = np.asarray(cmd, np.float64).reshape(-1, 4)
+    _load_motion(bag, kinds, data)
+    if "altitude" in kinds:
+        t, alt = [], []
+        for ts, msg in bag.messages(kinds["altitude"]):
+            if hasattr(msg, "local"):
+                value = float(msg.local) if math.isfinite(float(msg.local)) else float(msg.relative)
+            else:
+                value = float(msg.data)
+            t.append(ts)
+            alt.append(value)
+        data.altitude_t, data.altitude = np.asarray(t, np.int64), np.asarray(alt, np.float64)
+    if data.altitude_t.size == 0 and data.position_t.size:
+        data.altitude_t, data.altitude = data.position_t.copy(), data.position[:, 2].copy()
+    if "battery" in kinds:
+        t, v, c, p = [], [], [], []
+        for ts, msg in bag.messages(kinds["battery"]):
+            t.append(ts)
+            v.append(float(msg.voltage))
+            c.append(float(msg.current))
+            p.append(float(msg.percentage))
+        data.battery_t = np.asarray(t, np.int64)
+        data.voltage, data.current, data.percentage = (np.asarray(x, np.float64) for x in (v, c, p))
+    if "action" in kinds:
+        t, acts = [], []
+        for ts, msg in bag.messages(kinds["action"]):
+            if int(msg.data) in (0, 1, 2):
+                t.append(ts)
+                acts.append(int(msg.data))
+        data.action_t, data.actions, data.action_source = np.asarray(t, np.int64), np.asarray(acts, np.int64), "topic"
+    elif data.command_t.size:
+        data.action_t = data.command_t.copy()
+        data.actions = np.asarray([int(action_from_twist(wz)) for wz in data.command[:, 3]], np.int64)
+        data.action_source = "command"
+    for kind, attr_t, attr_v in (("q_values", "q_t", "q_values"), ("attention", "attention_t", "attention")):
+        if kind in kinds:
+            t, rows = [], []
+            for ts, msg in bag.messages(kinds[kind]):
+                t.append(ts)
+                rows.append(np.asarray(msg.data, np.float64))
+            width = max((r.size for r in rows), default=0)
+            arr = np.full((len(rows), width), np.nan)
+            for i, r in enumerate(rows):
+                arr[i, : r.size] = r
+            setattr(data, attr_t, np.asarray(t, np.int64))
+            setattr(data, attr_v, arr)
+    if "events" in kinds:
+        for ts, msg in bag.messages(kinds["events"]):
+            for status in msg.status:
+                values = {str(kv.key): str(kv.value) for kv in status.values}
+                if status.name != topics.EVENT_NAME and "kind" not in values:
+                    continue
+                kind = values.pop("kind", "state")
+                data.events.append(Event(ts, kind, str(status.message), int(status.level), values))
+    data.skipped = bag.finish()
+    return data
+
+
+def _load_motion(bag: FlightBag, kinds: dict[str, str], data: FlightData) -> None:
+    t: list[int] = []
+    pos: list[tuple[float, float, float]] = []
+    yaw: list[float] = []
+    vt: list[int] = []
+    vel: list[tuple[float, float, float]] = []
+    wz: list[float] = []
+    if "odometry" in kinds:
+        for ts, msg in bag.messages(kinds["odometry"]):
+            p, q = msg.pose.pose.position, msg.pose.pose.orientation
+            quat = (float(q.x), float(q.y), float(q.z), float(q.w))
+            if not any(quat):
+                quat = (0.0, 0.0, 0.0, 1.0)
+            t.append(ts)
+            pos.append((float(p.x), float(p.y), float(p.z)))
+            yaw.append(yaw_from_quaternion(*quat))
+            lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
+            vt.append(ts)
+            vel.append(rotate(quat, (float(lin.x), float(lin.y), float(lin.z))))
+            wz.append(float(ang.z))
+    elif "pose" in kinds:
+        for ts, msg in bag.messages(kinds["pose"]):
+            pose = msg.pose.pose if hasattr(msg.pose, "pose") else msg.pose
+            p, q = pose.position, pose.orientation
+            t.append(ts)
+            pos.append((float(p.x), float(p.y), float(p.z)))
+            yaw.append(yaw_from_quaternion(float(q.x), float(q.y), float(q.z), float(q.w)))
+    if "velocity" in kinds and not vt:
+        world = "body" not in kinds["velocity"].lower()
+        for ts, msg in bag.messages(kinds["velocity"]):
+            tw = _twist(msg)
+            vt.append(ts)
+            vel.append((float(tw.linear.x), float(tw.linear.y), float(tw.linear.z)))
+            wz.append(float(tw.angular.z))
+        data.velocity_world = world
+    data.position_t = np.asarray(t, np.int64)
+    data.position = np.asarray(pos, np.float64).reshape(-1, 3)
+    data.yaw = np.asarray(yaw, np.float64)
+    data.velocity_t = np.asarray(vt, np.int64)
+    data.velocity = np.asarray(vel, np.float64).reshape(-1, 3)
+    data.angular_z = np.asarray(wz, np.float64)
+
+
+def iter_frames(bag: FlightBag, topic: str) -> Iterator[tuple[int, int, Any]]:
+    """``(log_time_ns, header_stamp_ns, message)`` of a camera topic; decode with :func:`decode_image`."""
+    for ts, msg in bag.messages(topic):
+        yield ts, stamp_ns(msg), msg

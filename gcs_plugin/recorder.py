@@ -1,0 +1,677 @@
+"""The flight recorder: a ROS 2 bag of every topic of :mod:`gcs_plugin.topics`, written off the flight loop.
+
+:class:`BagRecorder` is a context manager. Each ``record_*`` call builds a standard ROS 2 message (Humble
+definitions, stored in the bag) and puts it on a bounded queue; one background thread serializes and
+writes with rosbags' :class:`rosbags.rosbag2.Writer`. A full queue drops the **oldest** queued message
+by default (the newest data matters most when a flight ends badly; ``drop="newest"`` keeps the old ones
+instead); every drop is counted per topic in :attr:`BagRecorder.stats`. ``record_*`` never blocks on
+the disk and never raises because of it: a writer failure is kept and raised by :meth:`close`.
+
+Robustness against a killed process (measured, see ``tests/test_recorder.py``): rosbags' MCAP writer
+keeps the current chunk in memory and writes the summary, the footer and ``metadata.yaml`` only on close,
+so an MCAP file whose writer was killed is unreadable by rosbags (``File end magic is invalid``; without
+``metadata.yaml`` the folder is not a bag at all). The sqlite3 writer commits only on close, too. The
+recorder therefore writes the bag in **segments**, the standard ROS 2 split-bag layout::
+
+    flight/                        (the bag: open it with AnyReader, ros2 bag, or uav-oa analyze)
+      metadata.yaml                lists the closed segments; rewritten atomically after each one
+      flight_0.mcap  flight_1.mcap ...   complete, indexed files (or .db3 with storage="sqlite3")
+      .open_7/.open_7.mcap         the segment being written (absent after a clean close)
+
+A segment is closed every ``segment_s`` seconds (and at ``segment_bytes``), so after a SIGKILL
+``AnyReader`` reads the folder up to at most ``segment_s`` plus the queue before the kill. The open
+segment's complete chunks are also flushed every ``flush_interval_s`` (MCAP only), and
+``uav-oa analyze`` salvages them (:mod:`gcs_plugin.analysis.salvage`), so it loses only the last
+fraction of a second. ``metadata.yaml`` exists from the start (empty), so even a flight killed in its
+first segment leaves a readable (empty) bag.
+
+Throughput (measured on this project's 2-core machine, writer thread and producer sharing the cores):
+MCAP ~23,000 odometry msgs/s, ~24,000 17 KB JPEG frames/s (~420 MB/s), ~1,600 320x240 32FC1 depth
+frames/s (~500 MB/s); sqlite3 about half of that for images. A ``record_*`` call costs ~5 us (JPEG)
+to ~30 us (odometry) on the calling thread. A flight (30 fps camera + depth + the small topics, a few
+hundred messages/s) uses about 1 % of that; ``tests/test_recorder.py`` asserts > 1,000 msgs/s mixed.
+
+Closing: :meth:`close` (idempotent), leaving the ``with`` block (also on an exception), an ``atexit``
+hook (``RecorderConfig.close_at_exit``), and optionally a SIGTERM handler that turns SIGTERM into
+``SystemExit`` so the normal unwinding closes the bag (``handle_sigterm``; off by default, because
+the plugin's own supervisor owns SIGTERM). The writer thread is a daemon thread, so a recorder that was
+never closed cannot keep the interpreter alive; ``atexit`` still drains and closes it.
+
+Time: every message has a *log time* (the bag's timestamp, nanoseconds of ``time.time_ns()``, default:
+the time of the ``record_*`` call) and, where the type has a header, a ``header.stamp`` (default: the
+log time). Frame receive times from :class:`gcs_plugin.video.FrameSource` are ``time.monotonic()``;
+:meth:`BagRecorder.stamp_from_monotonic` maps them onto the bag clock.
+"""
+
+from __future__ import annotations
+
+import atexit
+import collections
+import contextlib
+import math
+import os
+import shutil
+import signal
+import threading
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from io import StringIO
+from pathlib import Path
+from types import FrameType, TracebackType
+from typing import Any, Literal, NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+from rosbags.typesys import Stores, get_typestore
+from ruamel.yaml import YAML
+
+from flight.actions import Action, VelocityCommand
+from gcs_plugin import topics
+from gcs_plugin.errors import PluginError
+
+ROS_DISTRO_TYPES = Stores.ROS2_HUMBLE
+"""Message definitions the recorder writes (and stores in the bag)."""
+BAG_VERSION: Literal[9] = 9
+"""rosbag2 metadata version written."""
+
+_LEVELS = {"state": 0, "stop": 0, "warning": 1, "failsafe": 2, "collision": 2}
+"""Default ``DiagnosticStatus.level`` of each event kind (OK 0, WARN 1, ERROR 2)."""
+_STATUS_UNKNOWN, _STATUS_DISCHARGING, _STATUS_NOT_CHARGING = 0, 2, 3
+"""``sensor_msgs/BatteryState.POWER_SUPPLY_STATUS_*`` values."""
+
+
+class RecorderError(PluginError):
+    """The bag cannot be created, or its writer failed (the cause is chained)."""
+
+
+@dataclass(frozen=True)
+class RecorderConfig:
+    """How the flight bag is written."""
+
+    storage: Literal["mcap", "sqlite3"] = "mcap"
+    """Storage plugin of the segments: MCAP (default, what Foxglove opens) or sqlite3 (``.db3``)."""
+    segment_s: float = 5.0
+    """Seconds of recording per segment: the most a SIGKILL can cost a reader of the folder."""
+    segment_bytes: int = 256 * 2**20
+    """A segment is also closed once this many payload bytes went into it."""
+    flush_interval_s: float = 0.5
+    """MCAP: close the current chunk and flush the open segment this often (salvageable after a kill)."""
+    max_queue: int = 4096
+    """Most messages waiting for the writer thread."""
+    max_queue_bytes: int = 128 * 2**20
+    """Most payload bytes waiting for the writer thread (images dominate)."""
+    drop: Literal["oldest", "newest"] = "oldest"
+    """What a full queue drops: the oldest queued message (default) or the one being recorded."""
+    fsync: bool = False
+    """``os.fsync`` each closed segment and ``metadata.yaml`` (survives power loss; costs latency)."""
+    close_at_exit: bool = True
+    """Register an ``atexit`` hook that closes the bag."""
+    handle_sigterm: bool = False
+    """Install a SIGTERM handler (main thread only) that raises ``SystemExit`` so the bag gets closed."""
+
+    def __post_init__(self) -> None:
+        if self.storage not in ("mcap", "sqlite3"):
+            raise ValueError(f"RecorderConfig.storage must be 'mcap' or 'sqlite3', got {self.storage!r}")
+        if self.drop not in ("oldest", "newest"):
+            raise ValueError(f"RecorderConfig.drop must be 'oldest' or 'newest', got {self.drop!r}")
+        for name in ("segment_s", "flush_interval_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"RecorderConfig.{name} must be a finite number > 0, got {value!r}")
+        for name in ("segment_bytes", "max_queue", "max_queue_bytes"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"RecorderConfig.{name} must be >= 1, got {getattr(self, name)!r}")
+
+
+class RecorderStats(NamedTuple):
+    """What the recorder did so far."""
+
+    recorded: int
+    """Messages accepted by ``record_*``."""
+    written: int
+    """Messages written to segments."""
+    dropped: dict[str, int]
+    """Messages dropped per topic (full queue, or recorded after close)."""
+    queue_high_water: int
+    """Largest queue length seen."""
+    segments: int
+    """Closed segments."""
+    payload_bytes: int
+    """Serialized bytes written."""
+
+
+class _Item(NamedTuple):
+    topic: topics.Topic
+    log_time_ns: int
+    msg: Any
+    size: int
+
+
+# ---- pure conversions (also used by bag analysis) ------------------------------------------------
+def command_to_flu(cmd: VelocityCommand) -> tuple[float, float, float, float]:
+    """A MAVSDK body command (FRD, yaw speed deg/s, positive right) -> ROS FLU ``(vx, vy, vz, wz rad/s)``."""
+    return (
+        float(cmd.forward_m_s),
+        -float(cmd.right_m_s),
+        -float(cmd.down_m_s),
+        -math.radians(float(cmd.yawspeed_deg_s)),
+    )
+
+
+def flu_to_command(vx: float, vy: float, vz: float, wz: float) -> VelocityCommand:
+    """Inverse of :func:`command_to_flu`."""
+    return VelocityCommand(float(vx), -float(vy), -float(vz), -math.degrees(float(wz)))
+
+
+def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """``(x, y, z, w)`` of the FLU body in the ENU world for roll, pitch, yaw (rad, ZYX order)."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+        cr * cp * cy + sr * sp * sy,
+    )
+
+
+def world_to_body(vector: Sequence[float], roll: float, pitch: float, yaw: float) -> tuple[float, float, float]:
+    """An ENU world vector expressed in the FLU body frame (``R(roll, pitch, yaw)^T v``)."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    # R = Rz(yaw) Ry(pitch) Rx(roll); rows of R^T are the columns of R.
+    r = (
+        (cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr),
+        (sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr),
+        (-sp, cp * sr, cp * cr),
+    )
+    x, y, z = (float(v) for v in vector)
+    return (
+        r[0][0] * x + r[1][0] * y + r[2][0] * z,
+        r[0][1] * x + r[1][1] * y + r[2][1] * z,
+        r[0][2] * x + r[1][2] * y + r[2][2] * z,
+    )
+
+
+# ---- the recorder --------------------------------------------------------------------------------
+class BagRecorder:
+    """Records one flight into a segmented ROS 2 bag folder ``path`` (which must not exist yet).
+
+    Use as ``with BagRecorder(path) as rec: rec.record_camera(jpeg, stamp_ns)``. Every ``record_*``
+    method is thread-safe and returns at once.
+    """
+
+    def __init__(self, path: Path | str, config: RecorderConfig | None = None) -> None:
+        self.path = Path(path)
+        self.config = config or RecorderConfig()
+        self._typestore = get_typestore(ROS_DISTRO_TYPES)
+        self._types = self._typestore.types
+        self._cond = threading.Condition()
+        self._queue: collections.deque[_Item] = collections.deque()
+        self._queue_bytes = 0
+        self._closing = False
+        self._closed = False
+        self._opened = False
+        self._error: BaseException | None = None
+        self._recorded = 0
+        self._written = 0
+        self._payload = 0
+        self._high_water = 0
+        self._dropped: dict[str, int] = {}
+        self._segments: list[dict[str, Any]] = []
+        self._topic_meta: dict[str, dict[str, Any]] = {}
+        self._topic_counts: dict[str, int] = {}
+        self._thread: threading.Thread | None = None
+        self._old_sigterm: Any = None
+        self._mono_offset_ns = time.time_ns() - time.monotonic_ns()
+
+    # -- lifecycle ---------------------------------------------------------------------------------
+    def open(self) -> BagRecorder:
+        """Create the bag folder and start the writer thread; fails whole (nothing left behind)."""
+        if self._opened:
+            raise RecorderError(f"bag recorder {self.path} is already open")
+        try:
+            self.path.mkdir(parents=True, exist_ok=False)
+        except FileExistsError:
+            raise RecorderError(f"{self.path} exists already: a bag is never overwritten") from None
+        except OSError as err:
+            raise RecorderError(f"cannot create the bag folder {self.path}: {err}") from err
+        try:
+            self._write_metadata()
+        except OSError as err:
+            shutil.rmtree(self.path, ignore_errors=True)
+            raise RecorderError(f"cannot write {self.path / 'metadata.yaml'}: {err}") from err
+        self._opened = True
+        self._thread = threading.Thread(target=self._run, name=f"bag-recorder:{self.path.name}", daemon=True)
+        self._thread.start()
+        if self.config.close_at_exit:
+            atexit.register(self._close_quietly)
+        if self.config.handle_sigterm and threading.current_thread() is threading.main_thread():
+            self._old_sigterm = signal.signal(signal.SIGTERM, self._on_sigterm)
+        return self
+
+    def close(self) -> RecorderStats:
+        """Write what is queued, close the segment and ``metadata.yaml``; idempotent.
+
+        Raises :class:`RecorderError` (once) if the writer thread failed; the bag then holds what was
+        written before the failure.
+        """
+        if not self._opened or self._closed:
+            return self.stats
+        with self._cond:
+            self._closing = True
+            self._cond.notify_all()
+        if self._thread is not None:
+            self._thread.join()
+        self._closed = True
+        if self.config.close_at_exit:
+            atexit.unregister(self._close_quietly)
+        if self._old_sigterm is not None and threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGTERM, self._old_sigterm)
+            self._old_sigterm = None
+        if self._error is not None:
+            err, self._error = self._error, None
+            raise RecorderError(f"bag {self.path}: writing failed: {err}") from err
+        return self.stats
+
+    def __enter__(self) -> BagRecorder:
+        return self.open()
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            with contextlib.suppress(RecorderError):  # never mask the flight's own exception
+                self.close()
+
+    def _close_quietly(self) -> None:
+        with contextlib.suppress(Exception):
+            self.close()
+
+    def _on_sigterm(self, signum: int, frame: FrameType | None) -> None:
+        previous = self._old_sigterm
+        if callable(previous):
+            previous(signum, frame)
+            return
+        raise SystemExit(128 + signum)
+
+    @property
+    def stats(self) -> RecorderStats:
+        """Counters so far (see :class:`RecorderStats`)."""
+        with self._cond:
+            return RecorderStats(
+                self._recorded, self._written, dict(self._dropped), self._high_water, len(self._segments),
+                self._payload,
+            )
+
+    @property
+    def closed(self) -> bool:
+        """True after :meth:`close`."""
+        return self._closed
+
+    def stamp_from_monotonic(self, t_monotonic_s: float) -> int:
+        """A ``time.monotonic()`` time (e.g. :attr:`gcs_plugin.video.Frame.receive_time`) as bag time, ns."""
+        return round(t_monotonic_s * 1e9) + self._mono_offset_ns
+
+    # -- record_* ----------------------------------------------------------------------------------
+    def record_camera(
+        self, jpeg: bytes, stamp_ns: int | None = None, *, log_time_ns: int | None = None, fmt: str = "jpeg"
+    ) -> None:
+        """A camera frame, already compressed (``fmt``: ``jpeg`` or ``png``), stamped with its receive time."""
+        log = self._log_time(log_time_ns)
+        data = np.frombuffer(bytes(jpeg), dtype=np.uint8)
+        header = self._header(stamp_ns, log, topics.CAMERA_FRAME)
+        msg = self._types[topics.CAMERA.msgtype](header=header, format=fmt, data=data)
+        self._put(topics.CAMERA, log, msg, int(data.size))
+
+    def record_depth(
+        self, depth_m: npt.ArrayLike, stamp_ns: int | None = None, *, log_time_ns: int | None = None
+    ) -> None:
+        """A (H, W) depth image in metres as ``32FC1`` (``inf`` = no return), little-endian."""
+        log = self._log_time(log_time_ns)
+        depth = np.ascontiguousarray(depth_m, dtype="<f4")
+        if depth.ndim != 2:
+            raise ValueError(f"record_depth expects a (H, W) depth image, got shape {depth.shape}")
+        h, w = depth.shape
+        data = np.frombuffer(depth.tobytes(), dtype=np.uint8)
+        msg = self._types[topics.DEPTH.msgtype](
+            header=self._header(stamp_ns, log, topics.CAMERA_FRAME), height=h, width=w, encoding="32FC1",
+            is_bigendian=0, step=4 * w, data=data,
+        )
+        self._put(topics.DEPTH, log, msg, int(data.size))
+
+    def record_command(
+        self, command: VelocityCommand, frame_stamp_ns: int | None = None, *, log_time_ns: int | None = None
+    ) -> None:
+        """The command actually sent, as FLU ``TwistStamped`` (see :mod:`gcs_plugin.topics`).
+
+        ``frame_stamp_ns`` is the receive time of the frame the decision was made on; the log time is
+        the send time, so their difference is the frame -> command latency.
+        """
+        log = self._log_time(log_time_ns)
+        vx, vy, vz, wz = command_to_flu(command)
+        msg = self._types[topics.CMD_VEL.msgtype](
+            header=self._header(frame_stamp_ns, log, topics.BODY_FRAME),
+            twist=self._twist(vx, vy, vz, 0.0, 0.0, wz),
+        )
+        self._put(topics.CMD_VEL, log, msg, 64)
+
+    def record_odometry(
+        self,
+        position_enu: Sequence[float],
+        velocity_enu: Sequence[float],
+        yaw_rad: float,
+        roll_rad: float = 0.0,
+        pitch_rad: float = 0.0,
+        stamp_ns: int | None = None,
+        *,
+        angular_velocity_flu: Sequence[float] | None = None,
+        log_time_ns: int | None = None,
+    ) -> None:
+        """Telemetry as ``nav_msgs/Odometry``: pose in ``odom`` (ENU), twist in ``base_link`` (FLU).
+
+        ``velocity_enu`` is the world-frame velocity (m/s); it is rotated into the body frame, as the
+        Odometry message defines its twist in ``child_frame_id``. Yaw is ENU (counter-clockwise from
+        east); ``angular_velocity_flu`` (rad/s) is optional (zeros).
+        """
+        log = self._log_time(log_time_ns)
+        x, y, z = (float(v) for v in position_enu)
+        qx, qy, qz, qw = quaternion_from_euler(roll_rad, pitch_rad, yaw_rad)
+        bvx, bvy, bvz = world_to_body(velocity_enu, roll_rad, pitch_rad, yaw_rad)
+        wx, wy, wz = (float(v) for v in (angular_velocity_flu or (0.0, 0.0, 0.0)))
+        ty = self._types
+        pose = ty["geometry_msgs/msg/PoseWithCovariance"](
+            pose=ty["geometry_msgs/msg/Pose"](
+                position=ty["geometry_msgs/msg/Point"](x=x, y=y, z=z),
+                orientation=ty["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw),
+            ),
+            covariance=np.zeros(36, dtype=np.float64),
+        )
+        twist = ty["geometry_msgs/msg/TwistWithCovariance"](
+            twist=self._twist(bvx, bvy, bvz, wx, wy, wz), covariance=np.zeros(36, dtype=np.float64)
+        )
+        msg = ty[topics.ODOMETRY.msgtype](
+            header=self._header(stamp_ns, log, topics.ODOM_FRAME), child_frame_id=topics.BODY_FRAME, pose=pose,
+            twist=twist,
+        )
+        self._put(topics.ODOMETRY, log, msg, 700)
+
+    def record_battery(
+        self,
+        voltage_v: float,
+        discharge_current_a: float,
+        remaining: float = math.nan,
+        stamp_ns: int | None = None,
+        *,
+        log_time_ns: int | None = None,
+    ) -> None:
+        """Battery state. ``discharge_current_a`` is positive while discharging (as MAVLink reports it);
+        it is stored with the ROS sign (``current = -discharge_current_a``). ``remaining`` is 0..1 (NaN:
+        unknown) and goes to ``percentage``. NaN voltage or current means "not measured"."""
+        log = self._log_time(log_time_ns)
+        if math.isfinite(remaining) and not 0.0 <= remaining <= 1.0:
+            raise ValueError(f"record_battery: remaining must be a fraction in [0, 1] (or NaN), got {remaining}")
+        cls = self._types[topics.BATTERY.msgtype]
+        current = -float(discharge_current_a)
+        if math.isfinite(current):
+            status = _STATUS_DISCHARGING if current < 0 else _STATUS_NOT_CHARGING
+        else:
+            status = _STATUS_UNKNOWN
+        msg = cls(
+            header=self._header(stamp_ns, log, topics.BODY_FRAME), voltage=float(voltage_v), temperature=math.nan,
+            current=current, charge=math.nan, capacity=math.nan, design_capacity=math.nan,
+            percentage=float(remaining), power_supply_status=status,
+            power_supply_health=0, power_supply_technology=0, present=True,  # UNKNOWN, UNKNOWN
+            cell_voltage=np.zeros(0, dtype=np.float32), cell_temperature=np.zeros(0, dtype=np.float32),
+            location="", serial_number="",
+        )
+        self._put(topics.BATTERY, log, msg, 120)
+
+    def record_action(self, action: Action | int, *, log_time_ns: int | None = None) -> None:
+        """The chosen :class:`flight.Action` (its index; ``UInt8`` has no header: the log time is its time)."""
+        log = self._log_time(log_time_ns)
+        msg = self._types[topics.ACTION.msgtype](data=int(Action(int(action))))
+        self._put(topics.ACTION, log, msg, 1)
+
+    def record_q_values(self, q_values: Sequence[float] | npt.ArrayLike, *, log_time_ns: int | None = None) -> None:
+        """The controller's Q-values (one per action, :class:`flight.Action` order)."""
+        self._put_array(topics.Q_VALUES, "action", q_values, log_time_ns)
+
+    def record_attention(self, weights: Sequence[float] | npt.ArrayLike, *, log_time_ns: int | None = None) -> None:
+        """DARQN's temporal attention weights over the window (L values, oldest first)."""
+        self._put_array(topics.ATTENTION, "window", weights, log_time_ns)
+
+    def record_event(
+        self,
+        kind: str,
+        message: str,
+        values: Mapping[str, object] | None = None,
+        *,
+        level: int | None = None,
+        stamp_ns: int | None = None,
+        log_time_ns: int | None = None,
+    ) -> None:
+        """A state change, failsafe, collision, warning or stop (``kind`` in :data:`gcs_plugin.topics.EVENT_KINDS`).
+
+        ``values`` become ``KeyValue`` pairs after ``kind`` (values as ``str``); ``level`` defaults to
+        OK for state/stop, WARN for warning, ERROR for failsafe/collision.
+        """
+        if kind not in topics.EVENT_KINDS:
+            raise ValueError(f"record_event: kind must be one of {topics.EVENT_KINDS}, got {kind!r}")
+        log = self._log_time(log_time_ns)
+        ty = self._types
+        kv = ty["diagnostic_msgs/msg/KeyValue"]
+        pairs = [kv(key="kind", value=kind)] + [kv(key=str(k), value=str(v)) for k, v in (values or {}).items()]
+        status = ty["diagnostic_msgs/msg/DiagnosticStatus"](
+            level=_LEVELS[kind] if level is None else int(level), name=topics.EVENT_NAME, message=str(message),
+            hardware_id="", values=pairs,
+        )
+        msg = ty[topics.EVENTS.msgtype](header=self._header(stamp_ns, log, topics.BODY_FRAME), status=[status])
+        self._put(topics.EVENTS, log, msg, 64 + len(message))
+
+    # -- helpers -----------------------------------------------------------------------------------
+    @staticmethod
+    def _log_time(log_time_ns: int | None) -> int:
+        return time.time_ns() if log_time_ns is None else int(log_time_ns)
+
+    def _header(self, stamp_ns: int | None, log_ns: int, frame_id: str) -> Any:
+        ns = log_ns if stamp_ns is None else int(stamp_ns)
+        stamp = self._types["builtin_interfaces/msg/Time"](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+        return self._types["std_msgs/msg/Header"](stamp=stamp, frame_id=frame_id)
+
+    def _twist(self, vx: float, vy: float, vz: float, wx: float, wy: float, wz: float) -> Any:
+        vec = self._types["geometry_msgs/msg/Vector3"]
+        return self._types["geometry_msgs/msg/Twist"](linear=vec(x=vx, y=vy, z=vz), angular=vec(x=wx, y=wy, z=wz))
+
+    def _put_array(
+        self, topic: topics.Topic, label: str, values: Sequence[float] | npt.ArrayLike, log: int | None
+    ) -> None:
+        log_ns = self._log_time(log)
+        data = np.asarray(values, dtype=np.float32).reshape(-1)
+        ty = self._types
+        dim = ty["std_msgs/msg/MultiArrayDimension"](label=label, size=int(data.size), stride=int(data.size))
+        layout = ty["std_msgs/msg/MultiArrayLayout"](dim=[dim], data_offset=0)
+        self._put(topic, log_ns, ty[topic.msgtype](layout=layout, data=data), 4 * int(data.size) + 32)
+
+    def _put(self, topic: topics.Topic, log_ns: int, msg: Any, size: int) -> None:
+        cfg = self.config
+        with self._cond:
+            if not self._opened or self._closing or self._error is not None:
+                self._dropped[topic.name] = self._dropped.get(topic.name, 0) + 1
+                return
+            while self._queue and (len(self._queue) >= cfg.max_queue or self._queue_bytes + size > cfg.max_queue_bytes):
+                if cfg.drop == "newest":
+                    self._dropped[topic.name] = self._dropped.get(topic.name, 0) + 1
+                    return
+                old = self._queue.popleft()
+                self._queue_bytes -= old.size
+                self._dropped[old.topic.name] = self._dropped.get(old.topic.name, 0) + 1
+            self._queue.append(_Item(topic, log_ns, msg, size))
+            self._queue_bytes += size
+            self._recorded += 1
+            self._high_water = max(self._high_water, len(self._queue))
+            self._cond.notify()
+
+    # -- writer thread -----------------------------------------------------------------------------
+    def _run(self) -> None:
+        seg: _Segment | None = None
+        index = 0
+        last_flush = time.monotonic()
+        try:
+            while True:
+                with self._cond:
+                    if not self._queue and not self._closing:
+                        self._cond.wait(timeout=min(self.config.flush_interval_s, 0.25))
+                    batch = list(self._queue)
+                    self._queue.clear()
+                    self._queue_bytes = 0
+                    closing = self._closing
+                for item in batch:
+                    if seg is None:
+                        seg = _Segment(self.path, index, self.config.storage, self._typestore)
+                        index += 1
+                    data = self._typestore.serialize_cdr(item.msg, item.topic.msgtype)
+                    seg.write(item.topic, item.log_time_ns, data)
+                    with self._cond:
+                        self._written += 1
+                        self._payload += len(data)
+                    if seg.bytes >= self.config.segment_bytes:
+                        self._finish(seg)
+                        seg = None
+                now = time.monotonic()
+                if seg is not None and now - seg.opened >= self.config.segment_s:
+                    self._finish(seg)
+                    seg = None
+                elif seg is not None and now - last_flush >= self.config.flush_interval_s:
+                    seg.flush()
+                    last_flush = now
+                if closing:
+                    break
+            if seg is not None:
+                self._finish(seg)
+                seg = None
+        except BaseException as err:  # kept for close(); the flight goes on without a recorder
+            with self._cond:
+                self._error = err
+                self._queue.clear()
+                self._queue_bytes = 0
+            if seg is not None:
+                seg.abort()
+
+    def _finish(self, seg: _Segment) -> None:
+        info = seg.close(self.config.fsync)
+        if info is None:
+            return
+        self._segments.append(info["file"])
+        for topic in info["topics"]:
+            name = topic["topic_metadata"]["name"]
+            self._topic_meta.setdefault(name, topic["topic_metadata"])
+            self._topic_counts[name] = self._topic_counts.get(name, 0) + int(topic["message_count"])
+        self._write_metadata()
+
+    def _write_metadata(self) -> None:
+        files = self._segments
+        count = sum(int(f["message_count"]) for f in files)
+        start = min((int(f["starting_time"]["nanoseconds_since_epoch"]) for f in files), default=0)
+        end = max(
+            (int(f["starting_time"]["nanoseconds_since_epoch"]) + int(f["duration"]["nanoseconds"]) for f in files),
+            default=0,
+        )
+        info = {
+            "version": BAG_VERSION,
+            "storage_identifier": self.config.storage,
+            "relative_file_paths": [f["path"] for f in files],
+            "duration": {"nanoseconds": max(0, end - start)},
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": count,
+            "topics_with_message_count": [
+                {"topic_metadata": meta, "message_count": self._topic_counts.get(name, 0)}
+                for name, meta in self._topic_meta.items()
+            ],
+            "compression_format": "",
+            "compression_mode": "",
+            "files": files,
+            "custom_data": {"writer": "uav-oa BagRecorder", "segment_s": str(self.config.segment_s)},
+            "ros_distro": "rosbags",
+        }
+        yaml = YAML(typ="safe")
+        yaml.default_flow_style = False
+        text = StringIO()
+        yaml.dump({"rosbag2_bagfile_information": info}, text)
+        target = self.path / "metadata.yaml"
+        tmp = target.with_suffix(".yaml.tmp")
+        with tmp.open("w", encoding="utf8") as fh:
+            fh.write(text.getvalue())
+            fh.flush()
+            if self.config.fsync:
+                os.fsync(fh.fileno())
+        os.replace(tmp, target)
+
+
+class _Segment:
+    """One rosbags bag in ``bag/.open_<i>/`` while it is written; its storage file moves up on close."""
+
+    def __init__(self, bag: Path, index: int, storage: str, typestore: Any) -> None:
+        self.bag = bag
+        self.index = index
+        self.tmpdir = bag / f".open_{index}"
+        plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+        self.suffix = ".mcap" if storage == "mcap" else ".db3"
+        self.writer = Writer(self.tmpdir, version=BAG_VERSION, storage_plugin=plugin)
+        try:
+            self.writer.open()
+        except (WriterError, OSError) as err:
+            raise RecorderError(f"cannot open bag segment {self.tmpdir}: {err}") from err
+        self.connections = {
+            topic.name: self.writer.add_connection(topic.name, topic.msgtype, typestore=typestore)
+            for topic in topics.ALL_TOPICS
+        }
+        self.opened = time.monotonic()
+        self.bytes = 0
+        self.count = 0
+
+    def write(self, topic: topics.Topic, log_ns: int, data: bytes | memoryview) -> None:
+        self.writer.write(self.connections[topic.name], log_ns, data)
+        self.bytes += len(data)
+        self.count += 1
+
+    def flush(self) -> None:
+        """MCAP: end the current chunk and push it to the OS, so a killed recorder leaves it salvageable."""
+        storage = self.writer.storage
+        close_chunk: Callable[[], None] | None = getattr(storage, "close_chunk", None)
+        chunk = getattr(storage, "chunk", None)
+        bio = getattr(storage, "bio", None)
+        if close_chunk is None or bio is None or chunk is None or not chunk.msgs:
+            return
+        close_chunk()
+        bio.flush()
+
+    def close(self, fsync: bool) -> dict[str, Any] | None:
+        """Close; move the storage file to ``bag/<bag>_<i><suffix>``; its metadata, or None if empty."""
+        if self.count == 0:
+            self.abort()
+            return None
+        self.writer.close()
+        src = self.tmpdir / f"{self.tmpdir.name}{self.suffix}"
+        name = f"{self.bag.name}_{self.index}{self.suffix}"
+        yaml = YAML(typ="safe")
+        meta = yaml.load((self.tmpdir / "metadata.yaml").read_text(encoding="utf8"))["rosbag2_bagfile_information"]
+        if fsync:
+            with src.open("rb") as fh:
+                os.fsync(fh.fileno())
+        os.replace(src, self.bag / name)
+        shutil.rmtree(self.tmpdir, ignore_errors=True)
+        file_info = dict(meta["files"][0])
+        file_info["path"] = name
+        return {"file": file_info, "topics": meta["topics_with_message_count"]}
+
+    def abort(self) -> None:
+        with contextlib.suppress(Exception):
+            self.writer.abort()
+        shutil.rmtree(self.tmpdir, ignore_errors=True)
