@@ -48,6 +48,8 @@ def _add_bench(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     st.add_argument("--duration", type=float, default=6.0, help="measured seconds per transport")
     st.add_argument("--load", type=int, default=1, help="busy processes standing in for the plugin (0: none)")
     st.add_argument("--json", action="store_true")
+    ctl = bench_sub.add_parser("control", help="Q-network inference Hz (incremental, batch 1) and updates/s")
+    ctl.add_argument("--json", action="store_true")
 
 
 def _add_sitl(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -100,6 +102,22 @@ def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--json", action="store_true", help="print the flight summary as one JSON line")
 
 
+def _add_train(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> argparse._SubParsersAction[
+    argparse.ArgumentParser
+]:
+    p = sub.add_parser("train", help="train the networks (resumable; runs span sessions)")
+    train_sub = p.add_subparsers(dest="train_command", required=True)
+    c = train_sub.add_parser("control", help="DQN / D3QN / DRQN / DARQN on the training curriculum")
+    c.add_argument("--algo", choices=("dqn", "d3qn", "drqn", "darqn"), default="darqn")
+    c.add_argument("--run-dir", type=Path, default=None, help="default runs/control/<algo>-seed<seed>")
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--env-steps", type=int, default=200_000, help="environment-step budget (same for every algo)")
+    c.add_argument("--threads", type=int, default=1, help="torch threads (1 on a shared 2-core machine)")
+    c.add_argument("--device", default="auto", help="auto (CUDA when present), cpu or cuda")
+    c.add_argument("--no-progress", action="store_true")
+    return train_sub
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The whole command line."""
     parser = argparse.ArgumentParser(prog="uav-oa", description=__doc__.splitlines()[0] if __doc__ else None)
@@ -108,6 +126,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_bench(sub)
     _add_sitl(sub)
     _add_fly(sub)
+    _add_train(sub)
     from gcs_plugin.analysis.cli import add_analyze_parser
 
     add_analyze_parser(sub)
@@ -162,6 +181,22 @@ def _dispatch(args: argparse.Namespace) -> int:
         from gcs_plugin.analysis.cli import main_analyze
 
         return main_analyze(args)
+    if args.command == "train" and args.train_command == "control":
+        from models.control.trainer import TrainConfig
+        from models.control.trainer import main as train_main
+
+        run_dir = args.run_dir or Path("runs") / "control" / f"{args.algo}-seed{args.seed}"
+        tcfg = TrainConfig(algo=args.algo, seed=args.seed, total_env_steps=_positive("env-steps", args.env_steps),
+                           torch_threads=args.threads, device=args.device, progress=not args.no_progress)
+        return train_main(tcfg, run_dir)
+    if args.command == "bench" and args.bench_command == "control":
+        import json
+
+        from models.control.bench import bench_control
+
+        bres = bench_control()
+        print(json.dumps(bres) if args.json else json.dumps(bres, indent=2))
+        return 0
     if args.command == "bench" and args.bench_command == "stream":
         import json
 

@@ -1,0 +1,150 @@
+"""``uav-oa bench control``: inference rate (batch 1, incremental) and update rate of each network.
+
+Measured in one run, with baselines from the same run so the speed-ups are ratios:
+
+* ``inference_hz[name]``: :meth:`IncrementalPolicy.step` calls per second (one new 84x84 frame each,
+  batch 1); ``baseline.darqn_full_window_hz``: the naive alternative, DARQN's full forward over the
+  L = 10 frame window at every step (10 encoder passes).
+* ``updates_per_s[name]``: :meth:`Learner.update` calls per second with the default TrainConfig
+  (32 TD targets; recurrent nets as 8 sequences of 4 targets, 14 frames each), replay sampling included;
+  ``baseline.darqn_naive_updates_per_s``: 32 independent windows of L + 1 frames (352 frames) per update.
+
+Each rate is the best of ``rounds`` timed rounds (the machine's cores are shared, so the best round is the
+least disturbed one); the medians are reported beside them.
+
+Threads: batch-1 inference runs with ``inference_threads`` (default 1) PyTorch threads. At batch 1 a second
+thread buys ~10-15 % on an idle machine, but when another process competes for the 2 cores, OpenMP's
+barriers make a 2-thread batch-1 step up to ~50x slower (seen here: DQN 1,400 Hz on 1 thread, 29 Hz median
+on 2 threads), so the flying policy should use one thread. Updates run with ``update_threads`` (default:
+PyTorch's default, the number of cores). The previous thread count is restored afterwards.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import statistics
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import torch
+
+from models.control.networks import NETWORKS, IncrementalPolicy, count_parameters, make_network
+from models.control.replay import ReplayBuffer, ReplayConfig
+from models.control.trainer import Learner, TrainConfig, resolve_device
+
+
+def _rates(fn: Callable[[int], object], calls: int, rounds: int, sync: Callable[[], None]) -> tuple[float, float]:
+    """(best, median) calls per second of ``fn(i)`` over ``rounds`` rounds of ``calls`` calls."""
+    rates = []
+    for _ in range(rounds):
+        sync()
+        t0 = time.perf_counter()
+        for i in range(calls):
+            fn(i)
+        sync()
+        rates.append(calls / (time.perf_counter() - t0))
+    return max(rates), statistics.median(rates)
+
+
+def _filled_replay(obs_size: int, frames: int, rng: np.random.Generator) -> ReplayBuffer:
+    replay = ReplayBuffer(ReplayConfig(capacity=frames + 64, frame_shape=(obs_size, obs_size)))
+    episode_len = 50
+    while replay.written < frames:
+        replay.start_episode(rng.random((obs_size, obs_size), dtype=np.float32))
+        for t in range(episode_len):
+            done = t == episode_len - 1
+            replay.add(int(rng.integers(3)), float(rng.normal()), done, False,
+                       rng.random((obs_size, obs_size), dtype=np.float32))
+    return replay
+
+
+def bench_control(
+    *,
+    steps: int = 300,
+    rounds: int = 5,
+    updates: int = 8,
+    device: str = "cpu",
+    seed: int = 0,
+    inference_threads: int = 1,
+    update_threads: int | None = None,
+) -> dict[str, Any]:
+    """Run the benchmark (see the module docstring); returns a JSON-ready dict."""
+    previous = torch.get_num_threads()
+    try:
+        return _bench(steps, rounds, updates, device, seed, inference_threads, update_threads or previous)
+    finally:
+        torch.set_num_threads(previous)
+
+
+def _bench(
+    steps: int, rounds: int, updates: int, device: str, seed: int, inference_threads: int, update_threads: int
+) -> dict[str, Any]:
+    dev = resolve_device(device)
+    torch.set_num_threads(inference_threads)
+    sync = torch.cuda.synchronize if dev.type == "cuda" else (lambda: None)
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    frames = torch.rand(64, 84, 84, device=dev) * 0.97 + 0.03
+    inference: dict[str, float] = {}
+    inference_median: dict[str, float] = {}
+    params: dict[str, int] = {}
+    for name in NETWORKS:
+        net = make_network(name).to(dev).eval()
+        params[name] = count_parameters(net)
+        policy = IncrementalPolicy(net)
+        for i in range(30):
+            policy.step(frames[i % 64])
+        def step(i: int, p: IncrementalPolicy = policy) -> object:
+            return p.step(frames[i % 64])
+
+        inference[name], inference_median[name] = _rates(step, steps, rounds, sync)
+
+    darqn = make_network("darqn").to(dev).eval()
+    window = torch.rand(1, darqn.window, 84, 84, device=dev)
+    mask = torch.ones(1, darqn.window, dtype=torch.bool, device=dev)
+
+    def full(_: int) -> object:
+        with torch.inference_mode():
+            return darqn(window, mask)
+
+    full(0)
+    full_hz, full_median = _rates(full, max(steps // 3, 10), rounds, sync)
+
+    torch.set_num_threads(update_threads)
+    replay = _filled_replay(84, 3_000, rng)
+    upd: dict[str, float] = {}
+    upd_median: dict[str, float] = {}
+
+    def update_rate(name: str, config: TrainConfig) -> tuple[float, float]:
+        learner = Learner(make_network(name), config, dev)
+        for _ in range(2):
+            learner.update(learner.sample(replay, rng))
+        return _rates(lambda _: learner.update(learner.sample(replay, rng)), updates, max(rounds // 2, 1), sync)
+
+    base = TrainConfig(device=str(dev), progress=False)
+    for name in NETWORKS:
+        upd[name], upd_median[name] = update_rate(name, dataclasses.replace(base, algo=name))
+    naive, naive_median = update_rate("darqn", dataclasses.replace(base, algo="darqn", seq_targets=1))
+    return {
+        "inference_hz": {k: round(v, 1) for k, v in inference.items()},
+        "updates_per_s": {k: round(v, 2) for k, v in upd.items()},
+        "inference_hz_median": {k: round(v, 1) for k, v in inference_median.items()},
+        "updates_per_s_median": {k: round(v, 2) for k, v in upd_median.items()},
+        "baseline": {
+            "darqn_full_window_hz": round(full_hz, 1),
+            "darqn_full_window_hz_median": round(full_median, 1),
+            "darqn_incremental_speedup": round(inference["darqn"] / full_hz, 2),
+            "darqn_naive_updates_per_s": round(naive, 2),
+            "darqn_naive_updates_per_s_median": round(naive_median, 2),
+            "darqn_amortised_update_speedup": round(upd["darqn"] / naive, 2),
+        },
+        "parameters": params,
+        "batch_size": base.batch_size,
+        "seq_targets": base.seq_targets,
+        "device": str(dev),
+        "inference_threads": inference_threads,
+        "update_threads": update_threads,
+        "rounds": rounds,
+    }
