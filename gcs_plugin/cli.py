@@ -118,6 +118,24 @@ def _add_train(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> argp
     return train_sub
 
 
+def _add_eval(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser("eval", help="steps until collision in Env-1..6 and energy in the hallway (resumable)")
+    p.add_argument("--policy", nargs="+", default=["straight", "random", "dqn", "d3qn", "drqn", "darqn"],
+                   choices=("straight", "random", "dqn", "d3qn", "drqn", "darqn"))
+    p.add_argument("--world", nargs="+", default=[f"Env-{i}" for i in range(1, 7)])
+    p.add_argument("--episodes", type=int, default=200)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--clean", action="store_true", help="clean depth instead of the paper's noisy depth")
+    p.add_argument("--checkpoint", action="append", default=[], metavar="NAME=PATH",
+                   help="weights of a network policy (default: shipped models/weights/NAME.pt)")
+    p.add_argument("--no-energy", action="store_true", help="skip the energy hallway")
+    p.add_argument("--energy-episodes", type=int, default=5, help="hallway flights per policy")
+    p.add_argument("--max-steps", type=int, default=1000, help="episode truncation (paper: 1000)")
+    p.add_argument("--out", type=Path, default=Path("results"), help="output folder (default: results)")
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--json", action="store_true")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The whole command line."""
     parser = argparse.ArgumentParser(prog="uav-oa", description=__doc__.splitlines()[0] if __doc__ else None)
@@ -127,6 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_sitl(sub)
     _add_fly(sub)
     _add_train(sub)
+    _add_eval(sub)
     from gcs_plugin.analysis.cli import add_analyze_parser
 
     add_analyze_parser(sub)
@@ -189,6 +208,22 @@ def _dispatch(args: argparse.Namespace) -> int:
         tcfg = TrainConfig(algo=args.algo, seed=args.seed, total_env_steps=_positive("env-steps", args.env_steps),
                            torch_threads=args.threads, device=args.device, progress=not args.no_progress)
         return train_main(tcfg, run_dir)
+    if args.command == "eval":
+        from models.evaluation.run import EvalConfig
+        from models.evaluation.run import main as eval_main
+
+        checkpoints = {}
+        for item in args.checkpoint:
+            name, sep, path = item.partition("=")
+            if not sep or not path:
+                raise ValueError(f"--checkpoint takes NAME=PATH, got {item!r}")
+            checkpoints[name] = Path(path)
+        ecfg = EvalConfig(policies=tuple(args.policy), worlds=tuple(args.world),
+                          episodes=_positive("episodes", args.episodes), seed=args.seed, noise=not args.clean,
+                          checkpoints=checkpoints, energy=not args.no_energy, progress=not args.no_progress,
+                          energy_episodes=_positive("energy-episodes", args.energy_episodes),
+                          max_episode_steps=_positive("max-steps", args.max_steps))
+        return eval_main(ecfg, args.out, as_json=args.json)
     if args.command == "bench" and args.bench_command == "control":
         import json
 

@@ -1,0 +1,320 @@
+"""``uav-oa eval``: the paper's table, measured in our worlds.
+
+* Steps until collision: each policy (straight, random, dqn, d3qn, drqn, darqn) in each test world
+  Env-1..Env-6, ``episodes`` episodes each (default 200); episode ``i`` resets with seed
+  ``seed + i`` so every policy meets the same start poses. The controller sees the paper's noisy
+  depth (``noise=True``, default) or clean depth. Episodes that reach the 1000-step truncation count
+  as 1000 and are reported as ``truncated``.
+* Energy: each policy flies the energy hallway (``Hallway``) from its start to its goal; Wh/m from the
+  battery model and the wobble count from :mod:`flight.metrics`.
+
+Work is sharded per (policy, world): each shard is one JSON file under ``out/shards`` written
+atomically when it completes, so an interrupted evaluation resumes where it stopped. The results are
+written as ``control_eval.json`` (one line, the contract below), ``control_eval.md`` and
+``control_eval.csv`` (the paper's table layout) and ``steps_until_collision.png``.
+
+JSON: ``{"steps_until_collision": {policy: {world: {"mean", "std", "episodes", "truncated"}}},
+"energy_wh_per_m": {policy: x}, "wobble_count": {policy: n}, "seed": s, "noise": bool}``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flight.metrics import flight_metrics
+
+POLICIES = ("straight", "random", "dqn", "d3qn", "drqn", "darqn")
+TEST_WORLDS = ("Env-1", "Env-2", "Env-3", "Env-4", "Env-5", "Env-6")
+PAPER_TABLE: dict[str, tuple[int, ...]] = {
+    "straight": (61, 58, 76, 65, 42, 27),
+    "random": (125, 176, 113, 162, 121, 42),
+    "dqn": (207, 229, 286, 634, 384, 162),
+    "d3qn": (248, 271, 297, 658, 414, 177),
+    "darqn": (323, 342, 326, 764, 652, 247),
+}
+"""Mean steps until collision in the paper's Table (DRQN is not in it)."""
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """What ``uav-oa eval`` runs."""
+
+    policies: tuple[str, ...] = POLICIES
+    worlds: tuple[str, ...] = TEST_WORLDS
+    episodes: int = 200
+    seed: int = 0
+    noise: bool = True
+    """The controller sees the paper's depth noise (as in the paper); False: clean depth."""
+    checkpoints: dict[str, Path] = field(default_factory=dict)
+    """Weights per network policy (default: the shipped ``models/weights/<name>.pt``)."""
+    energy: bool = True
+    """Also fly the energy hallway."""
+    energy_episodes: int = 5
+    max_episode_steps: int = 1000
+    progress: bool = True
+
+
+class _Agent:
+    """A policy over env observations: baselines, or a network through IncrementalPolicy."""
+
+    def __init__(self, name: str, checkpoint: Path | None, seed: int) -> None:
+        self.name = name
+        if name in ("straight", "random"):
+            from flight.policy import make_baseline
+
+            self._baseline: Any = make_baseline(name, seed)
+            self._net: Any = None
+        else:
+            from gcs_plugin.controllers import shipped_weights
+            from models.control.networks import IncrementalPolicy
+            from models.control.trainer import load_policy
+
+            path = checkpoint or shipped_weights(name)
+            if not path.exists():
+                raise FileNotFoundError(f"eval: no weights for {name!r} at {path}; pass --checkpoint {name}=PATH")
+            self._net = IncrementalPolicy(load_policy(path, algo=name))
+            self._baseline = None
+        self.last_attention: np.ndarray | None = None
+
+    def reset(self) -> None:
+        if self._net is not None:
+            self._net.reset()
+
+    def act(self, obs: np.ndarray) -> int:
+        if self._net is None:
+            return int(self._baseline.act(obs))
+        out = self._net.step(obs)
+        self.last_attention = None if out.attention is None else out.attention[0].detach().cpu().numpy()
+        return int(out.q[0].argmax().item())
+
+
+def _make_env(world: str, cfg: EvalConfig) -> Any:
+    from sim.env import EnvConfig, UavOAEnv
+    from sim.wrappers import DepthNoise
+
+    env: Any = UavOAEnv(world, EnvConfig(max_episode_steps=cfg.max_episode_steps))
+    return DepthNoise(env) if cfg.noise else env
+
+
+def _atomic_json(obj: Any, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(obj))
+    os.replace(tmp, path)
+
+
+def steps_shard(policy: str, world: str, cfg: EvalConfig) -> dict[str, Any]:
+    """Episodes of one (policy, world): steps of each, whether it collided."""
+    from tqdm import tqdm
+
+    agent = _Agent(policy, cfg.checkpoints.get(policy), cfg.seed)
+    env = _make_env(world, cfg)
+    steps, collided = [], []
+    try:
+        for i in tqdm(range(cfg.episodes), desc=f"{policy:>8s} {world}", file=sys.stderr, leave=False,
+                      disable=not cfg.progress):
+            obs, _ = env.reset(seed=cfg.seed + i)
+            agent.reset()
+            while True:
+                obs, _r, terminated, truncated, info = env.step(agent.act(obs))
+                if terminated or truncated:
+                    steps.append(int(info["steps"]))
+                    collided.append(bool(info["collision"]))
+                    break
+    finally:
+        env.close()
+    return {"policy": policy, "world": world, "steps": steps, "collided": collided, "seed": cfg.seed,
+            "noise": cfg.noise}
+
+
+def energy_shard(policy: str, cfg: EvalConfig) -> dict[str, Any]:
+    """The energy hallway, start to goal: Wh/m and wobbles per episode (failed runs are marked)."""
+    agent = _Agent(policy, cfg.checkpoints.get(policy), cfg.seed)
+    env = _make_env("Hallway", cfg)
+    runs = []
+    try:
+        for i in range(cfg.energy_episodes):
+            obs, info = env.reset(seed=cfg.seed + i)
+            agent.reset()
+            positions, actions = [info["position"]], []
+            while True:
+                a = agent.act(obs)
+                obs, _r, terminated, truncated, info = env.step(a)
+                actions.append(a)
+                positions.append(info["position"])
+                if terminated or truncated:
+                    break
+            m = flight_metrics(actions, np.asarray(positions), info["energy_wh"])
+            runs.append({"reached_goal": bool(info.get("goal_reached")), "energy_wh": m.energy_wh,
+                         "wh_per_m": m.energy_wh_per_m, "wobble_count": m.wobble_count,
+                         "path_m": m.path_length_m, "steps": m.steps,
+                         "path": np.asarray(positions)[:, :2].round(3).tolist()})
+    finally:
+        env.close()
+    return {"policy": policy, "runs": runs}
+
+
+def summarise(shards: Sequence[dict[str, Any]], energy: Sequence[dict[str, Any]], cfg: EvalConfig) -> dict[str, Any]:
+    """The JSON contract from the shards."""
+    table: dict[str, dict[str, Any]] = {}
+    for sh in shards:
+        s = np.asarray(sh["steps"], dtype=float)
+        table.setdefault(sh["policy"], {})[sh["world"]] = {
+            "mean": float(s.mean()), "std": float(s.std(ddof=1)) if len(s) > 1 else 0.0,
+            "episodes": len(s), "truncated": int(np.sum(s >= cfg.max_episode_steps)),
+        }
+    wh: dict[str, float | None] = {}
+    wobble: dict[str, float | None] = {}
+    for en in energy:
+        ok = [r for r in en["runs"] if r["reached_goal"] and r["wh_per_m"] is not None]
+        wh[en["policy"]] = float(np.mean([r["wh_per_m"] for r in ok])) if ok else None
+        wobble[en["policy"]] = float(np.mean([r["wobble_count"] for r in en["runs"]])) if en["runs"] else None
+    return {"steps_until_collision": table, "energy_wh_per_m": wh, "wobble_count": wobble, "seed": cfg.seed,
+            "noise": cfg.noise, "episodes": cfg.episodes}
+
+
+def markdown(result: dict[str, Any]) -> str:
+    """The paper's table layout: rows policies, columns worlds, mean +- std (paper's figure)."""
+    table = result["steps_until_collision"]
+    worlds = sorted({w for row in table.values() for w in row})
+    lines = ["| policy | " + " | ".join(worlds) + " | Wh/m (hallway) | wobbles |",
+             "|---|" + "---|" * (len(worlds) + 2)]
+    for policy, row in table.items():
+        cells = []
+        for w in worlds:
+            r = row.get(w)
+            if r is None:
+                cells.append("")
+                continue
+            paper = PAPER_TABLE.get(policy)
+            ref = f" ({paper[TEST_WORLDS.index(w)]})" if paper and w in TEST_WORLDS else ""
+            trunc = f", {r['truncated']} at 1000" if r["truncated"] else ""
+            cells.append(f"{r['mean']:.0f} +- {r['std']:.0f}{ref}{trunc}")
+        e = result["energy_wh_per_m"].get(policy)
+        wob = result["wobble_count"].get(policy)
+        cells.append("" if e is None else f"{e:.4f}")
+        cells.append("" if wob is None else f"{wob:.1f}")
+        lines.append(f"| {policy} | " + " | ".join(cells) + " |")
+    noise = "noisy" if result.get("noise") else "clean"
+    return "\n".join(lines) + (f"\n\nMean +- std of steps until collision over {result.get('episodes')} episodes per "
+                               f"world ({noise} depth, seed {result['seed']}); the paper's mean in parentheses.\n")
+
+
+def csv_text(result: dict[str, Any]) -> str:
+    rows = ["policy,world,mean,std,episodes,truncated"]
+    for policy, row in result["steps_until_collision"].items():
+        for world, r in row.items():
+            rows.append(f"{policy},{world},{r['mean']:.3f},{r['std']:.3f},{r['episodes']},{r['truncated']}")
+    return "\n".join(rows) + "\n"
+
+
+def bar_chart(result: dict[str, Any], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    table = result["steps_until_collision"]
+    policies = list(table)
+    worlds = sorted({w for row in table.values() for w in row})
+    fig, ax = plt.subplots(figsize=(10, 4.5), dpi=110)
+    width = 0.8 / max(len(policies), 1)
+    for k, p in enumerate(policies):
+        means = [table[p].get(w, {}).get("mean", math.nan) for w in worlds]
+        stds = [table[p].get(w, {}).get("std", 0.0) for w in worlds]
+        ax.bar(np.arange(len(worlds)) + k * width, means, width, yerr=stds, capsize=2, label=p)
+    ax.set_xticks(np.arange(len(worlds)) + width * (len(policies) - 1) / 2, worlds)
+    ax.set_ylabel("steps until collision")
+    ax.legend(ncol=len(policies), fontsize=8)
+    ax.set_title(f"Steps until collision ({'noisy' if result.get('noise') else 'clean'} depth)")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def run(cfg: EvalConfig, out: Path) -> dict[str, Any]:
+    """Every shard (resuming finished ones), then the tables, the chart and the JSON."""
+    tag = "noisy" if cfg.noise else "clean"
+    shard_dir = out / "shards" / f"{tag}-seed{cfg.seed}-n{cfg.episodes}"
+    shards = []
+    for policy in cfg.policies:
+        for world in cfg.worlds:
+            path = shard_dir / f"{policy}__{world}.json"
+            if path.exists():
+                shards.append(json.loads(path.read_text()))
+                continue
+            print(f"eval: {policy} in {world} ({cfg.episodes} episodes)", file=sys.stderr)
+            shard = steps_shard(policy, world, cfg)
+            _atomic_json(shard, path)
+            shards.append(shard)
+    energy = []
+    if cfg.energy:
+        for policy in cfg.policies:
+            path = shard_dir / f"{policy}__Hallway-energy.json"
+            if path.exists():
+                energy.append(json.loads(path.read_text()))
+                continue
+            en = energy_shard(policy, cfg)
+            _atomic_json(en, path)
+            energy.append(en)
+    result = summarise(shards, energy, cfg)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "control_eval.json").write_text(json.dumps(result) + "\n")
+    (out / "control_eval.md").write_text(markdown(result))
+    (out / "control_eval.csv").write_text(csv_text(result))
+    bar_chart(result, out / "steps_until_collision.png")
+    if energy:
+        energy_paths_png(energy, out / "hallway_paths.png")
+    return result
+
+
+def energy_paths_png(energy: Sequence[dict[str, Any]], path: Path) -> None:
+    """The flown paths in the energy hallway, one colour per policy."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sim.world_io import load_world
+    from sim.worlds.catalog import world_path
+
+    world = load_world(world_path("Hallway"))
+    fig, ax = plt.subplots(figsize=(8, 6), dpi=110)
+    for b in world.boxes:
+        c, s = math.cos(math.radians(b.yaw_deg)), math.sin(math.radians(b.yaw_deg))
+        hx, hy = b.size[0] / 2, b.size[1] / 2
+        xs = [b.center[0] + c * u - s * v for u, v in ((-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy), (-hx, -hy))]
+        ys = [b.center[1] + s * u + c * v for u, v in ((-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy), (-hx, -hy))]
+        ax.fill(xs, ys, color="0.6")
+    for k, en in enumerate(energy):
+        for j, r in enumerate(en["runs"]):
+            p = np.asarray(r["path"])
+            ax.plot(p[:, 0], p[:, 1], color=f"C{k}", lw=1.2, alpha=0.8, label=en["policy"] if j == 0 else None)
+    if world.goal is not None:
+        ax.plot(world.goal.x, world.goal.y, "*", color="gold", ms=16, label="goal")
+    ax.set_aspect("equal")
+    ax.legend(fontsize=8)
+    ax.set_title("Energy hallway: flown paths")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def main(cfg: EvalConfig, out: Path, as_json: bool = False) -> int:
+    """Entry point of ``uav-oa eval``."""
+    result = run(cfg, out)
+    text = markdown(result)
+    print(text, file=sys.stderr if as_json else sys.stdout)
+    print(f"eval: wrote {out}/control_eval.json, .md, .csv and PNGs", file=sys.stderr)
+    if as_json:
+        print(json.dumps(result))
+    return 0

@@ -1,0 +1,62 @@
+"""uav-oa eval: the JSON contract, tables, resume from shards, network and baseline policies."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+from gcs_plugin.cli import main
+from models.control.networks import make_network
+from models.control.trainer import export_policy
+
+
+def test_eval_contract_and_resume(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    torch.manual_seed(0)
+    ckpt = tmp_path / "dqn.pt"
+    export_policy(make_network("dqn"), ckpt)  # untrained weights: the format, not the skill, is tested
+    out = tmp_path / "results"
+    argv = ["eval", "--policy", "straight", "random", "dqn", "--world", "Env-5", "Env-6", "--episodes", "3",
+            "--seed", "7", "--checkpoint", f"dqn={ckpt}", "--out", str(out), "--no-progress", "--json",
+            "--energy-episodes", "1", "--max-steps", "150"]
+    assert main(argv) == 0
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    table = result["steps_until_collision"]
+    assert set(table) == {"straight", "random", "dqn"}
+    for policy in table:
+        assert set(table[policy]) == {"Env-5", "Env-6"}
+        for cell in table[policy].values():
+            assert cell["episodes"] == 3 and cell["mean"] > 0 and cell["std"] >= 0 and "truncated" in cell
+    assert set(result["energy_wh_per_m"]) == {"straight", "random", "dqn"}
+    assert set(result["wobble_count"]) == {"straight", "random", "dqn"}
+    assert result["seed"] == 7
+    for name in ("control_eval.json", "control_eval.md", "control_eval.csv", "steps_until_collision.png",
+                 "hallway_paths.png"):
+        assert (out / name).exists(), name
+    assert "| straight |" in (out / "control_eval.md").read_text()
+    # resume: finished shards are read back, not flown again
+    shards = sorted((out / "shards").rglob("*.json"))
+    stamps = [p.stat().st_mtime_ns for p in shards]
+    assert main(argv) == 0
+    again = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert again == result
+    assert [p.stat().st_mtime_ns for p in shards] == stamps
+
+
+def test_same_seed_same_figures(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    figs = []
+    for k in range(2):
+        argv = ["eval", "--policy", "random", "--world", "Env-6", "--episodes", "3", "--seed", "3", "--no-energy",
+                "--out", str(tmp_path / f"r{k}"), "--no-progress", "--json", "--max-steps", "150"]
+        assert main(argv) == 0
+        figs.append(json.loads(capsys.readouterr().out.strip().splitlines()[-1])["steps_until_collision"])
+    assert figs[0] == figs[1]
+
+
+def test_missing_weights_is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rc = main(["eval", "--policy", "darqn", "--world", "Env-1", "--episodes", "1", "--no-energy",
+               "--checkpoint", f"darqn={tmp_path / 'nope.pt'}", "--out", str(tmp_path)])
+    assert rc == 2
+    assert "nope.pt" in capsys.readouterr().err
