@@ -35,7 +35,9 @@ def _add_sim(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     lst.add_argument("--json", action="store_true")
 
 
-def _add_bench(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+def _add_bench(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> argparse._SubParsersAction[
+    argparse.ArgumentParser
+]:
     p = sub.add_parser("bench", help="benchmarks (figures on this machine, baselines measured in the same run)")
     bench_sub = p.add_subparsers(dest="bench_command", required=True)
     s = bench_sub.add_parser("sim", help="environment steps/s, render and physics cost, pinned to one core")
@@ -50,6 +52,7 @@ def _add_bench(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     st.add_argument("--json", action="store_true")
     ctl = bench_sub.add_parser("control", help="Q-network inference Hz (incremental, batch 1) and updates/s")
     ctl.add_argument("--json", action="store_true")
+    return bench_sub
 
 
 def _add_sitl(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -141,11 +144,18 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="uav-oa", description=__doc__.splitlines()[0] if __doc__ else None)
     sub = parser.add_subparsers(dest="command", required=True)
     _add_sim(sub)
-    _add_bench(sub)
+    bench_sub = _add_bench(sub)
     _add_sitl(sub)
     _add_fly(sub)
-    _add_train(sub)
+    train_sub = _add_train(sub)
     _add_eval(sub)
+    from models.depth.cli import add_depth_commands
+
+    dataset_sub = sub.add_parser("dataset", help="export training data").add_subparsers(
+        dest="dataset_command", required=True)
+    depth_sub = sub.add_parser("depth", help="the depth network: predict, evaluate, ship").add_subparsers(
+        dest="depth_command", required=True)
+    add_depth_commands(train_sub, dataset_sub, depth_sub, bench_sub)
     from gcs_plugin.analysis.cli import add_analyze_parser
 
     add_analyze_parser(sub)
@@ -159,6 +169,9 @@ def _positive(name: str, value: int) -> int:
 
 
 def _dispatch(args: argparse.Namespace) -> int:
+    depth_main = getattr(args, "depth_main", None)
+    if depth_main is not None:  # uav-oa train/dataset/bench depth, uav-oa depth ...
+        return int(depth_main(args))
     if args.command == "sim":
         if args.sim_command == "view":
             from sim.view import ViewConfig
@@ -314,13 +327,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Console-script entry point."""
     from flight.errors import FlightError
     from gcs_plugin.errors import PluginError
+    from models.depth.errors import DepthError
     from sim.errors import SimError
 
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return _dispatch(args)
-    except (FlightError, SimError, PluginError, ValueError, FileNotFoundError) as err:
+    except (FlightError, SimError, PluginError, DepthError, ValueError, FileNotFoundError) as err:
         print(f"uav-oa: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

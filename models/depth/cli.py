@@ -1,0 +1,253 @@
+"""Command-line parsers of the depth network, for ``uav-oa`` to mount (and ``python -m models.depth.cli``).
+
+:func:`add_depth_commands` adds ``depth`` to the ``train``, ``dataset`` and ``bench`` groups and
+``predict``, ``evaluate``, ``ship`` to the ``depth`` group; every parser it adds sets
+``depth_main`` (call ``args.depth_main(args)``; it returns the exit code). Stand-alone:
+``python -m models.depth.cli {dataset,train,predict,evaluate,ship,bench} ...``. Errors of the
+depth package (all ``ValueError`` subclasses) print one ``error:`` line and exit with 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from models.depth.errors import DepthCheckpointError, DepthError
+
+if TYPE_CHECKING:
+    _Sub = argparse._SubParsersAction[argparse.ArgumentParser]
+
+
+# ---- handlers ----------------------------------------------------------------------------------
+
+
+def main_dataset(args: argparse.Namespace) -> int:
+    """``dataset depth``: export the RGB-D splits."""
+    from models.depth.dataset import ExportConfig, default_splits, export_dataset
+
+    splits = default_splits(args.train_per_world, args.val_per_world, args.shift_per_world,
+                            args.shift_test_per_world, args.test_per_world)
+    cfg = ExportConfig(out_dir=str(args.out), seed=args.seed, size=args.size, shard_size=args.shard_size,
+                       splits=splits, compress=not args.no_compress)
+    t0 = time.perf_counter()
+    paths = export_dataset(cfg, progress=not args.no_progress, only=args.splits or None)
+    splits_summary: dict[str, Any] = {}
+    summary = {"out": str(args.out), "splits": splits_summary, "elapsed_s": round(time.perf_counter() - t0, 1)}
+    for name, path in paths.items():
+        m = json.loads(path.read_text())
+        size = sum((path.parent / s["file"]).stat().st_size for s in m["shards"])
+        splits_summary[name] = {"manifest": str(path), "count": m["count"], "bytes": size,
+                                   "elapsed_s": m["elapsed_s"]}
+    print(json.dumps(summary) if args.json else json.dumps(summary, indent=2))
+    return 0
+
+
+def main_train(args: argparse.Namespace) -> int:
+    """``train depth``: train or fine-tune (resumes ``RUN_DIR/last.pt`` unless ``--fresh``)."""
+    from models.depth.networks import DiscriminatorConfig, GeneratorConfig
+    from models.depth.train import TrainConfig, train
+
+    finetune = args.finetune is not None
+    run_dir = args.run_dir or Path("runs/depth-ft" if finetune else "runs/depth")
+    if args.fresh and (run_dir / "last.pt").exists():
+        raise DepthCheckpointError(
+            f"{run_dir / 'last.pt'} exists; --fresh will not overwrite a run (pick another --run-dir)"
+        )
+    cfg = TrainConfig(
+        data_dir=str(args.data), run_dir=str(run_dir),
+        train_split=args.train_split or ("shift_train" if finetune else "train"),
+        val_split=args.val_split or ("shift_test" if finetune else "val"),
+        batch_size=args.batch, lr=args.lr, lambda_l1=args.lambda_l1, budget_s=args.budget_min * 60.0,
+        max_steps=args.max_steps, checkpoint_every_s=args.checkpoint_min * 60.0, threads=args.threads,
+        seed=args.seed, finetune_from=str(args.finetune) if finetune else None, train_limit=args.train_limit,
+        val_limit=args.val_limit,
+    )  # fmt: skip
+    gcfg = GeneratorConfig(input_size=args.input_size, base_filters=args.filters, scaling=args.scaling)
+    dcfg = DiscriminatorConfig(base_filters=args.disc_filters)
+    res = train(cfg, gcfg, dcfg, progress=not args.no_progress, resume=not args.fresh)
+    summary = {"run_dir": str(res.run_dir), "step": res.step, "elapsed_s": round(res.elapsed_s, 1),
+               "last": str(res.last), "best": str(res.best) if res.best else None,
+               "val": {k: v for k, v in res.val.items() if k != "event"}}
+    print(json.dumps(summary) if args.json else json.dumps(summary, indent=2))
+    return 0
+
+
+def main_predict(args: argparse.Namespace) -> int:
+    """``depth predict``: coloured (and with ``--metric`` 16-bit mm) depth PNGs of image files."""
+    from models.depth.estimator import DepthEstimator
+    from models.depth.predict import predict_images
+
+    est = DepthEstimator.load(args.checkpoint, threads=args.threads)
+    written = predict_images(args.images, args.out, metric=args.metric, estimator=est)
+    if args.json:
+        print(json.dumps({"files": [str(p) for p in written]}))
+    else:
+        for p in written:
+            print(p)
+    return 0
+
+
+def main_evaluate(args: argparse.Namespace) -> int:
+    """``depth evaluate``: the paper's table and the test-world metrics (Markdown + JSON)."""
+    from models.depth.evaluate import EvalConfig
+    from models.depth.evaluate import main as eval_main
+
+    cfg = EvalConfig(checkpoint=str(args.checkpoint), finetuned=str(args.finetuned) if args.finetuned else None,
+                     data_dir=str(args.data), out_dir=str(args.out), limit=args.limit, threads=args.threads)
+    return eval_main(cfg, as_json=args.json)
+
+
+def main_ship(args: argparse.Namespace) -> int:
+    """``depth ship``: a training checkpoint's generator -> ``models/weights/depth_g.pt`` (fp16)."""
+    from models.depth.train import ship_generator
+
+    path = ship_generator(args.checkpoint, args.out, half=not args.fp32)
+    print(json.dumps({"written": str(path), "bytes": path.stat().st_size}))
+    return 0
+
+
+def main_bench(args: argparse.Namespace) -> int:
+    """``bench depth``: FPS ours vs the paper-size reference, and delta1 on the test worlds."""
+    from models.depth.bench import main as bench_main
+
+    return bench_main(str(args.checkpoint) if args.checkpoint else None, args.threads, args.seconds,
+                      args.views_per_world, as_json=args.json)
+
+
+# ---- parsers ------------------------------------------------------------------------------------
+
+
+def add_dataset_parser(sub: _Sub) -> argparse.ArgumentParser:
+    """``dataset depth``."""
+    p = sub.add_parser("depth", help="export RGB-D pairs for the depth network (Depth-*, Shift-*, Env-* views)")
+    p.add_argument("--out", type=Path, default=Path("runs/depth-data"), help="root folder (default runs/depth-data)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--size", type=int, default=128, help="side of the square pairs (default 128)")
+    p.add_argument("--splits", nargs="+", default=None,
+                   help="only these splits (train val shift_train shift_test test; default all)")
+    p.add_argument("--train-per-world", type=int, default=1000, help="augmented pairs per Depth-* world")
+    p.add_argument("--val-per-world", type=int, default=50, help="held-out views per Depth-* world")
+    p.add_argument("--shift-per-world", type=int, default=1000, help="augmented pairs per Shift-* world")
+    p.add_argument("--shift-test-per-world", type=int, default=150, help="held-out views per Shift-* world")
+    p.add_argument("--test-per-world", type=int, default=200, help="views per test world Env-1..6")
+    p.add_argument("--shard-size", type=int, default=1000, help="pairs per .npz shard")
+    p.add_argument("--no-compress", action="store_true", help="np.savez instead of savez_compressed")
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(depth_main=main_dataset)
+    return p
+
+
+def add_train_parser(sub: _Sub) -> argparse.ArgumentParser:
+    """``train depth``."""
+    p = sub.add_parser("depth", help="train (or fine-tune) the pix2pix depth network; resumes RUN_DIR/last.pt")
+    p.add_argument("--data", type=Path, default=Path("runs/depth-data"), help="exported dataset root")
+    p.add_argument("--run-dir", type=Path, default=None,
+                   help="checkpoints, log.jsonl, samples/ (default runs/depth, runs/depth-ft with --finetune)")
+    p.add_argument("--budget-min", type=float, default=60.0, help="total training minutes of the run (all sessions)")
+    p.add_argument("--max-steps", type=int, default=None, help="stop at this step as well")
+    p.add_argument("--checkpoint-min", type=float, default=5.0, help="minutes between checkpoints (default 5)")
+    p.add_argument("--batch", type=int, default=8)
+    p.add_argument("--lr", type=float, default=2e-4)
+    p.add_argument("--lambda-l1", type=float, default=100.0)
+    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--finetune", type=Path, default=None,
+                   help="fine-tune this Depth-trained checkpoint on shift_train with the encoder frozen")
+    p.add_argument("--train-split", default=None, help="default train (shift_train with --finetune)")
+    p.add_argument("--val-split", default=None, help="default val (shift_test with --finetune)")
+    p.add_argument("--train-limit", type=int, default=None, help="use only the first N training pairs")
+    p.add_argument("--val-limit", type=int, default=300, help="validation pairs scored per checkpoint")
+    p.add_argument("--input-size", type=int, default=128, help="generator input side (new runs only)")
+    p.add_argument("--filters", type=int, default=32, help="generator base filters (new runs only)")
+    p.add_argument("--disc-filters", type=int, default=32, help="discriminator base filters (new runs only)")
+    p.add_argument("--scaling", choices=("log", "linear"), default="log", help="depth output scaling (new runs)")
+    p.add_argument("--fresh", action="store_true", help="refuse to resume; fail if RUN_DIR/last.pt exists")
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(depth_main=main_train)
+    return p
+
+
+def add_depth_group(sub: _Sub) -> None:
+    """``predict``, ``evaluate`` and ``ship`` under the ``depth`` group."""
+    pr = sub.add_parser("predict", help="depth PNGs of image files (coloured; --metric adds 16-bit mm)")
+    pr.add_argument("images", nargs="+", type=Path, help="image files")
+    pr.add_argument("--out", type=Path, required=True, help="output folder")
+    pr.add_argument("--metric", action="store_true", help="also OUT/depth_mm/<stem>.png, 16-bit millimetres")
+    pr.add_argument("--checkpoint", type=Path, default=None, help="default: models/weights/depth_g.pt")
+    pr.add_argument("--threads", type=int, default=None)
+    pr.add_argument("--json", action="store_true")
+    pr.set_defaults(depth_main=main_predict)
+    ev = sub.add_parser("evaluate", help="the paper's depth table + metrics on Env-1..6 (Markdown + JSON)")
+    ev.add_argument("--checkpoint", type=Path, default=Path("runs/depth/best.pt"))
+    ev.add_argument("--finetuned", type=Path, default=Path("runs/depth-ft/best.pt"))
+    ev.add_argument("--data", type=Path, default=Path("runs/depth-data"))
+    ev.add_argument("--out", type=Path, default=Path("runs/depth/eval"))
+    ev.add_argument("--limit", type=int, default=None, help="score only the first N pairs of each split")
+    ev.add_argument("--threads", type=int, default=1)
+    ev.add_argument("--json", action="store_true")
+    ev.set_defaults(depth_main=main_evaluate)
+    sh = sub.add_parser("ship", help="a training checkpoint's generator -> models/weights/depth_g.pt")
+    sh.add_argument("checkpoint", type=Path)
+    sh.add_argument("--out", type=Path, default=Path("models/weights/depth_g.pt"))
+    sh.add_argument("--fp32", action="store_true", help="keep float32 weights (default float16)")
+    sh.set_defaults(depth_main=main_ship)
+
+
+def add_bench_parser(sub: _Sub) -> argparse.ArgumentParser:
+    """``bench depth``."""
+    p = sub.add_parser("depth", help="generator FPS vs the paper-size unet_256/64, delta1 on Env-1..6")
+    p.add_argument("--checkpoint", type=Path, default=None, help="default: models/weights/depth_g.pt")
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--seconds", type=float, default=3.0, help="timed seconds per network")
+    p.add_argument("--views-per-world", type=int, default=50, help="Env views for delta1 (0: skip)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(depth_main=main_bench)
+    return p
+
+
+def add_depth_commands(train_sub: _Sub | None, dataset_sub: _Sub | None, depth_sub: _Sub | None,
+                       bench_sub: _Sub | None) -> None:
+    """Mount the depth commands on the main CLI's subparser groups (None skips a group)."""
+    if train_sub is not None:
+        add_train_parser(train_sub)
+    if dataset_sub is not None:
+        add_dataset_parser(dataset_sub)
+    if depth_sub is not None:
+        add_depth_group(depth_sub)
+    if bench_sub is not None:
+        add_bench_parser(bench_sub)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The stand-alone parser of ``python -m models.depth.cli``."""
+    parser = argparse.ArgumentParser(prog="python -m models.depth.cli", description="the uav-oa depth network")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name, adder in (("dataset", add_dataset_parser), ("train", add_train_parser), ("bench", add_bench_parser)):
+        group = sub.add_parser(name).add_subparsers(dest=f"{name}_command", required=True)
+        adder(group)
+    add_depth_group(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Stand-alone entry point."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.depth_main(args))
+    except (DepthError, ValueError, FileNotFoundError) as err:
+        print(f"uav-oa: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("uav-oa: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,133 @@
+"""``DepthEstimator``: camera RGB frame -> metric depth, with a trained generator.
+
+The frame (``uint8 (H, W, 3)``, RGB order, the camera model's size) is area-resized to the
+generator's square input -- the squash that keeps both fields of view, exactly how the training
+pairs were made -- run through the generator in eval mode (BatchNorm running statistics, no
+dropout: a deterministic estimate rather than pix2pix's sampled one) under ``torch.inference_mode``,
+and the depth is resized back to the camera's size (bilinear). Output: float32 metres, every pixel
+in the valid range 0.3-10 m (far/unknown reads as 10 m, as in the controller's observation).
+"""
+
+from __future__ import annotations
+
+import os
+from importlib.resources import files
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+import torch
+
+from flight.camera import CameraModel
+from models.depth.checkpoint import generator_from_checkpoint, load_checkpoint
+from models.depth.errors import DepthCheckpointError, DepthInputError
+from models.depth.networks import UNetGenerator, denormalize_depth
+
+F32 = npt.NDArray[np.float32]
+
+
+def default_weights_path() -> Path:
+    """The shipped generator, ``models/weights/depth_g.pt``."""
+    return Path(str(files("models") / "weights" / "depth_g.pt"))
+
+
+class DepthEstimator:
+    """A loaded generator plus the camera whose frames it reads."""
+
+    def __init__(
+        self,
+        generator: UNetGenerator,
+        camera: CameraModel | None = None,
+        threads: int | None = None,
+        meta: dict[str, Any] | None = None,
+    ) -> None:
+        """``threads`` sets torch's (process-wide) intra-op threads; None leaves them as they are."""
+        if threads is not None:
+            if threads < 1:
+                raise ValueError(f"threads must be >= 1, got {threads}")
+            torch.set_num_threads(threads)
+        self.generator = generator.eval()
+        for p in self.generator.parameters():
+            p.requires_grad_(False)
+        self.camera = camera or CameraModel()
+        self.meta = dict(meta or {})
+        s = generator.config.input_size
+        self._x = torch.empty((1, 3, s, s), dtype=torch.float32)  # the batch-1 input, reused
+
+    @classmethod
+    def load(
+        cls, path: str | os.PathLike[str] | None = None, camera: CameraModel | None = None, threads: int | None = None
+    ) -> DepthEstimator:
+        """From a depth checkpoint (default: the shipped weights), loaded with ``weights_only=True``.
+
+        Raises:
+            DepthCheckpointError: missing file, not a depth checkpoint, or weights that do not fit.
+        """
+        p = Path(path) if path is not None else default_weights_path()
+        if path is None and not p.is_file():
+            raise DepthCheckpointError(f"no shipped depth weights at {p}; train with `uav-oa train depth` "
+                                       "or pass a checkpoint")
+        ckpt = load_checkpoint(p)
+        return cls(generator_from_checkpoint(ckpt, str(p)), camera, threads, ckpt.get("meta", {}))
+
+    @property
+    def input_size(self) -> int:
+        """Side of the generator's square input (pixels)."""
+        return self.generator.config.input_size
+
+    def _check(self, rgb: np.ndarray, expect_hw: tuple[int, int] | None) -> None:
+        if not isinstance(rgb, np.ndarray):
+            raise DepthInputError(f"expected a numpy uint8 (H, W, 3) RGB image, got {type(rgb).__name__}")
+        if rgb.ndim != 3 or rgb.shape[2] != 3:
+            raise DepthInputError(f"expected an (H, W, 3) RGB image, got shape {rgb.shape}")
+        if rgb.dtype != np.uint8:
+            raise DepthInputError(f"expected a uint8 RGB image, got dtype {rgb.dtype}")
+        if expect_hw is not None and rgb.shape[:2] != expect_hw:
+            h, w = expect_hw
+            raise DepthInputError(
+                f"expected an image of the camera model's size {w}x{h} (H, W = {h}, {w}), got "
+                f"{rgb.shape[1]}x{rgb.shape[0]}; use predict_image() for images of other sizes"
+            )
+
+    def predict_net(self, rgb: np.ndarray) -> F32:
+        """(S, S, 3) uint8 at the network's input size -> (S, S) metres (no resizing)."""
+        s = self.input_size
+        self._check(rgb, (s, s))
+        with torch.inference_mode():
+            x = self._x
+            x[0].copy_(torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1))  # (3, S, S)
+            x.mul_(1.0 / 127.5).sub_(1.0)
+            depth = denormalize_depth(self.generator(x)[0, 0], self.generator.config)  # (S, S)
+            return np.asarray(depth.numpy(), dtype=np.float32).copy()
+
+    def _run(self, rgb: np.ndarray, out_wh: tuple[int, int]) -> F32:
+        s = self.input_size
+        small = rgb if rgb.shape[:2] == (s, s) else cv2.resize(rgb, (s, s), interpolation=cv2.INTER_AREA)
+        depth = self.predict_net(np.asarray(small, dtype=np.uint8))
+        if out_wh != (s, s):
+            return np.asarray(cv2.resize(depth, out_wh, interpolation=cv2.INTER_LINEAR), dtype=np.float32)
+        return depth
+
+    def predict(self, rgb: np.ndarray, size: tuple[int, int] | None = None) -> F32:
+        """Camera frame ``uint8 (camera.height, camera.width, 3)`` -> float32 metres at the camera's
+        size, or at ``size = (width, height)`` (e.g. ``(84, 84)`` for the controller).
+
+        Raises:
+            DepthInputError: not a uint8 RGB image of the camera model's size.
+        """
+        cam = self.camera
+        self._check(rgb, (cam.height, cam.width))
+        return self._run(rgb, size or (cam.width, cam.height))
+
+    def predict_image(self, rgb: np.ndarray) -> F32:
+        """Any ``uint8 (H, W, 3)`` RGB image -> float32 metres at (H, W).
+
+        The image is squashed to the network's square input, so its metric scale is right only for
+        a camera with about the training camera's fields of view (90 x 74 deg).
+        """
+        self._check(rgb, None)
+        if min(rgb.shape[:2]) < 8:
+            raise DepthInputError(f"image of {rgb.shape[1]}x{rgb.shape[0]} is too small (at least 8x8)")
+        return self._run(rgb, (rgb.shape[1], rgb.shape[0]))

@@ -1,0 +1,280 @@
+"""``uav-oa depth evaluate``: the paper's depth table, plus AbsRel / RMSE / delta on the test worlds.
+
+Table 1 (the paper's layout, "Depth network's quantitative analysis"):
+
+=============================  =========================  ==================  ==================
+Training set                   Testing set                Training L1, cGAN   Testing L1, cGAN
+=============================  =========================  ==================  ==================
+Depth-* (simulated)            Depth-* held-out views     ...                 ...
+Depth-* (same training)        Shift-* held-out views     ...                 ...
+Depth-* + fine-tune on Shift   Shift-* held-out views     ...                 ...
+=============================  =========================  ==================  ==================
+
+``L1`` is the generator's L1 in its normalised output space (-1, 1) (what the training minimises,
+as the paper's numbers are); ``cGAN`` is the discriminator's loss ``0.5 * (BCE(D(x, y), 1) +
+BCE(D(x, G(x)), 0))`` (``ln 2 = 0.693`` at equilibrium); training values are the means over the last
+10 % of the logged training steps. Beside them: L1 (m), AbsRel, RMSE (m) and delta1 on valid pixels
+(:mod:`models.depth.metrics`). Table 2: the same metrics per test world Env-1..6 and over all.
+Written as ``report.md`` and ``report.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import torch
+
+from models.depth.checkpoint import config_from_dict, generator_from_checkpoint, load_checkpoint
+from models.depth.dataset import DepthSplit, depth_mm_to_m, load_split
+from models.depth.errors import DepthCheckpointError
+from models.depth.losses import discriminator_loss, l1_loss
+from models.depth.metrics import MetricAccumulator
+from models.depth.networks import (
+    DiscriminatorConfig,
+    PatchDiscriminator,
+    UNetGenerator,
+    denormalize_depth,
+    normalize_depth,
+    normalize_rgb,
+)
+
+
+@torch.inference_mode()
+def evaluate_generator(
+    gen: UNetGenerator,
+    split: DepthSplit,
+    disc: PatchDiscriminator | None = None,
+    batch: int = 32,
+    threads: int | None = None,
+    idx: npt.NDArray[np.int64] | None = None,
+) -> dict[str, Any]:
+    """Metrics of ``gen`` (eval mode) on a split, or on its pairs ``idx``.
+
+    Keys: ``l1`` (normalised space), ``cgan`` (D loss; None without ``disc``), the
+    :class:`~models.depth.metrics.DepthMetrics` fields, ``n_images``. Leaves both nets in eval mode.
+    """
+    if threads is not None:
+        torch.set_num_threads(threads)
+    gen.eval()
+    if disc is not None:
+        disc.eval()
+    gcfg = gen.config
+    acc = MetricAccumulator(gcfg.min_depth_m, gcfg.max_depth_m)
+    order = np.arange(len(split.rgb)) if idx is None else np.asarray(idx)
+    l1_sum, cgan_sum, n = 0.0, 0.0, 0
+    for i in range(0, len(order), batch):
+        sel = order[i : i + batch]
+        x = normalize_rgb(torch.from_numpy(np.ascontiguousarray(split.rgb[sel])).permute(0, 3, 1, 2))
+        true_m = depth_mm_to_m(split.depth_mm[sel])  # (B, S, S) metres, inf = no return
+        y = normalize_depth(torch.from_numpy(true_m)[:, None], gcfg)
+        fake = gen(x)  # (B, 1, S, S)
+        k = len(sel)
+        l1_sum += float(l1_loss(fake, y)) * k
+        if disc is not None:
+            cgan_sum += float(discriminator_loss(disc(x, y), disc(x, fake)).total) * k
+        acc.add(denormalize_depth(fake[:, 0], gcfg).numpy(), true_m)
+        n += k
+    m = acc.result().as_dict()
+    return {"l1": l1_sum / max(1, n), "cgan": (cgan_sum / max(1, n)) if disc is not None else None, **m,
+            "n_images": n}
+
+
+def per_world(gen: UNetGenerator, split: DepthSplit, batch: int = 32) -> dict[str, dict[str, Any]]:
+    """:func:`evaluate_generator` per world of the split, plus ``"all"``."""
+    out: dict[str, dict[str, Any]] = {}
+    names = split.manifest["worlds"]
+    for wi, name in enumerate(names):
+        idx = np.flatnonzero(split.world == wi)
+        if len(idx):
+            out[name] = evaluate_generator(gen, split, batch=batch, idx=idx)
+    out["all"] = evaluate_generator(gen, split, batch=batch)
+    return out
+
+
+@torch.inference_mode()
+def sample_grid(gen: UNetGenerator, split: DepthSplit, idx: npt.ArrayLike) -> npt.NDArray[np.uint8]:
+    """RGB | predicted | true depth (turbo, near = dark blue) for the pairs ``idx``, one row each."""
+    from sim.view import depth_to_color
+
+    gen.eval()
+    sel = np.asarray(idx, dtype=np.int64)
+    x = normalize_rgb(torch.from_numpy(np.ascontiguousarray(split.rgb[sel])).permute(0, 3, 1, 2))
+    pred = gen.predict_depth(x).numpy()
+    rows = []
+    for j, i in enumerate(sel):
+        true_m = depth_mm_to_m(split.depth_mm[i])
+        mx = gen.config.max_depth_m
+        rows.append(np.concatenate([split.rgb[i], depth_to_color(pred[j], mx), depth_to_color(true_m, mx)], axis=1))
+    return np.ascontiguousarray(np.concatenate(rows, axis=0), dtype=np.uint8)
+
+
+# ---- the report -------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """What ``depth evaluate`` scores."""
+
+    checkpoint: str = "runs/depth/best.pt"
+    """The Depth-trained checkpoint (a ``train`` checkpoint gives the cGAN column too)."""
+    finetuned: str | None = "runs/depth-ft/best.pt"
+    """The fine-tuned checkpoint (row 3); None or a missing file leaves the row empty."""
+    data_dir: str = "runs/depth-data"
+    out_dir: str = "runs/depth/eval"
+    limit: int | None = None
+    """Score only the first pairs of each split (quick looks)."""
+    threads: int = 1
+    """torch threads (1: with another busy process on a 2-core machine, 2 threads are many times slower)."""
+    batch: int = 32
+    baseline_fit: int = 4000
+    """Training pairs the trivial baselines are fitted on (:func:`trivial_baselines`)."""
+
+
+def _load_model(path: str) -> tuple[UNetGenerator, PatchDiscriminator | None, dict[str, float]]:
+    from models.depth.train import training_losses
+
+    ckpt = load_checkpoint(path)
+    gen = generator_from_checkpoint(ckpt, path)
+    disc = None
+    if "discriminator" in ckpt:
+        dcfg = config_from_dict(DiscriminatorConfig, ckpt["discriminator_config"], f"{path}: discriminator_config")
+        disc = PatchDiscriminator(dcfg)
+        disc.load_state_dict(ckpt["discriminator"])
+    if "history" in ckpt:
+        losses = training_losses(ckpt["history"])
+    else:
+        losses = dict(ckpt.get("meta", {}).get("train_losses", {"l1": math.nan, "cgan": math.nan}))
+    return gen, disc, losses
+
+
+def evaluate(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
+    """Both tables as a JSON-able dict."""
+    torch.set_num_threads(cfg.threads)
+    data = Path(cfg.data_dir)
+
+    def split(name: str) -> DepthSplit:
+        return load_split(data / name, limit=cfg.limit)
+
+    gen, disc, losses = _load_model(cfg.checkpoint)
+    rows: list[dict[str, Any]] = []
+    val, shift_test = split("val"), split("shift_test")
+
+    def row(train: str, test: str, model: str, g: UNetGenerator, d: PatchDiscriminator | None,
+            tl: dict[str, float], s: DepthSplit) -> dict[str, Any]:
+        if progress:
+            print(f"evaluating {model} on {test} ...", file=sys.stderr)
+        return {"training_set": train, "testing_set": test, "model": model, "train_l1": tl.get("l1"),
+                "train_cgan": tl.get("cgan"), "test": evaluate_generator(g, s, d, cfg.batch)}
+
+    rows.append(row("Depth-*", "Depth-* held-out views", cfg.checkpoint, gen, disc, losses, val))
+    rows.append(row("Depth-* (same training)", "Shift-* held-out views", cfg.checkpoint, gen, disc, losses,
+                    shift_test))
+    ft_path = cfg.finetuned if cfg.finetuned and Path(cfg.finetuned).is_file() else None
+    if ft_path is not None:
+        fgen, fdisc, flosses = _load_model(ft_path)
+        rows.append(row("Depth-* + fine-tune on Shift-*", "Shift-* held-out views", ft_path, fgen, fdisc,
+                        flosses, shift_test))
+    else:
+        rows.append({"training_set": "Depth-* + fine-tune on Shift-*", "testing_set": "Shift-* held-out views",
+                     "model": None, "train_l1": None, "train_cgan": None, "test": None})
+    if progress:
+        print("evaluating on the test worlds Env-1..6 ...", file=sys.stderr)
+    test = split("test")
+    envs = {"depth": per_world(gen, test, cfg.batch)}
+    if ft_path is not None:
+        envs["finetuned"] = per_world(fgen, test, cfg.batch)
+    fit = load_split(data / "train", limit=cfg.baseline_fit)
+    baselines = {"val": trivial_baselines(fit, val), "test": trivial_baselines(fit, test)}
+    return {"table": rows, "test_worlds": envs, "baselines": baselines, "checkpoint": cfg.checkpoint,
+            "finetuned": ft_path, "data_dir": cfg.data_dir, "limit": cfg.limit}
+
+
+def _f(v: Any, digits: int = 3) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "n/a"
+    return f"{v:.{digits}f}"
+
+
+def markdown(result: dict[str, Any]) -> str:
+    """Both tables as Markdown."""
+    lines = [
+        "| Training set | Testing set | Train L1 | Train cGAN | Test L1 | Test cGAN | L1 (m) | AbsRel | RMSE (m) "
+        "| δ<1.25 |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in result["table"]:
+        t = r["test"] or {}
+        lines.append(f"| {r['training_set']} | {r['testing_set']} | {_f(r['train_l1'])} | {_f(r['train_cgan'])} | "
+                     f"{_f(t.get('l1'))} | {_f(t.get('cgan'))} | {_f(t.get('l1_m'))} | {_f(t.get('abs_rel'))} | "
+                     f"{_f(t.get('rmse_m'))} | {_f(t.get('delta1'))} |")
+    lines += ["", "L1: generator output space (-1, 1), log-depth scaled; cGAN: discriminator loss (ln 2 = 0.693 at "
+              "equilibrium); metric columns on valid pixels (0.3-10 m).", ""]
+    for model, table in result["test_worlds"].items():
+        lines += [f"Test worlds ({model} model):", "",
+                  "| world | L1 (m) | AbsRel | RMSE (m) | δ<1.25 | δ<1.25² | δ<1.25³ | views |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for world, m in table.items():
+            lines.append(f"| {world} | {_f(m['l1_m'])} | {_f(m['abs_rel'])} | {_f(m['rmse_m'])} | "
+                         f"{_f(m['delta1'])} | {_f(m['delta2'])} | {_f(m['delta3'])} | {m['n_images']} |")
+        lines.append("")
+    if "baselines" in result:
+        lines += ["Trivial baselines (no image; fitted on the training split):", "",
+                  "| predictor | scored on | L1 (m) | AbsRel | RMSE (m) | δ<1.25 |", "|---|---|---|---|---|---|"]
+        for split_name, b in result["baselines"].items():
+            for name in ("median", "mean_image"):
+                m = b[name]
+                lines.append(f"| {name} | {split_name} | {_f(m['l1_m'])} | {_f(m['abs_rel'])} | {_f(m['rmse_m'])} | "
+                             f"{_f(m['delta1'])} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def write_report(result: dict[str, Any], out_dir: str | Path) -> tuple[Path, Path]:
+    """``report.md`` and ``report.json`` in ``out_dir``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    md, js = out / "report.md", out / "report.json"
+    md.write_text(markdown(result) + "\n")
+    js.write_text(json.dumps(result, indent=1) + "\n")
+    return md, js
+
+
+def main(cfg: EvalConfig, as_json: bool = False) -> int:
+    """Entry point of ``uav-oa depth evaluate``."""
+    if not Path(cfg.checkpoint).is_file():
+        raise DepthCheckpointError(f"depth checkpoint {cfg.checkpoint} does not exist")
+    result = evaluate(cfg)
+    md, js = write_report(result, cfg.out_dir)
+    print(markdown(result), file=sys.stderr if as_json else sys.stdout)
+    print(f"wrote {md} and {js}", file=sys.stderr)
+    if as_json:
+        print(json.dumps(result))
+    return 0
+
+
+def trivial_baselines(train: DepthSplit, test: DepthSplit, min_m: float = 0.3, max_m: float = 10.0) -> dict[str, Any]:
+    """Metrics of two predictors that ignore the image, fitted on ``train``, scored on ``test``:
+
+    * ``median``: the median valid training depth everywhere;
+    * ``mean_image``: the per-pixel geometric mean of the training depth (the average scene: the
+      floor's gradient at the bottom, far at the centre) -- a network must beat both.
+    """
+    t = np.clip(np.nan_to_num(depth_mm_to_m(train.depth_mm), posinf=max_m), min_m, max_m)  # (N, S, S)
+    median = float(np.median(t))
+    mean_image = np.exp(np.log(t).mean(axis=0))  # (S, S)
+    out: dict[str, Any] = {}
+    for name, pred in (("median", np.full(test.depth_mm.shape[1:], median)), ("mean_image", mean_image)):
+        acc = MetricAccumulator(min_m, max_m)
+        for i in range(0, len(test.depth_mm), 256):
+            chunk = depth_mm_to_m(test.depth_mm[i : i + 256])
+            acc.add(np.broadcast_to(pred, chunk.shape), chunk)
+        out[name] = acc.result().as_dict()
+    out["median_m"] = median
+    return out

@@ -1,0 +1,103 @@
+"""Depth-prediction metrics, pure numpy, on valid pixels only.
+
+A pixel is valid when its *true* depth is finite and within ``[min_m, max_m]`` (0.3-10 m, the
+sensor's range); predictions are clipped to the same range first. Over the valid pixels:
+
+* ``l1_m``: mean ``|pred - true|`` (m);
+* ``abs_rel``: mean ``|pred - true| / true``;
+* ``rmse_m``: ``sqrt(mean (pred - true)^2)`` (m);
+* ``delta1``, ``delta2``, ``delta3``: fraction with ``max(pred/true, true/pred) < 1.25, 1.25^2, 1.25^3``.
+
+Over a data set, :class:`MetricAccumulator` pools *pixels* (every valid pixel weighs the same),
+not per-image means.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+DELTA_BASE = 1.25
+
+
+@dataclass(frozen=True)
+class DepthMetrics:
+    """Metrics over the valid pixels of one or many images."""
+
+    l1_m: float
+    abs_rel: float
+    rmse_m: float
+    delta1: float
+    delta2: float
+    delta3: float
+    n_valid: int
+    """Valid pixels counted."""
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain dict (for JSON)."""
+        return asdict(self)
+
+
+def valid_mask(true_m: npt.ArrayLike, min_m: float = 0.3, max_m: float = 10.0) -> npt.NDArray[np.bool_]:
+    """Pixels whose true depth is finite and within ``[min_m, max_m]``."""
+    t = np.asarray(true_m, dtype=np.float64)
+    return np.isfinite(t) & (t >= min_m) & (t <= max_m)
+
+
+class MetricAccumulator:
+    """Running sums of the metrics over many images (pixel-pooled)."""
+
+    def __init__(self, min_m: float = 0.3, max_m: float = 10.0) -> None:
+        self.min_m, self.max_m = min_m, max_m
+        self.n = 0
+        self.sum_abs = 0.0
+        self.sum_rel = 0.0
+        self.sum_sq = 0.0
+        self.hits = [0, 0, 0]
+
+    def add(self, pred_m: npt.ArrayLike, true_m: npt.ArrayLike) -> None:
+        """Add a prediction and its ground truth (same shape, any number of images)."""
+        p = np.asarray(pred_m, dtype=np.float64)
+        t = np.asarray(true_m, dtype=np.float64)
+        if p.shape != t.shape:
+            raise ValueError(f"prediction {p.shape} and ground truth {t.shape} differ in shape")
+        m = valid_mask(t, self.min_m, self.max_m)
+        tv = t[m]
+        pv = np.clip(np.nan_to_num(p[m], nan=self.max_m, posinf=self.max_m), self.min_m, self.max_m)
+        err = pv - tv
+        self.n += int(tv.size)
+        self.sum_abs += float(np.abs(err).sum())
+        self.sum_rel += float((np.abs(err) / tv).sum())
+        self.sum_sq += float((err**2).sum())
+        ratio = np.maximum(pv / tv, tv / pv)
+        for k in range(3):
+            self.hits[k] += int((ratio < DELTA_BASE ** (k + 1)).sum())
+
+    def result(self) -> DepthMetrics:
+        """The metrics so far (NaN, with ``n_valid = 0``, when no valid pixel was seen)."""
+        if self.n == 0:
+            nan = math.nan
+            return DepthMetrics(nan, nan, nan, nan, nan, nan, 0)
+        n = self.n
+        return DepthMetrics(
+            l1_m=self.sum_abs / n,
+            abs_rel=self.sum_rel / n,
+            rmse_m=math.sqrt(self.sum_sq / n),
+            delta1=self.hits[0] / n,
+            delta2=self.hits[1] / n,
+            delta3=self.hits[2] / n,
+            n_valid=n,
+        )
+
+
+def depth_metrics(
+    pred_m: npt.ArrayLike, true_m: npt.ArrayLike, min_m: float = 0.3, max_m: float = 10.0
+) -> DepthMetrics:
+    """The metrics of one prediction (or a stack of them) against the true depth."""
+    acc = MetricAccumulator(min_m, max_m)
+    acc.add(pred_m, true_m)
+    return acc.result()

@@ -1,0 +1,412 @@
+"""``uav-oa train depth``: pix2pix training of the depth generator, on a CPU budget, resumable.
+
+One step (pix2pix): D on a real pair ``(x, y)`` and a generated pair ``(x, G(x))`` (detached),
+``0.5 * (BCE(real, 1) + BCE(fake, 0))``; then G on ``BCE(D(x, G(x)), 1) + 100 * |y - G(x)|_1``.
+Adam 2e-4, betas (0.5, 0.999) for both, constant rate; batches of 8 (the paper used 4 on a GPU).
+The data order of epoch ``e`` is ``randperm(N)`` from a generator seeded ``(seed, e)``, so a step's
+batch depends only on the step number.
+
+Run folder (``runs/depth/`` by default, or ``runs/depth-ft/`` for fine-tuning):
+
+* ``last.pt``: the newest checkpoint (see :mod:`models.depth.checkpoint`, ``kind = "train"``),
+  written atomically every ``checkpoint_every_s`` and at the end; ``best.pt``: the one with the best
+  validation delta1 so far;
+* ``log.jsonl``: one JSON object per line -- ``{"event": "train", "step", "elapsed_s", "g_l1",
+  "g_gan", "d_loss", "samples_per_s"}`` every ``log_every`` steps (running means since the last
+  line; ``g_l1`` in the generator's normalised (-1, 1) space) and ``{"event": "eval", "step", ...}``
+  with the validation metrics of :func:`models.depth.evaluate.evaluate_generator` at each checkpoint;
+* ``samples/step-NNNNNNN.png`` and ``samples/latest.png``: validation views, RGB | predicted | true.
+
+Budget: ``budget_s`` is the total training time of the run across all its sessions (stored in the
+checkpoint); a run started again with the same folder resumes exactly where ``last.pt`` stopped
+(weights, both optimisers, step, torch RNG) and stops when the total reaches the budget (or
+``max_steps``). The budget, ``max_steps``, ``checkpoint_every_s`` and ``threads`` of the new call
+apply; every other setting comes from the checkpoint. SIGTERM or Ctrl-C saves ``last.pt`` first.
+
+Fine-tuning (``finetune_from``): the generator (and the discriminator when the file has one) starts
+from a Depth-trained checkpoint, the encoder (every down-sampling layer, BatchNorm statistics
+included) is frozen -- ``requires_grad = False`` and kept in eval mode -- and the decoder and the
+discriminator are retrained on the ``Shift-*`` split, as the paper does with real images.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import sys
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from types import FrameType
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from models.depth.checkpoint import (
+    FORMAT,
+    VERSION,
+    config_from_dict,
+    config_to_dict,
+    generator_from_checkpoint,
+    load_checkpoint,
+    save_atomic,
+)
+from models.depth.dataset import TEST_WORLDS, DepthSplit, depth_mm_to_m, load_split
+from models.depth.errors import DepthCheckpointError, DepthDatasetError
+from models.depth.losses import discriminator_loss, generator_loss
+from models.depth.networks import (
+    DiscriminatorConfig,
+    GeneratorConfig,
+    PatchDiscriminator,
+    UNetGenerator,
+    normalize_depth,
+    normalize_rgb,
+)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run."""
+
+    data_dir: str = "runs/depth-data"
+    """Root of the exported dataset (``uav-oa dataset depth``)."""
+    train_split: str = "train"
+    """Split trained on (``shift_train`` for fine-tuning)."""
+    val_split: str = "val"
+    """Split the checkpoints are scored on (``shift_test`` for fine-tuning)."""
+    run_dir: str = "runs/depth"
+    """Checkpoints, log and sample grids."""
+    batch_size: int = 8
+    lr: float = 2e-4
+    beta1: float = 0.5
+    beta2: float = 0.999
+    lambda_l1: float = 100.0
+    budget_s: float = 3600.0
+    """Total training time of the run (s, wall clock, all sessions together)."""
+    max_steps: int | None = None
+    """Stop at this step as well (None: only the budget)."""
+    checkpoint_every_s: float = 300.0
+    """Seconds between checkpoints (each also scores the validation split and draws a grid)."""
+    log_every: int = 25
+    """Steps between two ``train`` lines of ``log.jsonl``."""
+    val_limit: int = 300
+    """Validation pairs scored at each checkpoint (the first ones of the split)."""
+    train_limit: int | None = None
+    """Use only the first pairs of the training split (tests, quick runs)."""
+    threads: int = 1
+    """torch intra-op threads (1 leaves the other core to the rest of the machine)."""
+    seed: int = 0
+    finetune_from: str | None = None
+    """A Depth-trained checkpoint to fine-tune with the encoder frozen (None: train from scratch)."""
+
+    def __post_init__(self) -> None:
+        if self.batch_size < 1 or self.log_every < 1 or self.threads < 1:
+            raise ValueError("TrainConfig: batch_size, log_every and threads must be >= 1")
+        if self.budget_s <= 0 or self.checkpoint_every_s <= 0:
+            raise ValueError("TrainConfig: budget_s and checkpoint_every_s must be > 0")
+
+
+class TrainResult(NamedTuple):
+    """Where a call to :func:`train` left the run."""
+
+    run_dir: Path
+    step: int
+    elapsed_s: float
+    last: Path
+    best: Path | None
+    val: dict[str, Any]
+    """The latest validation metrics."""
+
+
+_RUN_LENGTH_FIELDS = ("budget_s", "max_steps", "checkpoint_every_s", "threads")
+
+
+def freeze_encoder(gen: UNetGenerator) -> list[torch.nn.Parameter]:
+    """Freeze the encoder (``requires_grad = False``, eval mode); returns the trainable parameters."""
+    for p in gen.encoder.parameters():
+        p.requires_grad_(False)
+    gen.encoder.eval()
+    return [p for p in gen.parameters() if p.requires_grad]
+
+
+def _set_train_mode(gen: UNetGenerator, disc: PatchDiscriminator, frozen: bool) -> None:
+    gen.train()
+    disc.train()
+    if frozen:
+        gen.encoder.eval()  # frozen BatchNorm statistics
+
+
+def batch_tensors(split: DepthSplit, idx: np.ndarray, gcfg: GeneratorConfig) -> tuple[torch.Tensor, torch.Tensor]:
+    """Pairs ``idx`` of a split -> RGB (B, 3, S, S) and depth (B, 1, S, S), both normalised."""
+    rgb = torch.from_numpy(np.ascontiguousarray(split.rgb[idx])).permute(0, 3, 1, 2)  # (B, 3, S, S)
+    depth = torch.from_numpy(depth_mm_to_m(split.depth_mm[idx]))[:, None]  # (B, 1, S, S) metres
+    return normalize_rgb(rgb), normalize_depth(depth, gcfg)
+
+
+def _epoch_perm(n: int, seed: int, epoch: int) -> np.ndarray:
+    g = torch.Generator().manual_seed(int(seed) * 1_000_003 + int(epoch))
+    return torch.randperm(n, generator=g).numpy()
+
+
+class _Stop:
+    """SIGTERM sets ``requested``; the loop saves and returns."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._old: Any = None
+
+    def __enter__(self) -> _Stop:
+        try:
+            self._old = signal.signal(signal.SIGTERM, self._handle)
+        except ValueError:  # not the main thread
+            self._old = None
+        return self
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        self.requested = True
+
+    def __exit__(self, *exc: object) -> None:
+        if self._old is not None:
+            signal.signal(signal.SIGTERM, self._old)
+
+
+def _log(path: Path, record: dict[str, Any]) -> None:
+    with path.open("a") as fh:
+        fh.write(json.dumps(record) + "\n")
+
+
+def _check_train_worlds(split: DepthSplit, name: str) -> None:
+    leaked = sorted(set(split.manifest.get("worlds", [])) & set(TEST_WORLDS))
+    if leaked:
+        raise DepthDatasetError(f"training split {name!r} contains test worlds {leaked}; Env-1..6 are evaluation only")
+
+
+def train(
+    cfg: TrainConfig,
+    generator: GeneratorConfig | None = None,
+    discriminator: DiscriminatorConfig | None = None,
+    progress: bool = True,
+    resume: bool = True,
+) -> TrainResult:
+    """Train (or resume) a run; see the module docstring. Returns where it stopped."""
+    from models.depth.evaluate import evaluate_generator, sample_grid
+
+    run = Path(cfg.run_dir)
+    run.mkdir(parents=True, exist_ok=True)
+    last_path, best_path, log_path = run / "last.pt", run / "best.pt", run / "log.jsonl"
+    torch.set_num_threads(cfg.threads)
+
+    ckpt: dict[str, Any] | None = None
+    if resume and last_path.exists():
+        ckpt = load_checkpoint(last_path, kinds=("train",))
+        stored = config_from_dict(TrainConfig, ckpt["train_config"], f"{last_path}: train_config")
+        cfg = replace(stored, **{k: getattr(cfg, k) for k in _RUN_LENGTH_FIELDS})
+        gcfg = config_from_dict(GeneratorConfig, ckpt["generator_config"], f"{last_path}: generator_config")
+        dcfg = config_from_dict(DiscriminatorConfig, ckpt["discriminator_config"],
+                                f"{last_path}: discriminator_config")
+        torch.set_num_threads(cfg.threads)
+    else:
+        torch.manual_seed(cfg.seed)
+        gcfg = generator or GeneratorConfig()
+        dcfg = discriminator or DiscriminatorConfig()
+
+    init: dict[str, Any] | None = None
+    if ckpt is None and cfg.finetune_from:
+        init = load_checkpoint(cfg.finetune_from)
+        gcfg = config_from_dict(GeneratorConfig, init["generator_config"], f"{cfg.finetune_from}: generator_config")
+        if "discriminator_config" in init:
+            dcfg = config_from_dict(DiscriminatorConfig, init["discriminator_config"],
+                                    f"{cfg.finetune_from}: discriminator_config")
+
+    gen = UNetGenerator(gcfg)
+    disc = PatchDiscriminator(dcfg)
+    if init is not None:
+        gen = generator_from_checkpoint(init, str(cfg.finetune_from))
+        if "discriminator" in init:
+            disc.load_state_dict(init["discriminator"])
+    frozen = cfg.finetune_from is not None
+    g_params = freeze_encoder(gen) if frozen else list(gen.parameters())
+    opt_g = torch.optim.Adam(g_params, lr=cfg.lr, betas=(cfg.beta1, cfg.beta2))
+    opt_d = torch.optim.Adam(disc.parameters(), lr=cfg.lr, betas=(cfg.beta1, cfg.beta2))
+
+    step, elapsed0 = 0, 0.0
+    history: list[dict[str, Any]] = []
+    best: dict[str, Any] = {}
+    if ckpt is not None:
+        try:
+            gen.load_state_dict(ckpt["generator"])
+            disc.load_state_dict(ckpt["discriminator"])
+            opt_g.load_state_dict(ckpt["opt_g"])
+            opt_d.load_state_dict(ckpt["opt_d"])
+        except (KeyError, RuntimeError, ValueError) as err:
+            raise DepthCheckpointError(f"{last_path}: cannot resume: {err}") from err
+        step, elapsed0 = int(ckpt["step"]), float(ckpt["elapsed_s"])
+        history, best = list(ckpt.get("history", [])), dict(ckpt.get("best", {}))
+        torch.set_rng_state(ckpt["torch_rng"])
+
+    data = Path(cfg.data_dir)
+    train_set = load_split(data / cfg.train_split, limit=cfg.train_limit)
+    _check_train_worlds(train_set, cfg.train_split)
+    val_set = load_split(data / cfg.val_split, limit=cfg.val_limit)
+    n = len(train_set.rgb)
+    bs = min(cfg.batch_size, n)
+    steps_per_epoch = max(1, n // bs)
+    grid_idx = np.linspace(0, len(val_set.rgb) - 1, num=min(6, len(val_set.rgb))).astype(int)
+
+    def checkpoint(elapsed: float) -> dict[str, Any]:
+        val = evaluate_generator(gen, val_set, disc, threads=cfg.threads)
+        record = {"event": "eval", "step": step, "elapsed_s": round(elapsed, 1), "split": cfg.val_split, **val}
+        history.append(record)
+        _log(log_path, record)
+        grid = sample_grid(gen, val_set, grid_idx)
+        (run / "samples").mkdir(exist_ok=True)
+        import cv2
+
+        for name in (f"step-{step:07d}.png", "latest.png"):
+            cv2.imwrite(str(run / "samples" / name), cv2.cvtColor(grid, cv2.COLOR_RGB2BGR))
+        improved = not best or val["delta1"] > best.get("delta1", -math.inf)
+        if improved:
+            best.clear()
+            best.update({"step": step, "delta1": val["delta1"], "l1_m": val["l1_m"], "abs_rel": val["abs_rel"]})
+        state = {
+            "format": FORMAT, "version": VERSION, "kind": "train",
+            "generator_config": config_to_dict(gcfg), "discriminator_config": config_to_dict(dcfg),
+            "train_config": config_to_dict(cfg),
+            "generator": gen.state_dict(), "discriminator": disc.state_dict(),
+            "opt_g": opt_g.state_dict(), "opt_d": opt_d.state_dict(),
+            "step": step, "elapsed_s": elapsed, "torch_rng": torch.get_rng_state(),
+            "history": history, "best": dict(best),
+        }  # fmt: skip
+        save_atomic(state, last_path)
+        if improved:
+            save_atomic(state, best_path)
+        _set_train_mode(gen, disc, frozen)
+        return val
+
+    def done(elapsed: float) -> bool:
+        return elapsed >= cfg.budget_s or (cfg.max_steps is not None and step >= cfg.max_steps)
+
+    t_start = time.perf_counter()
+    elapsed = elapsed0
+    evals = [h for h in history if h.get("event") == "eval"]
+    val: dict[str, Any] = dict(evals[-1]) if evals else {}
+    if done(elapsed):
+        return TrainResult(run, step, elapsed, last_path, best_path if best_path.exists() else None, val)
+    _set_train_mode(gen, disc, frozen)
+    sums = {"g_l1": 0.0, "g_gan": 0.0, "d_loss": 0.0}
+    count, t_log, t_ckpt = 0, time.perf_counter(), time.perf_counter()
+    perm_epoch, perm = -1, np.arange(n)
+    bar = tqdm(total=int(cfg.budget_s), initial=int(min(elapsed, cfg.budget_s)), unit="s", disable=not progress,
+               desc=f"train depth {run.name}", dynamic_ncols=True, file=sys.stderr)
+    with _Stop() as stop:
+        try:
+            while not done(elapsed) and not stop.requested:
+                epoch, offset = divmod(step, steps_per_epoch)
+                if epoch != perm_epoch:
+                    perm, perm_epoch = _epoch_perm(n, cfg.seed, epoch), epoch
+                x, y = batch_tensors(train_set, perm[offset * bs : (offset + 1) * bs], gcfg)
+                fake = gen(x)
+                opt_d.zero_grad(set_to_none=True)
+                d_losses = discriminator_loss(disc(x, y), disc(x, fake.detach()))
+                d_losses.total.backward()
+                opt_d.step()
+                opt_g.zero_grad(set_to_none=True)
+                g_losses = generator_loss(disc(x, fake), fake, y, cfg.lambda_l1)
+                g_losses.total.backward()
+                opt_g.step()
+                step += 1
+                sums["g_l1"] += float(g_losses.l1.detach())
+                sums["g_gan"] += float(g_losses.gan.detach())
+                sums["d_loss"] += float(d_losses.total.detach())
+                count += 1
+                now = time.perf_counter()
+                new_elapsed = elapsed0 + (now - t_start)
+                bar.update(int(min(new_elapsed, cfg.budget_s)) - int(min(elapsed, cfg.budget_s)))
+                elapsed = new_elapsed
+                if step % cfg.log_every == 0:
+                    rec = {"event": "train", "step": step, "elapsed_s": round(elapsed, 1),
+                           **{k: v / count for k, v in sums.items()},
+                           "samples_per_s": count * bs / max(1e-9, now - t_log)}
+                    history.append(rec)
+                    _log(log_path, rec)
+                    bar.set_postfix(step=step, l1=f"{rec['g_l1']:.4f}", d=f"{rec['d_loss']:.3f}")
+                    sums = dict.fromkeys(sums, 0.0)
+                    count, t_log = 0, now
+                if now - t_ckpt >= cfg.checkpoint_every_s:
+                    val = checkpoint(elapsed)
+                    t_ckpt = time.perf_counter()
+        except KeyboardInterrupt:
+            pass
+        finally:
+            bar.close()
+        val = checkpoint(elapsed)
+    return TrainResult(run, step, elapsed, last_path, best_path if best_path.exists() else None, val)
+
+
+def training_losses(history: list[dict[str, Any]], last_fraction: float = 0.1) -> dict[str, float]:
+    """Mean training L1 (normalised) and cGAN (D) loss over the last ``last_fraction`` of the logged steps."""
+    rows = [h for h in history if h.get("event") == "train"]
+    if not rows:
+        return {"l1": math.nan, "cgan": math.nan}
+    k = max(1, int(len(rows) * last_fraction))
+    tail = rows[-k:]
+    return {"l1": float(np.mean([r["g_l1"] for r in tail])), "cgan": float(np.mean([r["d_loss"] for r in tail]))}
+
+
+def ship_generator(
+    source: str | Path, dest: str | Path = "models/weights/depth_g.pt", half: bool = True,
+    command: str | None = None,
+) -> Path:
+    """Write the generator of a training checkpoint as a ``kind = "generator"`` file (fp16 by default).
+
+    ``meta`` records the training command, seed, steps, training time, data, the training losses and
+    the last validation metrics of the source checkpoint.
+    """
+    from models.depth.checkpoint import generator_checkpoint
+
+    src = load_checkpoint(source, kinds=("train",))
+    gen = generator_from_checkpoint(src, str(source))
+    tcfg = src["train_config"]
+    evals = [h for h in src.get("history", []) if h.get("event") == "eval"]
+    meta = {
+        "source": str(source),
+        "command": command or _train_command(tcfg),
+        "seed": tcfg.get("seed"),
+        "step": src["step"],
+        "train_time_s": round(float(src["elapsed_s"]), 1),
+        "threads": tcfg.get("threads"),
+        "data_dir": tcfg.get("data_dir"),
+        "train_split": tcfg.get("train_split"),
+        "finetune_from": tcfg.get("finetune_from"),
+        "train_losses": training_losses(src.get("history", [])),
+        "val": {k: v for k, v in evals[-1].items() if k != "event"} if evals else None,
+        "data": _data_summary(tcfg),
+        "best": src.get("best"),
+        "shipped_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "dtype": "float16" if half else "float32",
+    }
+    return save_atomic(generator_checkpoint(gen, meta, half=half), dest)
+
+
+def _data_summary(tcfg: dict[str, Any]) -> dict[str, Any] | None:
+    """Count, seed and worlds of the training split (None when its folder is not here)."""
+    from models.depth.dataset import read_manifest
+
+    try:
+        m = read_manifest(Path(str(tcfg.get("data_dir"))) / str(tcfg.get("train_split")))
+    except DepthDatasetError:
+        return None
+    return {"split": m["split"], "count": m["count"], "seed": m.get("seed"), "size": m["size"], "worlds": m["worlds"],
+            "export_command": f"uav-oa dataset depth --out {tcfg.get('data_dir')} --seed {m.get('seed')}"}
+
+
+def _train_command(tcfg: dict[str, Any]) -> str:
+    parts = ["uav-oa train depth", f"--data {tcfg.get('data_dir')}", f"--run-dir {tcfg.get('run_dir')}",
+             f"--budget-min {float(tcfg.get('budget_s', 0)) / 60:g}", f"--seed {tcfg.get('seed')}",
+             f"--threads {tcfg.get('threads')}", f"--batch {tcfg.get('batch_size')}"]
+    if tcfg.get("finetune_from"):
+        parts.append(f"--finetune {tcfg['finetune_from']}")
+    return " ".join(parts)
