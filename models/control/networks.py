@@ -29,6 +29,7 @@ size of the DARQN head are ours (config fields below). No I/O in this module.
 
 from __future__ import annotations
 
+import abc
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, NamedTuple
 
@@ -203,7 +204,7 @@ def _check_inputs(frames: Tensor, mask: Tensor) -> None:
 
 
 # ---- the networks -------------------------------------------------------------------------------
-class QNetwork(nn.Module):
+class QNetwork(nn.Module, abc.ABC):
     """Common interface: ``encode`` per frame, ``head`` over a window of features, ``forward`` = both."""
 
     name: ClassVar[str]
@@ -222,9 +223,9 @@ class QNetwork(nn.Module):
         """(B, T, H, W) -> (B, T, m): one encoder pass per frame."""
         return self.encoder(frames)
 
+    @abc.abstractmethod
     def head(self, features: Tensor, mask: Tensor) -> QOutput:
-        """(B, L, m) features of a window, (B, L) mask -> :class:`QOutput`."""
-        raise NotImplementedError
+        """(B, L, m) features of a window, (B, L) mask -> :class:`QOutput` (each network defines it)."""
 
     def forward(self, frames: Tensor, mask: Tensor) -> QOutput:
         _check_inputs(frames, mask)
