@@ -29,6 +29,7 @@ from flight.actions import Action, VelocityCommand
 from flight.camera import CameraModel
 from flight.commands import CommandConfig, action_to_command
 from flight.observation import History, ObservationConfig, depth_to_observation
+from flight.periodic import run_periodic
 from flight.safety import Decision as SafetyDecision
 from gcs_plugin.controllers import Controller, Decision
 from gcs_plugin.video import Frame, FrameSource, to_camera_model
@@ -251,18 +252,5 @@ class DecisionLoop:
         return record
 
     def _loop(self) -> None:
-        period = self.commands.decision_period_s
-        next_t = time.monotonic()
-        while not self._stop.is_set():
-            while self.frozen.is_set() and not self._stop.is_set():
-                time.sleep(0.01)
-            try:
-                self.step()
-            except Exception as err:
-                log.error("decision failed: %s", err)
-            next_t += period
-            delay = next_t - time.monotonic()
-            if delay < -period:
-                next_t = time.monotonic()
-            elif delay > 0:
-                self._stop.wait(delay)
+        run_periodic(self.step, self.commands.decision_period_s, self._stop,
+                     on_error=lambda err: log.error("decision failed: %s", err), paused=self.frozen)

@@ -13,6 +13,7 @@ import threading
 import time
 from collections.abc import Callable
 
+from flight.periodic import run_periodic
 from flight.safety import Decision, Supervisor, SupervisorConfig, SupervisorInputs, Transition
 
 log = logging.getLogger(__name__)
@@ -84,15 +85,5 @@ class SupervisorThread:
         return decision
 
     def _loop(self) -> None:
-        next_t = time.monotonic()
-        while not self._stop.is_set():
-            try:
-                self.tick()
-            except Exception as err:  # never let the watchdog die
-                log.error("supervisor tick failed: %s", err)
-            next_t += self._period
-            delay = next_t - time.monotonic()
-            if delay < -self._period:
-                next_t = time.monotonic()
-            elif delay > 0:
-                self._stop.wait(delay)
+        run_periodic(self.tick, self._period, self._stop,
+                     on_error=lambda err: log.error("supervisor tick failed: %s", err))  # never let the watchdog die

@@ -94,3 +94,29 @@ def test_config_validation() -> None:
         SupervisorConfig(stale_frame_s=0.0)
     with pytest.raises(ConfigError, match="battery_floor"):
         SupervisorConfig(battery_floor=1.5)
+
+
+def test_run_periodic_keeps_rate_survives_errors_and_stops() -> None:
+    import threading
+    import time
+
+    from flight.periodic import run_periodic
+
+    stop = threading.Event()
+    ticks: list[float] = []
+    errors: list[Exception] = []
+
+    def tick() -> None:
+        ticks.append(time.monotonic())
+        if len(ticks) == 3:
+            raise RuntimeError("one bad tick")
+        if len(ticks) >= 10:
+            stop.set()
+
+    worker = threading.Thread(target=run_periodic, args=(tick, 0.01, stop, errors.append))
+    worker.start()
+    worker.join(timeout=5.0)
+    assert not worker.is_alive()
+    assert len(ticks) == 10 and len(errors) == 1
+    # never faster than the rate (it waits between ticks; it does not burst)
+    assert ticks[-1] - ticks[0] >= 9 * 0.01 * 0.9

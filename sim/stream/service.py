@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from flight.periodic import run_periodic
 from sim.stream.errors import StreamError
 from sim.stream.jpeg_udp import DepthUdpSender, JpegUdpSender
 from sim.stream.rtp import RtpH264Streamer
@@ -110,31 +111,25 @@ class CameraStreamer:
         elapsed = time.monotonic() - self._started_at
         return self.frames / elapsed if elapsed > 0 else 0.0
 
-    def _loop(self) -> None:
+    def _render_and_send(self) -> None:
         cfg = self.config
-        period = 1.0 / cfg.fps
-        next_t = time.monotonic()
-        while not self._stop.is_set():
-            try:
-                rgb, depth, _sim_t = self.vehicle.render_camera(cfg.width, cfg.height)
-                stamp = time.time()
-                if self.rtp is not None:
-                    self.rtp.send(rgb)
-                if self.jpeg is not None:
-                    self.jpeg.send(rgb, stamp)
-                if self.depth is not None:
-                    self.depth.send(depth, stamp)
-                self.frames += 1
-            except Exception as err:  # a stream failure must not kill the vehicle
-                self.errors += 1
-                if self.errors in (1, 10, 100):
-                    print(f"sitl camera: {err}", file=sys.stderr)
-            next_t += period
-            delay = next_t - time.monotonic()
-            if delay < -period:  # fell behind: skip, do not burst
-                next_t = time.monotonic()
-            elif delay > 0:
-                self._stop.wait(delay)
+        rgb, depth, _sim_t = self.vehicle.render_camera(cfg.width, cfg.height)
+        stamp = time.time()
+        if self.rtp is not None:
+            self.rtp.send(rgb)
+        if self.jpeg is not None:
+            self.jpeg.send(rgb, stamp)
+        if self.depth is not None:
+            self.depth.send(depth, stamp)
+        self.frames += 1
+
+    def _on_error(self, err: Exception) -> None:  # a stream failure must not kill the vehicle
+        self.errors += 1
+        if self.errors in (1, 10, 100):
+            print(f"sitl camera: {err}", file=sys.stderr)
+
+    def _loop(self) -> None:
+        run_periodic(self._render_and_send, 1.0 / self.config.fps, self._stop, on_error=self._on_error)
 
     def stop(self) -> None:
         """Stop rendering and close every transport (the ffmpeg child is reaped)."""
