@@ -41,27 +41,15 @@ class CalibrateConfig:
 
 def steps_until_collision(world: str, policy_name: str, episodes: int, seed: int) -> list[int]:
     """Steps of each episode (collision step, or the truncation length)."""
-    from tqdm import tqdm
-
     from sim.env import UavOAEnv
+    from sim.episodes import fly_episodes
 
     env = UavOAEnv(world)
-    policy = make_baseline(policy_name, seed=seed)
-    out = []
     try:
-        for i in tqdm(range(episodes), desc=f"{policy_name:>8s} {world}", file=sys.stderr, leave=False):
-            obs, _ = env.reset(seed=seed + i)
-            policy.reset()
-            steps = 0
-            while True:
-                obs, _r, terminated, truncated, _info = env.step(int(policy.act(obs)))
-                steps += 1
-                if terminated or truncated:
-                    break
-            out.append(steps)
+        results = fly_episodes(env, make_baseline(policy_name, seed=seed), episodes, seed, f"{policy_name:>8s} {world}")
     finally:
         env.close()
-    return out
+    return [r.steps for r in results]
 
 
 def run(cfg: CalibrateConfig) -> dict[str, Any]:

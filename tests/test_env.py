@@ -217,3 +217,17 @@ def test_goal_ends_the_hallway() -> None:
         assert info["goal_reached"] and terminated
     finally:
         env.close()
+
+
+def test_fly_episodes_counts_steps_until_the_wall() -> None:
+    from flight.policy import StraightPolicy
+    from sim.episodes import fly_episodes
+
+    env = UavOAEnv(wall_world())
+    try:
+        results = fly_episodes(env, StraightPolicy(), episodes=2, seed=0, progress=False)
+    finally:
+        env.close()
+    assert len(results) == 2 and all(r.collided for r in results)
+    # spawned 4-6 m before the wall face at 1 m/s: a few tens of steps, never truncated
+    assert all(10 <= r.steps <= 60 for r in results)

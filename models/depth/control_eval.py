@@ -14,7 +14,6 @@ input), with ``history=None`` the ``{"depth", "rgb"}`` observation itself.
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Sequence
 from typing import Any
 
@@ -50,20 +49,9 @@ class PredictedDepth(gym.ObservationWrapper[Any, Any, Any]):
 
 
 def _fly(env: gym.Env[Any, Any], policy: Policy, episodes: int, seed: int, label: str) -> list[int]:
-    from tqdm import tqdm
+    from sim.episodes import fly_episodes
 
-    steps_all = []
-    for i in tqdm(range(episodes), desc=label, file=sys.stderr, leave=False):
-        obs, _ = env.reset(seed=seed + i)
-        policy.reset()
-        steps = 0
-        while True:
-            obs, _r, terminated, truncated, _info = env.step(int(policy.act(obs)))
-            steps += 1
-            if terminated or truncated:
-                break
-        steps_all.append(steps)
-    return steps_all
+    return [r.steps for r in fly_episodes(env, policy, episodes, seed, label)]
 
 
 def steps_until_collision(

@@ -114,24 +114,16 @@ def _atomic_json(obj: Any, path: Path) -> None:
 
 def steps_shard(policy: str, world: str, cfg: EvalConfig) -> dict[str, Any]:
     """Episodes of one (policy, world): steps of each, whether it collided."""
-    from tqdm import tqdm
+    from sim.episodes import fly_episodes
 
     agent = _Agent(policy, cfg.checkpoints.get(policy), cfg.seed)
     env = _make_env(world, cfg)
-    steps, collided = [], []
     try:
-        for i in tqdm(range(cfg.episodes), desc=f"{policy:>8s} {world}", file=sys.stderr, leave=False,
-                      disable=not cfg.progress):
-            obs, _ = env.reset(seed=cfg.seed + i)
-            agent.reset()
-            while True:
-                obs, _r, terminated, truncated, info = env.step(agent.act(obs))
-                if terminated or truncated:
-                    steps.append(int(info["steps"]))
-                    collided.append(bool(info["collision"]))
-                    break
+        results = fly_episodes(env, agent, cfg.episodes, cfg.seed, f"{policy:>8s} {world}", cfg.progress)
     finally:
         env.close()
+    steps = [r.steps for r in results]
+    collided = [r.collided for r in results]
     return {"policy": policy, "world": world, "steps": steps, "collided": collided, "seed": cfg.seed,
             "noise": cfg.noise}
 
