@@ -131,6 +131,19 @@ def test_segments_are_listed_and_read_together(tmp_path: Path) -> None:
     assert [m.data for _, m in msgs] == [i % 3 for i in range(40)]
 
 
+def test_a_segment_folder_killed_before_its_file_existed_is_reported_not_lost_silently(tmp_path: Path) -> None:
+    from gcs_plugin.analysis.reader import read_bag
+
+    bag = tmp_path / "k"
+    with BagRecorder(bag) as rec:
+        for i in range(5):
+            rec.record_action(i % 3, log_time_ns=T0 + i * 10_000_000)
+    (bag / ".open_3").mkdir()  # what a kill between a segment's mkdir and its file leaves
+    count, skipped = read_bag([bag], lambda b: (b.reader.message_count, b.finish()))
+    assert count == 5
+    assert any(".open_3: unfinished segment" in s and "held no data" in s for s in skipped)
+
+
 def test_full_queue_drops_oldest_or_newest_and_counts(tmp_path: Path) -> None:
     for drop, kept in (("oldest", list(range(6, 10))), ("newest", list(range(4)))):
         bag = tmp_path / drop
@@ -203,7 +216,8 @@ CHILD = textwrap.dedent(
     from pathlib import Path
     from gcs_plugin.recorder import BagRecorder, RecorderConfig
     mode = sys.argv[2]
-    cfg = RecorderConfig(segment_s=0.5, flush_interval_s=0.1, handle_sigterm=(mode == "sigterm"))
+    cfg = RecorderConfig(segment_s=1.0 if mode == "kill" else 0.5, flush_interval_s=0.1,
+                         handle_sigterm=(mode == "sigterm"))
     rec = BagRecorder(Path(sys.argv[1]), cfg).open()
     jpeg = bytes(range(256)) * 40
     n = 0
@@ -235,7 +249,7 @@ def test_sigkill_mid_recording_leaves_a_bag_read_up_to_near_the_kill(tmp_path: P
     from gcs_plugin.analysis.reader import read_bag
 
     proc, bag = _child(tmp_path, "kill")
-    time.sleep(2.2)
+    time.sleep(2.5)  # segments roll at ~1 s and ~2 s: the kill lands mid-segment, 0.5 s from either roll
     killed_ns = time.time_ns()
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=10)
@@ -243,7 +257,7 @@ def test_sigkill_mid_recording_leaves_a_bag_read_up_to_near_the_kill(tmp_path: P
     with AnyReader([bag]) as reader:  # plain rosbags, no help from us: the closed segments
         last_plain = reader.end_time
         assert reader.message_count > 50
-    assert (killed_ns - last_plain) * 1e-9 < 0.5 + 0.5  # at most one segment (0.5 s) plus scheduling slack
+    assert (killed_ns - last_plain) * 1e-9 < 1.0 + 0.5  # at most one segment (1 s) plus scheduling slack
     # uav-oa analyze salvages the unfinished segment's flushed chunks as well
     last, skipped = read_bag([bag], lambda b: (b.end_ns, b.finish()))
     assert any("unfinished segment" in s for s in skipped)

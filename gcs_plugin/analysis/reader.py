@@ -110,6 +110,8 @@ class _Source:
     """Unfinished recorder segments (``.open_<i>/*.mcap``) to salvage."""
     storage_files: tuple[Path, ...]
     """Every storage file (for salvage)."""
+    empty_partials: tuple[Path, ...] = ()
+    """Unfinished segment folders without a storage file (killed while a segment was opened or closed)."""
 
 
 def _resolve(paths: Sequence[Path | str]) -> _Source:
@@ -118,6 +120,7 @@ def _resolve(paths: Sequence[Path | str]) -> _Source:
     resolved: list[Path] = []
     partials: list[Path] = []
     files: list[Path] = []
+    empty: list[Path] = []
     versions: set[int] = set()
     for raw in paths:
         path = Path(raw)
@@ -134,6 +137,7 @@ def _resolve(paths: Sequence[Path | str]) -> _Source:
                 resolved.append(path)
                 files.extend(sorted([*path.glob("*.mcap"), *path.glob("*.db3")]))
             partials.extend(sorted(path.glob(".open_*/*.mcap")))
+            empty.extend(d for d in sorted(path.glob(".open_*")) if d.is_dir() and not any(d.glob("*.mcap")))
             versions.add(2)
         elif path.suffix == ".bag":
             resolved.append(path)
@@ -147,7 +151,7 @@ def _resolve(paths: Sequence[Path | str]) -> _Source:
             raise AnalysisError(f"{path}: not a bag (expected a .bag, .mcap or .db3 file or a ROS 2 bag folder)")
     if len(versions) > 1:
         raise AnalysisError("cannot read ROS 1 and ROS 2 bags as one recording; convert with rosbags-convert first")
-    return _Source(tuple(resolved), versions.pop(), tuple(partials), tuple(files))
+    return _Source(tuple(resolved), versions.pop(), tuple(partials), tuple(files), tuple(empty))
 
 
 class _SalvageRetryError(Exception):
@@ -227,6 +231,8 @@ class FlightBag:
             out = self._salvaged(partial, "unfinished segment (the recorder was killed)")
             if out is not None:
                 paths.append(out)
+        for folder in self.source.empty_partials:
+            self.skipped.append(f"{folder}: unfinished segment (the recorder was killed) held no data")
         self._reader = self._any_reader(paths)
         if self._reader.message_count == 0 and not any(c.msgcount for c in self._reader.connections):
             self.skipped.append(f"{self.name}: the bag holds no messages")
