@@ -5,6 +5,7 @@ Episode ``i`` resets with seed ``seed + i``, so every policy meets the same star
 
 from __future__ import annotations
 
+import math
 import sys
 from typing import Any, NamedTuple, Protocol
 
@@ -18,10 +19,21 @@ class EpisodePolicy(Protocol):
 
 
 class EpisodeResult(NamedTuple):
-    """Steps flown (collision step or the truncation length) and whether it collided."""
+    """Steps flown (collision step or the truncation length), whether it collided, and how it flew.
+
+    ``reach_m`` (the farthest the drone got from its start) tells flying from circling on the spot:
+    a policy that only turns survives many steps in open space (a turn keeps 0.5 m/s at 45 deg/s, a
+    0.64 m circle) yet never gets more than ~1.3 m away.
+    """
 
     steps: int
     collided: bool
+    distance_m: float = 0.0
+    """Path length flown (m)."""
+    reach_m: float = 0.0
+    """Largest horizontal distance from the start position (m)."""
+    straight_fraction: float = 0.0
+    """Share of the steps whose action was "go straight" (action 0)."""
 
 
 def fly_episodes(
@@ -32,13 +44,21 @@ def fly_episodes(
 
     results = []
     for i in tqdm(range(episodes), desc=label, file=sys.stderr, leave=False, disable=not progress):
-        obs, _ = env.reset(seed=seed + i)
+        obs, info = env.reset(seed=seed + i)
         policy.reset()
-        steps = 0
+        start = info.get("position")
+        steps = straight = 0
+        reach = 0.0
         while True:
-            obs, _r, terminated, truncated, info = env.step(int(policy.act(obs)))
+            action = int(policy.act(obs))
+            straight += action == 0
+            obs, _r, terminated, truncated, info = env.step(action)
             steps += 1
+            pos = info.get("position")
+            if start is not None and pos is not None:
+                reach = max(reach, math.hypot(pos[0] - start[0], pos[1] - start[1]))
             if terminated or truncated:
-                results.append(EpisodeResult(steps, bool(info.get("collision", False))))
+                results.append(EpisodeResult(steps, bool(info.get("collision", False)),
+                                             float(info.get("distance_travelled_m", 0.0)), reach, straight / steps))
                 break
     return results

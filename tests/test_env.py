@@ -231,3 +231,26 @@ def test_fly_episodes_counts_steps_until_the_wall() -> None:
     assert len(results) == 2 and all(r.collided for r in results)
     # spawned 4-6 m before the wall face at 1 m/s: a few tens of steps, never truncated
     assert all(10 <= r.steps <= 60 for r in results)
+    assert all(r.straight_fraction == 1.0 for r in results)
+    # flown straight: the path is the reach (to rounding), and 1 m/s for 0.2 s a step
+    assert all(r.reach_m == pytest.approx(r.distance_m, rel=0.05) for r in results)
+    assert all(r.distance_m == pytest.approx(0.2 * r.steps, rel=0.25) for r in results)
+
+
+def test_fly_episodes_tells_circling_from_flying() -> None:
+    from sim.episodes import fly_episodes
+
+    class AlwaysRight:
+        def reset(self) -> None: ...
+
+        def act(self, observation: object) -> int:
+            return 2
+
+    env = UavOAEnv(wall_world(), EnvConfig(max_episode_steps=100))
+    try:
+        (r,) = fly_episodes(env, AlwaysRight(), episodes=1, seed=0, progress=False)
+    finally:
+        env.close()
+    assert not r.collided and r.steps == 100 and r.straight_fraction == 0.0
+    assert r.distance_m > 5.0  # 0.5 m/s for 20 s of turning ...
+    assert r.reach_m < 1.5  # ... on a 0.64 m circle

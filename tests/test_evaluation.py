@@ -29,6 +29,9 @@ def test_eval_contract_and_resume(tmp_path: Path, capsys: pytest.CaptureFixture[
         assert set(table[policy]) == {"Env-5", "Env-6"}
         for cell in table[policy].values():
             assert cell["episodes"] == 3 and cell["mean"] > 0 and cell["std"] >= 0 and "truncated" in cell
+            assert cell["distance_m"] > 0 and 0 < cell["reach_m"] <= cell["distance_m"] + 1e-6
+            assert 0 <= cell["straight_fraction"] <= 1
+    assert all(c["straight_fraction"] == 1.0 for c in table["straight"].values())
     assert set(result["energy_wh_per_m"]) == {"straight", "random", "dqn"}
     assert set(result["wobble_count"]) == {"straight", "random", "dqn"}
     assert result["seed"] == 7
@@ -36,6 +39,7 @@ def test_eval_contract_and_resume(tmp_path: Path, capsys: pytest.CaptureFixture[
                  "hallway_paths.png"):
         assert (out / name).exists(), name
     assert "| straight |" in (out / "control_eval.md").read_text()
+    assert "How they flew" in (out / "control_eval.md").read_text()
     # resume: finished shards are read back, not flown again
     shards = sorted((out / "shards").rglob("*.json"))
     stamps = [p.stat().st_mtime_ns for p in shards]

@@ -11,7 +11,8 @@
 Work is sharded per (policy, world): each shard is one JSON file under ``out/shards`` written
 atomically when it completes, so an interrupted evaluation resumes where it stopped. The results are
 written as ``control_eval.json`` (one line, the contract below), ``control_eval.md`` and
-``control_eval.csv`` (the paper's table layout) and ``steps_until_collision.png``.
+``control_eval.csv`` (the paper's table layout) and ``steps_until_collision.png``; with DARQN and Env-6
+evaluated, also the attention figure ``attention_Env-6.png`` (:mod:`models.evaluation.attention`).
 
 JSON: ``{"steps_until_collision": {policy: {world: {"mean", "std", "episodes", "truncated"}}},
 "energy_wh_per_m": {policy: x}, "wobble_count": {policy: n}, "seed": s, "noise": bool}``.
@@ -61,6 +62,8 @@ class EvalConfig:
     energy_episodes: int = 5
     max_episode_steps: int = 1000
     progress: bool = True
+    attention: bool = True
+    """Also draw the attention figure (DARQN, a person crossing in Env-6) when both are evaluated."""
 
 
 class _Agent:
@@ -122,9 +125,10 @@ def steps_shard(policy: str, world: str, cfg: EvalConfig) -> dict[str, Any]:
         results = fly_episodes(env, agent, cfg.episodes, cfg.seed, f"{policy:>8s} {world}", cfg.progress)
     finally:
         env.close()
-    steps = [r.steps for r in results]
-    collided = [r.collided for r in results]
-    return {"policy": policy, "world": world, "steps": steps, "collided": collided, "seed": cfg.seed,
+    return {"policy": policy, "world": world, "steps": [r.steps for r in results],
+            "collided": [r.collided for r in results], "distance_m": [round(r.distance_m, 3) for r in results],
+            "reach_m": [round(r.reach_m, 3) for r in results],
+            "straight_fraction": [round(r.straight_fraction, 4) for r in results], "seed": cfg.seed,
             "noise": cfg.noise}
 
 
@@ -160,10 +164,14 @@ def summarise(shards: Sequence[dict[str, Any]], energy: Sequence[dict[str, Any]]
     table: dict[str, dict[str, Any]] = {}
     for sh in shards:
         s = np.asarray(sh["steps"], dtype=float)
-        table.setdefault(sh["policy"], {})[sh["world"]] = {
+        cell: dict[str, Any] = {
             "mean": float(s.mean()), "std": float(s.std(ddof=1)) if len(s) > 1 else 0.0,
             "episodes": len(s), "truncated": int(np.sum(s >= cfg.max_episode_steps)),
         }
+        for key in ("distance_m", "reach_m", "straight_fraction"):  # absent from shards of older runs
+            if key in sh:
+                cell[key] = float(np.mean(sh[key]))
+        table.setdefault(sh["policy"], {})[sh["world"]] = cell
     wh: dict[str, float | None] = {}
     wobble: dict[str, float | None] = {}
     for en in energy:
@@ -197,8 +205,21 @@ def markdown(result: dict[str, Any]) -> str:
         cells.append("" if wob is None else f"{wob:.1f}")
         lines.append(f"| {policy} | " + " | ".join(cells) + " |")
     noise = "noisy" if result.get("noise") else "clean"
-    return "\n".join(lines) + (f"\n\nMean +- std of steps until collision over {result.get('episodes')} episodes per "
+    text = "\n".join(lines) + (f"\n\nMean +- std of steps until collision over {result.get('episodes')} episodes per "
                                f"world ({noise} depth, seed {result['seed']}); the paper's mean in parentheses.\n")
+    if any("reach_m" in r for row in table.values() for r in row.values()):
+        how = ["| policy | " + " | ".join(worlds) + " |", "|---|" + "---|" * len(worlds)]
+        for policy, row in table.items():
+            cells = []
+            for w in worlds:
+                r = row.get(w, {})
+                flown = f"{r['distance_m']:.0f} m, reach {r['reach_m']:.1f} m" if "reach_m" in r else ""
+                cells.append(f"{flown}, {100 * r['straight_fraction']:.0f} % S" if flown else "")
+            how.append(f"| {policy} | " + " | ".join(cells) + " |")
+        text += ("\nHow they flew: mean path length per episode, mean reach (farthest from the start; a policy "
+                 "circling on the spot stays under ~1.3 m) and the share of \"go straight\" actions.\n\n"
+                 + "\n".join(how) + "\n")
+    return text
 
 
 def csv_text(result: dict[str, Any]) -> str:
@@ -266,6 +287,10 @@ def run(cfg: EvalConfig, out: Path) -> dict[str, Any]:
     bar_chart(result, out / "steps_until_collision.png")
     if energy:
         energy_paths_png(energy, out / "hallway_paths.png")
+    if cfg.attention and "darqn" in cfg.policies and "Env-6" in cfg.worlds:
+        from models.evaluation.attention import write_attention_figure
+
+        write_attention_figure(out, cfg.checkpoints.get("darqn"), "Env-6", cfg.seed, cfg.noise)
     return result
 
 
