@@ -52,6 +52,10 @@ def _add_bench(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> argp
     st.add_argument("--json", action="store_true")
     ctl = bench_sub.add_parser("control", help="Q-network inference Hz (incremental, batch 1) and updates/s")
     ctl.add_argument("--json", action="store_true")
+    from gcs_plugin.bench_pipeline import add_arguments as add_pipeline_arguments
+
+    pl = bench_sub.add_parser("pipeline", help="frame -> command latency in process, glass-to-command over RTP")
+    add_pipeline_arguments(pl)
     return bench_sub
 
 
@@ -69,6 +73,9 @@ def _add_sitl(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="simulated seconds per wall second for world and vehicle timers (keep <= 4 with MAVSDK)")
     p.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds")
     p.add_argument("--api-port", type=int, default=14540, help="offboard-API link (MAVSDK) remote port")
+    p.add_argument("--api-local-port", type=int, default=14580,
+                   help="local port the offboard-API link sends from (0: any free port)")
+    p.add_argument("--bind-host", default="0.0.0.0", help="address the MAVLink links bind (127.0.0.1: loopback only)")
     p.add_argument("--gcs-port", type=int, default=14550, help="ground-station link remote port (0: none)")
     p.add_argument("--camera-width", type=int, default=320)
     p.add_argument("--camera-height", type=int, default=240)
@@ -102,7 +109,43 @@ def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--altitude", type=float, default=1.2, help="avoidance altitude (m)")
     p.add_argument("--stop-file", type=Path, default=None, help="land when this file appears")
     p.add_argument("--seed", type=int, default=None, help="seed of the random policy")
+    p.add_argument("--bag", type=Path, default=None,
+                   help="the flight's ROS 2 bag (MCAP) folder, which must not exist yet "
+                        "(default: uav-oa-flights/<date>-<time>)")
+    p.add_argument("--no-bag", action="store_true", help="record no bag")
     p.add_argument("--json", action="store_true", help="print the flight summary as one JSON line")
+    _add_console_options(p)
+
+
+def _add_console_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--view", type=Path, default=None, metavar="DIR",
+                   help="write ~1 PNG per second of camera | depth | Q-values | attention into DIR")
+    p.add_argument("--quiet", action="store_true", help="no live status line on stderr")
+
+
+def _add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    from gcs_plugin.demo import DEMO_API_PORT, DEMO_DURATION_S, DEMO_OUT, DEMO_VIDEO_PORT, DEMO_WORLD
+
+    p = sub.add_parser(
+        "demo",
+        help="start a SITL, fly it with the shipped networks, land, summarise",
+        description=f"Starts `uav-oa sitl` as a child process (loopback only: MAVSDK on UDP {DEMO_API_PORT}, "
+        f"camera JPEG/UDP on {DEMO_VIDEO_PORT}), flies it with the depth network and the chosen controller for "
+        "--duration seconds, lands, stops the SITL, and prints a summary with where the flight's bag and "
+        "top-down trajectory PNG are. Ctrl-C or SIGTERM land first.",
+    )
+    p.add_argument("--world", default=DEMO_WORLD, help=f"world name or .toml path (default {DEMO_WORLD})")
+    p.add_argument("--policy", choices=("darqn", "drqn", "d3qn", "dqn", "straight", "random"), default="darqn")
+    p.add_argument("--checkpoint", type=Path, default=None,
+                   help="controller weights instead of the shipped models/weights/<policy>.pt")
+    p.add_argument("--duration", type=float, default=DEMO_DURATION_S, help="seconds of avoidance before landing")
+    p.add_argument("--out", type=Path, default=None,
+                   help=f"folder for the bag and the PNG (default: {DEMO_OUT}/<date>-<time>)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the SITL's start pose and people, and of random")
+    p.add_argument("--api-port", type=int, default=DEMO_API_PORT, help="UDP port of the MAVSDK link")
+    p.add_argument("--video-port", type=int, default=DEMO_VIDEO_PORT, help="UDP port of the JPEG camera stream")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON line")
+    _add_console_options(p)
 
 
 def _add_train(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> argparse._SubParsersAction[
@@ -147,6 +190,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench_sub = _add_bench(sub)
     _add_sitl(sub)
     _add_fly(sub)
+    _add_demo(sub)
     train_sub = _add_train(sub)
     _add_eval(sub)
     from models.depth.cli import add_depth_commands
@@ -156,6 +200,13 @@ def build_parser() -> argparse.ArgumentParser:
     depth_sub = sub.add_parser("depth", help="the depth network: predict, evaluate, ship").add_subparsers(
         dest="depth_command", required=True)
     add_depth_commands(train_sub, dataset_sub, depth_sub, bench_sub)
+    control_sub = sub.add_parser("control", help="the control networks: ship trained weights").add_subparsers(
+        dest="control_command", required=True)
+    ship = control_sub.add_parser("ship", help="a training run's newest checkpoint -> models/weights/<algo>.pt (fp16)")
+    ship.add_argument("source", type=Path, help="a run folder (runs/control/<algo>-seed<s>) or a checkpoint folder")
+    ship.add_argument("--algo", choices=("dqn", "d3qn", "drqn", "darqn"), default=None,
+                      help="refuse a checkpoint of another network")
+    ship.add_argument("--out", type=Path, default=None, help="default: the package's models/weights/<algo>.pt")
     from gcs_plugin.analysis.cli import add_analyze_parser
 
     add_analyze_parser(sub)
@@ -209,6 +260,14 @@ def _dispatch(args: argparse.Namespace) -> int:
         return _run_sitl(args)
     if args.command == "fly":
         return _run_fly(args)
+    if args.command == "demo":
+        from gcs_plugin.demo import DemoConfig
+        from gcs_plugin.demo import main as demo_main
+
+        dcfg = DemoConfig(world=args.world, policy=args.policy, checkpoint=args.checkpoint, duration_s=args.duration,
+                          out=args.out, seed=args.seed, view=args.view, status=not args.quiet,
+                          api_port=args.api_port, video_port=args.video_port)
+        return demo_main(dcfg, as_json=args.json)
     if args.command == "analyze":
         from gcs_plugin.analysis.cli import main_analyze
 
@@ -245,6 +304,18 @@ def _dispatch(args: argparse.Namespace) -> int:
         bres = bench_control()
         print(json.dumps(bres) if args.json else json.dumps(bres, indent=2))
         return 0
+    if args.command == "control" and args.control_command == "ship":
+        import json
+
+        from models.control.ship import ship_policy
+
+        shipped = ship_policy(args.source, args.algo, args.out)
+        print(json.dumps({"shipped": str(shipped), "bytes": shipped.stat().st_size}))
+        return 0
+    if args.command == "bench" and args.bench_command == "pipeline":
+        from gcs_plugin.bench_pipeline import run as bench_pipeline_run
+
+        return bench_pipeline_run(args)
     if args.command == "bench" and args.bench_command == "stream":
         import json
 
@@ -266,17 +337,29 @@ def _dispatch(args: argparse.Namespace) -> int:
     raise AssertionError(f"unhandled command {args}")  # argparse guarantees a known subcommand
 
 
+def _flight_bag(args: argparse.Namespace) -> Path | None:
+    """``--bag``, else a new timestamped folder under ``uav-oa-flights/``; None with ``--no-bag``."""
+    if args.no_bag:
+        if args.bag is not None:
+            raise ValueError("--bag and --no-bag contradict each other")
+        return None
+    if args.bag is not None:
+        return Path(args.bag)
+    import time
+
+    return Path("uav-oa-flights") / time.strftime("%Y%m%d-%H%M%S")
+
+
 def _run_fly(args: argparse.Namespace) -> int:
     import asyncio
     import json
-    import logging
     import threading
 
     from flight.commands import CommandConfig
-    from gcs_plugin.fly import FlightHooks, FlyConfig, install_signal_stop, run_flight
+    from gcs_plugin.console import FlightConsole
+    from gcs_plugin.fly import FlyConfig, install_signal_stop, run_flight
     from gcs_plugin.link import LinkConfig
 
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s", stream=sys.stderr)
     if not (args.duration > 0 and args.duration < 1e6):
         raise ValueError(f"--duration must be > 0 seconds, got {args.duration}")
     cfg = FlyConfig(
@@ -284,11 +367,13 @@ def _run_fly(args: argparse.Namespace) -> int:
         depth_url=args.depth_url, policy=args.policy, checkpoint=args.checkpoint,
         depth_checkpoint=args.depth_checkpoint, duration_s=args.duration,
         commands=CommandConfig(altitude_m=args.altitude), stop_file=args.stop_file, seed=args.seed,
+        bag=_flight_bag(args),
     )
     stop = threading.Event()
     restore = install_signal_stop(stop)
     try:
-        summary = asyncio.run(run_flight(cfg, FlightHooks(stop=stop)))
+        with FlightConsole(status=not args.quiet, view_dir=args.view) as console:
+            summary = asyncio.run(run_flight(cfg, console.hooks(stop)))
     finally:
         restore()
     result = summary.as_dict()
@@ -306,7 +391,7 @@ def _run_sitl(args: argparse.Namespace) -> int:
     from sim.stream.service import CameraStreamConfig, CameraStreamer, camera_service
 
     cfg = SitlConfig(world=args.world, seed=args.seed, speedup=args.speedup, api_port=args.api_port,
-                     gcs_port=args.gcs_port or None)
+                     api_local_port=args.api_local_port, bind_host=args.bind_host, gcs_port=args.gcs_port or None)
     services = []
     if not args.no_video:
         cam = CameraStreamConfig(
@@ -327,6 +412,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Console-script entry point."""
     from flight.errors import FlightError
     from gcs_plugin.errors import PluginError
+    from models.control.errors import ControlError
     from models.depth.errors import DepthError
     from sim.errors import SimError
 
@@ -334,7 +420,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return _dispatch(args)
-    except (FlightError, SimError, PluginError, DepthError, ValueError, FileNotFoundError) as err:
+    except (FlightError, SimError, PluginError, DepthError, ControlError, ValueError, FileNotFoundError) as err:
         print(f"uav-oa: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

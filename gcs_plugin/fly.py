@@ -32,9 +32,10 @@ from gcs_plugin.controllers import Controller, make_controller
 from gcs_plugin.errors import LinkError, PluginError
 from gcs_plugin.flight_log import FlightLog
 from gcs_plugin.link import LinkConfig, TelemetrySnapshot, VehicleLink
-from gcs_plugin.pipeline import CommandGate, DecisionLoop, DepthFn, Perception
+from gcs_plugin.pipeline import CommandGate, DecisionLoop, DecisionRecord, DepthFn, Perception
+from gcs_plugin.status_line import FpsMeter, StatusFields
 from gcs_plugin.supervision import SupervisorThread
-from gcs_plugin.video import FrameSource
+from gcs_plugin.video import FrameSource, check_frame
 
 log = logging.getLogger(__name__)
 
@@ -93,6 +94,7 @@ class FlightSummary:
     distance_m: float = 0.0
     energy_wh: float | None = None
     energy_wh_per_m: float | None = None
+    latency_ms_mean: float | None = None
     latency_ms_p50: float | None = None
     latency_ms_p99: float | None = None
     duration_s: float = 0.0
@@ -112,6 +114,11 @@ class FlightHooks:
     on_status: Callable[[str], None] | None = None
     on_airborne: Callable[[FlightRun], None] | None = None
     """Called once avoidance has started (the failsafe tests freeze things from here)."""
+    on_progress: Callable[[StatusFields], None] | None = None
+    """The live status (state, perception fps, latency, action, battery), ~10 times a second while
+    avoiding and at every state change, on the asyncio loop (``uav-oa fly``'s status line)."""
+    on_decision: Callable[[DecisionRecord], None] | None = None
+    """Every decision, on the decision thread: must return at once (``--view`` snapshots queue it)."""
     stop: threading.Event = field(default_factory=threading.Event)
     """Set to stop the flight (operator stop)."""
 
@@ -126,6 +133,68 @@ class FlightRun:
         self.decisions = decisions
         self.gate = gate
         self.supervisor = supervisor
+
+
+_GATE_STATES = {Decision.FLY: "avoiding", Decision.HOVER: "hover", Decision.LAND: "landing", Decision.RTL: "rtl"}
+
+
+class _LiveFeed:
+    """Builds :class:`StatusFields` for ``FlightHooks.on_progress``; a failing hook is logged once."""
+
+    def __init__(self, hook: Callable[[StatusFields], None] | None) -> None:
+        self.hook = hook
+        self.t0 = time.monotonic()
+        self.state = "starting"
+        self.link: VehicleLink | None = None
+        self.run: FlightRun | None = None
+        self._fps = FpsMeter(window_s=1.0)
+        self._failed = False
+
+    def set_state(self, state: str) -> None:
+        self.state = state
+        self.push()
+
+    def push(self) -> None:
+        if self.hook is None:
+            return
+        try:
+            self.hook(self._fields())
+        except Exception as err:  # the status line must never stop the flight (nor its landing)
+            if not self._failed:
+                self._failed = True
+                log.warning("live status failed: %s", err)
+
+    def _fields(self) -> StatusFields:
+        now = time.monotonic()
+        state, fps, latency, action, steps, battery = self.state, None, None, None, 0, None
+        if self.link is not None and self.link.snapshot.battery_remaining is not None:
+            battery = 100.0 * self.link.snapshot.battery_remaining
+        run = self.run
+        if run is not None:
+            fps = self._fps.update(run.perception.frames, now)
+            last = run.decisions.last
+            if last is not None:
+                latency, action = last.latency_s * 1e3, last.decision.action.name
+            steps = run.decisions.decisions
+            if state == "avoiding":
+                state = _GATE_STATES.get(run.gate.decision, state)
+        return StatusFields(state, now - self.t0, fps, latency, action, battery, steps)
+
+
+def _fan_out(*listeners: Callable[[DecisionRecord], None] | None) -> Callable[[DecisionRecord], None] | None:
+    """One decision listener calling each of ``listeners``; one failing does not starve the next."""
+    active = [f for f in listeners if f is not None]
+    if not active:
+        return None
+
+    def call(record: DecisionRecord) -> None:
+        for f in active:
+            try:
+                f(record)
+            except Exception as err:
+                log.warning("decision listener failed: %s", err)
+
+    return call
 
 
 def _collision_text() -> str:
@@ -188,6 +257,7 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
     summary = FlightSummary()
     flight_log = FlightLog(config.bag).open() if config.bag is not None else None
     summary.bag = None if config.bag is None else str(config.bag)
+    feed = _LiveFeed(hk.on_progress)
 
     def status(msg: str) -> None:
         log.info("fly: %s", msg)
@@ -195,6 +265,7 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
             flight_log.event("state", msg, time.monotonic())
         if hk.on_status is not None:
             hk.on_status(msg)
+        feed.push()
 
     controller: Controller = make_controller(config.policy, config.checkpoint, config.seed)
     depth_fn = make_depth_fn(config)
@@ -207,12 +278,21 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
     offboard_started = False
     run: FlightRun | None = None
     try:
+        feed.set_state("video")
         status(f"video: waiting for the first frame from {source_url}")
         try:
-            await asyncio.to_thread(source.wait_next, None, config.video_open_timeout_s)
+            first = await asyncio.to_thread(source.wait_next, None, config.video_open_timeout_s)
         except Exception as err:
             raise PluginError(f"no frame from {source_url} within {config.video_open_timeout_s:g} s: {err}") from err
+        check_frame(first, config.camera, source_url, depth=depth_fn is None)
+        try:  # the whole perception path once, before anything flies (and the depth network warmed up)
+            await asyncio.to_thread(Perception(source, config.camera, depth_fn).process, first)
+        except Exception as err:
+            raise PluginError(f"video {source_url}: the first frame does not go through depth and observation: "
+                              f"{err}") from err
+        feed.set_state("connecting")
         async with VehicleLink(config.link) as link:
+            feed.link = link
 
             def on_text(text: str) -> None:
                 nonlocal collisions
@@ -223,6 +303,9 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
                         flight_log.event("collision", text, time.monotonic())
 
             link.text_listeners.append(on_text)
+            if flight_log is not None:  # odometry and battery from connect to disarm, landing included
+                link.telemetry_listeners.append(flight_log.on_telemetry)
+            feed.set_state("waiting")
             status(f"connected to autopilot sysid {link.sysid}; waiting until healthy and armable")
             await link.wait_until(lambda s: s.health_ok and s.armable, config.ready_timeout_s,
                                   "health and armable", progress=status)
@@ -230,7 +313,12 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
             for w in summary.warnings:
                 log.warning("PX4 parameter: %s", w)
             await link.set_takeoff_altitude(config.commands.altitude_m)
+            if hk.stop.is_set():  # an operator stop before arming: nothing to land
+                summary.end_reason = "operator stop before take-off"
+                return summary
+            feed.set_state("arming")
             await _arm_with_retries(link, config, status)
+            feed.set_state("taking off")
             status("armed; taking off")
             await link.takeoff()
             target = config.commands.altitude_m
@@ -241,7 +329,8 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
             perception = Perception(source, config.camera, depth_fn,
                                     on_result=None if flight_log is None else flight_log.perceived).start()
             decisions = DecisionLoop(perception, controller, gate, lambda: link.snapshot.altitude_m, config.commands,
-                                     on_decision=None if flight_log is None else flight_log.decision)
+                                     on_decision=_fan_out(None if flight_log is None else flight_log.decision,
+                                                          hk.on_decision))
             stop_event = hk.stop
             flight_start = time.monotonic()
 
@@ -266,12 +355,15 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
                     vehicle_fault=vehicle_fault,
                 )
 
+            vehicle_told = threading.Event()  # the supervisor's land / RTL was accepted: leave it alone
+
             def on_latch(decision: Decision, reason: str) -> None:
                 gate.set_decision(decision)
                 if decision is Decision.RTL:
                     link.return_to_launch_blocking()
                 else:
                     link.land_blocking()
+                vehicle_told.set()
 
             def on_transition(tr: Any) -> None:
                 summary.transitions.append(f"{tr.previous.value}->{tr.decision.value}: {tr.reason}")
@@ -279,28 +371,30 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
                     kind = "state" if tr.decision is Decision.FLY else "failsafe"
                     flight_log.event(kind, f"{tr.previous.value} -> {tr.decision.value}: {tr.reason}", tr.time,
                                      decision=tr.decision.value)
+                    if tr.decision is not Decision.FLY:  # the gate has just sent zero velocity
+                        flight_log.setpoint(VelocityCommand.zero(), tr.time)
 
             supervisor = SupervisorThread(inputs, gate.set_decision, on_latch, config.supervisor,
                                           on_transition=on_transition)
             run = FlightRun(link, perception, decisions, gate, supervisor)
+            feed.run = run
             positions: list[tuple[float, float, float]] = []
             try:
                 link.send_velocity(VelocityCommand.zero())
                 await asyncio.sleep(0.7)  # PX4 wants a setpoint stream before OFFBOARD
                 await link.start_offboard()
                 offboard_started = True
+                if flight_log is not None:
+                    flight_log.measuring_energy = True  # Wh/m over the avoided path
+                feed.state = "avoiding"
                 status(f"offboard; avoiding with {controller.name} for {config.duration_s:g} s")
                 decisions.start()
                 supervisor.start()
                 if hk.on_airborne is not None:
                     hk.on_airborne(run)
-                ticks = 0
                 while time.monotonic() - flight_start < config.duration_s and not supervisor.latched.is_set():
-                    snap = link.snapshot
-                    positions.append(snap.position_ned)
-                    if flight_log is not None:
-                        flight_log.telemetry(snap, time.monotonic(), with_battery=ticks % 10 == 0)
-                    ticks += 1
+                    positions.append(link.snapshot.position_ned)
+                    feed.push()
                     await asyncio.sleep(0.1)
                 summary.end_reason = supervisor.supervisor.reason if supervisor.latched.is_set() else "duration"
             finally:
@@ -308,11 +402,17 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
                 decisions.stop()
                 perception.stop()
                 gate.set_decision(Decision.LAND)
+                if flight_log is not None:
+                    flight_log.measuring_energy = False
+                    flight_log.setpoint(VelocityCommand.zero(), time.monotonic())  # _make_safe sends it now
+                feed.set_state("landing")
                 status(f"ending flight ({summary.end_reason or 'error'}): hold, land, disarm")
-                await _make_safe(link, offboard_started, config, status)
+                await _make_safe(link, offboard_started, config, status, already_landing=vehicle_told.is_set())
+                feed.set_state("armed" if link.snapshot.armed else "landed")
                 summary.steps = decisions.decisions
                 lat = np.asarray(decisions.latencies) * 1e3
                 if lat.size:
+                    summary.latency_ms_mean = float(lat.mean())
                     summary.latency_ms_p50 = float(np.percentile(lat, 50))
                     summary.latency_ms_p99 = float(np.percentile(lat, 99))
                 summary.distance_m = path_length(np.asarray(positions)[:, :2]) if len(positions) > 1 else 0.0
@@ -330,19 +430,23 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
 
 
 async def _make_safe(link: VehicleLink, offboard_started: bool, config: FlyConfig,
-                     status: Callable[[str], None]) -> None:
-    """Zero velocity, leave offboard, land, wait for disarm; each step tolerates the previous failing."""
+                     status: Callable[[str], None], already_landing: bool = False) -> None:
+    """Zero velocity, leave offboard, land, wait for disarm; each step tolerates the previous failing.
+
+    ``already_landing``: the vehicle accepted the supervisor's land or RTL; it is not switched to Hold
+    (offboard stop) and back, which would interrupt the descent and cancel an RTL.
+    """
     try:
         link.send_velocity(VelocityCommand.zero())
     except LinkError as err:
         log.error("could not send zero velocity: %s", err)
-    if offboard_started:
+    if offboard_started and not already_landing:
         try:
             await asyncio.wait_for(link.stop_offboard(), timeout=5.0)
         except Exception as err:
             log.error("could not stop offboard: %s", err)
     snap = link.snapshot
-    if snap.armed and snap.landed_state != "ON_GROUND":
+    if snap.armed and snap.landed_state != "ON_GROUND" and not already_landing:
         try:
             await asyncio.wait_for(link.land(), timeout=5.0)
         except Exception as err:

@@ -74,6 +74,15 @@ class LinkConfig:
     """Autopilot system id to lock onto (None: the first one seen)."""
     connect_timeout_s: float = 15.0
     """How long to wait for the autopilot's first heartbeat."""
+    lost_after_s: float = 5.0
+    """Telemetry silent this long, after it once flowed, means the vehicle is lost: every
+    :meth:`VehicleLink.wait_until` then fails at once instead of waiting out its timeout."""
+
+    def __post_init__(self) -> None:
+        for name in ("connect_timeout_s", "lost_after_s"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise LinkError(f"LinkConfig.{name} must be a number of seconds > 0, got {value!r}")
 
 
 @dataclass
@@ -101,6 +110,10 @@ class VehicleLink:
         self.sysid: int | None = None
         self.text_listeners: list[Callable[[str], None]] = []
         """Called (on the event loop) with every status text the autopilot sends."""
+        self.telemetry_listeners: list[Callable[[TelemetrySnapshot], None]] = []
+        """Called (on the event loop) with the new snapshot at every position update (PX4: 30-50 Hz), from
+        connect to close: the flight recorder's odometry covers take-off and landing too. A listener that
+        raises is logged, never propagated."""
 
     # ---- life cycle ---------------------------------------------------------------------------
     async def __aenter__(self) -> VehicleLink:
@@ -196,10 +209,20 @@ class VehicleLink:
             except Exception as err:
                 log.warning("link: telemetry stream %s ended: %s", getattr(stream, "__name__", stream), err)
 
+        failed: set[int] = set()
+
         def pv(item: Any) -> None:
             p, v = item.position, item.velocity
             self._update(position_ned=(p.north_m, p.east_m, p.down_m),
                          velocity_ned=(v.north_m_s, v.east_m_s, v.down_m_s), position_time=time.monotonic())
+            snap = self.snapshot
+            for listener in list(self.telemetry_listeners):
+                try:
+                    listener(snap)
+                except Exception as err:  # a recorder problem must not end the telemetry stream
+                    if id(listener) not in failed:
+                        failed.add(id(listener))
+                        log.warning("link: telemetry listener %r failed (logged once): %s", listener, err)
 
         def battery(item: Any) -> None:
             pct = item.remaining_percent
@@ -234,9 +257,15 @@ class VehicleLink:
         loop = asyncio.get_running_loop()
         self._tasks = [loop.create_task(each(stream, apply)) for stream, apply in subs]
 
+    def telemetry_age(self, now: float | None = None) -> float | None:
+        """Seconds since the newest position telemetry (None before the first)."""
+        t = self.snapshot.position_time
+        return None if t is None else (time.monotonic() if now is None else now) - t
+
     async def wait_until(self, predicate: Callable[[TelemetrySnapshot], bool], timeout_s: float,
                          what: str, progress: Callable[[str], None] | None = None) -> TelemetrySnapshot:
-        """Poll the snapshot until ``predicate`` holds; LinkError naming ``what`` on timeout."""
+        """Poll the snapshot until ``predicate`` holds; LinkError naming ``what`` on timeout, or at once
+        when the vehicle is lost (telemetry silent for ``LinkConfig.lost_after_s``)."""
         deadline = time.monotonic() + timeout_s
         last_note = 0.0
         while True:
@@ -244,6 +273,10 @@ class VehicleLink:
             if predicate(snap):
                 return snap
             now = time.monotonic()
+            age = self.telemetry_age(now)
+            if age is not None and age > self.config.lost_after_s:
+                raise LinkError(f"vehicle lost: no telemetry for {age:.1f} s while waiting for {what} (last seen: "
+                                f"mode {snap.flight_mode}, landed {snap.landed_state}, armed {snap.armed})")
             if now >= deadline:
                 raise LinkError(f"timed out after {timeout_s:g} s waiting for {what} (mode {snap.flight_mode}, "
                                 f"landed {snap.landed_state}, armed {snap.armed})")

@@ -37,6 +37,9 @@ hook (``RecorderConfig.close_at_exit``), and optionally a SIGTERM handler that t
 the plugin's own supervisor owns SIGTERM). The writer thread is a daemon thread, so a recorder that was
 never closed cannot keep the interpreter alive; ``atexit`` still drains and closes it.
 
+Topics: a topic is in the bag once it has a message (a segment declares only the topics written into
+it), so a flight without camera images (true depth) or without Q-values (a baseline) has no such topic.
+
 Time: every message has a *log time* (the bag's timestamp, nanoseconds of ``time.time_ns()``, default:
 the time of the ``record_*`` call) and, where the type has a header, a ``header.stamp`` (default: the
 log time). Frame receive times from :class:`gcs_plugin.video.FrameSource` are ``time.monotonic()``;
@@ -628,16 +631,19 @@ class _Segment:
             self.writer.open()
         except (WriterError, OSError) as err:
             raise RecorderError(f"cannot open bag segment {self.tmpdir}: {err}") from err
-        self.connections = {
-            topic.name: self.writer.add_connection(topic.name, topic.msgtype, typestore=typestore)
-            for topic in topics.ALL_TOPICS
-        }
+        self.typestore = typestore
+        self.connections: dict[str, Any] = {}
+        """Topic name -> rosbags connection, added with the topic's first message in this segment."""
         self.opened = time.monotonic()
         self.bytes = 0
         self.count = 0
 
     def write(self, topic: topics.Topic, log_ns: int, data: bytes | memoryview) -> None:
-        self.writer.write(self.connections[topic.name], log_ns, data)
+        connection = self.connections.get(topic.name)
+        if connection is None:  # only topics with messages exist: a true-depth flight has no camera topic
+            connection = self.writer.add_connection(topic.name, topic.msgtype, typestore=self.typestore)
+            self.connections[topic.name] = connection
+        self.writer.write(connection, log_ns, data)
         self.bytes += len(data)
         self.count += 1
 

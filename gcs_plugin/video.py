@@ -734,6 +734,41 @@ class FrameSource:
 
 
 # ---- frames to the camera model -------------------------------------------------------------------
+MIN_FRAME_SIDE = 84
+"""Smallest usable frame side after the crop to the camera's aspect ratio: the observation's (84 px)."""
+
+
+def check_frame(
+    frame: Frame | npt.NDArray[Any], camera: CameraModel, url: Source, *, depth: bool,
+    min_side: int = MIN_FRAME_SIDE,
+) -> None:
+    """:class:`VideoError` unless the frame can feed the pipeline; call it on the first frame, before take-off.
+
+    ``depth`` False (predicted depth): an RGB ``uint8 (H, W, 3)`` image; True (the SITL's true depth): a
+    ``uint16 (H, W)`` millimetre image. Either must be at least ``min_side`` pixels on both sides after
+    :func:`to_camera_model`'s centre crop: a smaller frame would be upscaled into an observation that holds
+    less than it pretends (a thumbnail stream, or a camera set to the wrong resolution).
+    """
+    image = frame.image if isinstance(frame, Frame) else np.asarray(frame)
+    shape = f"shape {tuple(image.shape)}"
+    if depth:
+        if image.ndim != 2 or image.dtype != np.uint16:
+            raise VideoError(url, f"true depth needs (H, W) uint16 millimetre frames (a depth+udp:// stream), got "
+                             f"{shape} {image.dtype}; a colour camera needs --depth-source predicted")
+    elif image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+        raise VideoError(url, f"predicted depth needs (H, W, 3) uint8 colour frames, got {shape} {image.dtype}"
+                         + ("; a true-depth stream needs --depth-source true" if image.ndim == 2 else ""))
+    h, w = image.shape[:2]
+    if w / max(h, 1) >= camera.aspect:  # the crop of to_camera_model: trim the wider dimension
+        crop_w, crop_h = min(w, round(h * camera.aspect)), h
+    else:
+        crop_w, crop_h = w, min(h, round(w / camera.aspect))
+    if min(crop_w, crop_h) < min_side:
+        raise VideoError(url, f"frames of {w}x{h} are too small: the pipeline needs at least {min_side} px on each "
+                         f"side once cropped to the camera model's aspect ratio ({camera.width}x{camera.height}), "
+                         f"these give {crop_w}x{crop_h}; set the camera to a larger resolution")
+
+
 def to_camera_model(frame: Frame | npt.NDArray[Any], camera: CameraModel) -> npt.NDArray[Any]:
     """The frame's image at ``camera.width x camera.height``.
 

@@ -321,3 +321,24 @@ def test_learning_curves_of_several_runs(darqn_run: Path, tmp_path: Path) -> Non
     shutil.copytree(darqn_run, runs / "darqn-copy")
     out = plot_learning_curves(runs, tmp_path / "curves.png")
     assert out.exists() and out.stat().st_size > 1000
+
+
+def test_control_ship_exports_the_newest_checkpoint_in_fp16(darqn_run: Path, tmp_path: Path,
+                                                           capsys: pytest.CaptureFixture[str]) -> None:
+    from gcs_plugin.cli import main
+
+    out = tmp_path / "darqn.pt"
+    assert main(["control", "ship", str(darqn_run), "--algo", "darqn", "--out", str(out)]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["shipped"] == str(out)
+    raw = torch.load(out, weights_only=True)
+    newest = load_checkpoint(checkpoint_dirs(darqn_run)[-1])
+    assert raw["env_steps"] == newest["progress"]["env_step"] and raw["seed"] == 0
+    assert all(v.dtype == torch.float16 for v in raw["state_dict"].values() if v.is_floating_point())
+    shipped, trained = load_policy(out, algo="darqn"), load_policy(checkpoint_dirs(darqn_run)[-1])
+    for (k, a), b in zip(shipped.state_dict().items(), trained.state_dict().values(), strict=True):
+        assert torch.allclose(a, b, atol=1e-2, rtol=1e-2), k  # fp16 rounding only
+    # another network, or no checkpoint at all: one clear error line, exit 2
+    assert main(["control", "ship", str(darqn_run), "--algo", "drqn", "--out", str(out)]) == 2
+    assert "holds a 'darqn' network" in capsys.readouterr().err
+    assert main(["control", "ship", str(tmp_path / "nothing"), "--out", str(out)]) == 2
+    assert "no checkpoint" in capsys.readouterr().err

@@ -3,6 +3,14 @@
 :func:`run_sitl` is what ``uav-oa sitl`` calls.  Extra services (the camera streamer, ...) plug in
 through ``services``: each is called with the started :class:`SitlVehicle` and may return a
 callable that stops it; those run, newest first, before the vehicle stops.
+
+Like PX4 SITL's console, the runner echoes every event the vehicle announces as a STATUSTEXT (armed,
+take-off, mode changes, landing, disarm, failsafes, collisions), one line each on ``out``::
+
+    sitl: [  12.34 s] INFO Armed by external command
+
+(``echo_events``; the time is simulated seconds since start), so whoever started the vehicle, a
+person or a test, sees what it did without a MAVLink client of their own.
 """
 
 from __future__ import annotations
@@ -16,12 +24,16 @@ from collections.abc import Callable, Sequence
 from types import FrameType
 from typing import TextIO
 
+from sim.sitl.px4 import Event
 from sim.sitl.vehicle import SitlConfig, SitlVehicle
 
-__all__ = ["Service", "connection_help", "run_sitl"]
+__all__ = ["Service", "connection_help", "event_line", "run_sitl"]
 
 Service = Callable[[SitlVehicle], Callable[[], None] | None]
 """Something started alongside the vehicle; returns its stop function (or None)."""
+
+ECHO_PERIOD_S = 0.2
+"""How often the runner checks for new vehicle events (and for the end)."""
 
 
 def connection_help(vehicle: SitlVehicle) -> list[str]:
@@ -44,16 +56,27 @@ def connection_help(vehicle: SitlVehicle) -> list[str]:
     return lines
 
 
+EVENT_PREFIX = "sitl: ["
+"""How every echoed event line starts (see :func:`event_line`)."""
+
+
+def event_line(event: Event) -> str:
+    """One vehicle event as the runner echoes it: ``sitl: [  12.34 s] INFO Armed by external command``."""
+    return f"{EVENT_PREFIX}{event.time_s:7.2f} s] {event.severity.name} {event.text}"
+
+
 def run_sitl(
     config: SitlConfig,
     duration_s: float | None = None,
     services: Sequence[Service] = (),
     out: TextIO | None = None,
+    echo_events: bool = True,
 ) -> int:
     """Run a vehicle until Ctrl-C / SIGTERM or ``duration_s`` wall seconds; 0 on a clean exit.
 
     Returns 1 when the vehicle cannot start or its thread dies.  Signal handlers are installed
-    only when called from the main thread (and restored afterwards).
+    only when called from the main thread (and restored afterwards).  With ``echo_events`` every
+    vehicle event is printed on ``out`` within :data:`ECHO_PERIOD_S` (:func:`event_line`).
     """
     stream = out if out is not None else sys.stdout
     if duration_s is not None and not (math.isfinite(duration_s) and duration_s >= 0.0):
@@ -71,6 +94,19 @@ def run_sitl(
     vehicle = SitlVehicle(config)
     stoppers: list[Callable[[], None]] = []
     code = 0
+    echoed = 0
+
+    def echo() -> None:
+        nonlocal echoed
+        if not echo_events:
+            return
+        events = vehicle.events
+        for event in events[echoed:]:
+            print(event_line(event), file=stream)
+        if len(events) > echoed:
+            stream.flush()
+        echoed = len(events)
+
     try:
         try:
             vehicle.start()
@@ -89,11 +125,12 @@ def run_sitl(
         while not stop.is_set():
             if end is not None and time.monotonic() >= end:
                 break
+            echo()
             if not vehicle.running:
                 print(f"sitl: vehicle stopped unexpectedly: {vehicle.error!r}", file=sys.stderr)
                 code = 1
                 break
-            wait = 0.5 if end is None else max(0.0, min(0.5, end - time.monotonic()))
+            wait = ECHO_PERIOD_S if end is None else max(0.0, min(ECHO_PERIOD_S, end - time.monotonic()))
             stop.wait(wait)
     finally:
         for stopper in reversed(stoppers):
@@ -102,6 +139,7 @@ def run_sitl(
             except Exception as err:  # keep stopping the rest
                 print(f"sitl: a service failed to stop: {err}", file=sys.stderr)
         vehicle.stop()
+        echo()  # what happened while stopping (a landing failsafe, a disarm)
         for sig, handler in previous.items():
             signal.signal(sig, handler)  # type: ignore[arg-type]
     print(f"sitl: stopped after {vehicle.stats['ticks']} physics steps", file=stream)

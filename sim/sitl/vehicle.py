@@ -352,15 +352,17 @@ class _Link:
         max_peers: int = 8,
     ) -> None:
         self.name = name
+        # no SO_REUSEADDR: on UDP it would let a second vehicle bind the same port and answer the same
+        # client as a ghost with the same system id (a stale SITL left running); a port in use is an error
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         with contextlib.suppress(OSError):  # best effort: room for bursts
             self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 21)
         try:
             self.sock.bind(bind)
-        except OSError:
+        except OSError as err:
             self.sock.close()
-            raise
+            raise OSError(err.errno, f"cannot bind the {name} link to UDP {bind[0]}:{bind[1]}: {err.strerror} "
+                          "(is another SITL, PX4 or uav-oa sitl, running?)") from err
         self.sock.setblocking(False)
         self.local_port: int = self.sock.getsockname()[1]
         self.remote = remote

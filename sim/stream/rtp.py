@@ -25,25 +25,23 @@ counted in :attr:`RtpH264Streamer.dropped`) instead of stalling the caller or bu
 
 The ffmpeg child ends with the streamer: :meth:`close` closes its stdin, waits, then terminates and
 kills and reaps it. If the parent process dies without closing (SIGKILL, a crash), Linux kills the
-child (``prctl(PR_SET_PDEATHSIG, SIGKILL)`` set between fork and exec); it would also see EOF on its
-stdin and exit by itself. Note: the death signal follows the *thread* that started the child, so start
-the streamer from a thread that lives as long as the stream (the main thread, typically). The child
-runs in its own session, so a terminal's Ctrl-C reaches only the parent, which then closes cleanly.
+child (``prctl(PR_SET_PDEATHSIG, SIGKILL)`` set between fork and exec, :mod:`sim.child_process`); it
+would also see EOF on its stdin and exit by itself. Note: the death signal follows the *thread* that
+started the child, so start the streamer from a thread that lives as long as the stream (the main
+thread, typically). The child runs in its own session, so a terminal's Ctrl-C reaches only the
+parent, which then closes cleanly.
 """
 
 from __future__ import annotations
 
 import collections
 import contextlib
-import ctypes
 import os
 import shutil
-import signal
 import subprocess
-import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import IO
@@ -51,13 +49,12 @@ from typing import IO
 import numpy as np
 import numpy.typing as npt
 
+from sim.child_process import parent_death_preexec
 from sim.stream.errors import StreamError
 
 DEFAULT_RTP_HOST = "127.0.0.1"
 DEFAULT_RTP_PORT = 5600
 """UDP port of PX4's camera stream (QGroundControl listens here)."""
-
-_PR_SET_PDEATHSIG = 1
 
 
 def find_ffmpeg(executable: str = "ffmpeg") -> str:
@@ -69,32 +66,6 @@ def find_ffmpeg(executable: str = "ffmpeg") -> str:
             "ffmpeg with libx264 (`sudo apt-get install ffmpeg`)"
         )
     return path
-
-
-def parent_death_preexec() -> Callable[[], None] | None:
-    """A ``preexec_fn`` making the child get SIGKILL when its parent dies (Linux), else ``None``.
-
-    The libc function is looked up here, in the parent, so the child only makes one system call
-    between fork and exec. If the parent is already gone when that call runs, the child exits.
-    """
-    if not sys.platform.startswith("linux"):
-        return None
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        prctl = libc.prctl
-    except (OSError, AttributeError):
-        return None
-    prctl.argtypes = [ctypes.c_int, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong]
-    prctl.restype = ctypes.c_int
-    parent = os.getpid()
-    sig = int(signal.SIGKILL)
-
-    def preexec() -> None:
-        prctl(_PR_SET_PDEATHSIG, sig, 0, 0, 0)
-        if os.getppid() != parent:  # the parent died before prctl took effect
-            os._exit(1)
-
-    return preexec
 
 
 def ffmpeg_rtp_command(
