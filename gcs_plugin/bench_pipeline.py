@@ -77,17 +77,6 @@ def _timed_depth(fn: DepthFn, seconds: list[float]) -> DepthFn:
     return timed
 
 
-class _FedPerception(Perception):
-    """Perception fed one frame at a time by the caller instead of by its reader thread."""
-
-    def feed(self, frame: Frame) -> Perceived:
-        result = self.process(frame)
-        with self._lock:
-            self._latest = result
-        self.frames += 1
-        return result
-
-
 def _summary(seconds: list[float]) -> dict[str, float | None]:
     """p50 / p99 / mean in milliseconds (None without samples)."""
     if not seconds:
@@ -141,7 +130,7 @@ def measure_in_process(
     depth_s: list[float] = []
     timed = _TimedController(controller)
     unused = FrameSource("jpeg+udp://127.0.0.1:0")  # never started: frames are fed
-    perception = _FedPerception(unused, camera, _timed_depth(depth_fn, depth_s))
+    perception = Perception(unused, camera, _timed_depth(depth_fn, depth_s))
     gate = CommandGate(lambda cmd: None)
     gate.set_decision(SafetyDecision.FLY)
     commands = CommandConfig()
@@ -187,7 +176,7 @@ def measure_glass_to_command(
     depth_fn: DepthFn, controller: Controller, camera: CameraModel, duration_s: float, port: int, fps: float = 30.0
 ) -> dict[str, Any]:
     """The SITL camera over RTP/H.264 (loopback) into the pipeline's threads; render -> command latency."""
-    from sim.stream.bench import _sender  # the stream benchmark's stamped-RTP sender process
+    from sim.stream.bench import stamped_sender  # the stream benchmark's stamped-RTP sender process
     from sim.stream.errors import StreamError
     from sim.stream.rtp import find_ffmpeg
 
@@ -224,7 +213,7 @@ def measure_glass_to_command(
     result: dict[str, Any] = {"world": "Env-1", "decision_period_s": commands.decision_period_s}
     with tempfile.TemporaryDirectory(prefix="uav-oa-bench-pipeline-") as tmp:
         sdp = str(Path(tmp) / f"bench-{port}.sdp")
-        proc = ctx.Process(target=_sender, args=("rtp", sdp, port, camera.width, camera.height, fps,
+        proc = ctx.Process(target=stamped_sender, args=("rtp", sdp, port, camera.width, camera.height, fps,
                                                  duration_s + 30.0, stop, out))
         proc.start()
         try:
@@ -279,11 +268,11 @@ def reference_ms(seconds: float) -> float:
     """Milliseconds per batch-1 forward of the depth bench's paper-size reference generator (the baseline)."""
     import torch
 
-    from models.depth.bench import _fps  # the depth bench's timing loop
+    from models.depth.bench import measure_fps  # the depth bench's timing loop
     from models.depth.networks import build_reference_generator
 
     torch.manual_seed(0)
-    return 1000.0 / _fps(build_reference_generator(), seconds, min_iters=5)
+    return 1000.0 / measure_fps(build_reference_generator(), seconds, min_iters=5)
 
 
 # ---- the command ----------------------------------------------------------------------------------

@@ -108,6 +108,17 @@ class Perception:
         obs = depth_to_observation(depth, self.observation_config)
         return Perceived(obs, depth, frame, time.monotonic())
 
+    def feed(self, frame: Frame) -> Perceived:
+        """Process ``frame`` on the caller's thread and publish it as :attr:`latest` (benchmarks, no reader)."""
+        result = self.process(frame)
+        self._publish(result)
+        return result
+
+    def _publish(self, result: Perceived) -> None:
+        with self._lock:
+            self._latest = result
+        self.frames += 1
+
     def _loop(self) -> None:
         previous: Frame | None = None
         while not self._stop.is_set():
@@ -125,9 +136,7 @@ class Perception:
                 if self.errors in (1, 10, 100, 1000):
                     log.warning("perception: frame %s skipped: %s", frame.seq, err)
                 continue
-            with self._lock:
-                self._latest = result
-            self.frames += 1
+            self._publish(result)
             if self.on_result is not None:
                 try:
                     self.on_result(result)

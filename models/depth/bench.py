@@ -24,7 +24,7 @@ import torch
 from models.depth.networks import UNetGenerator, build_generator, build_reference_generator, parameter_count
 
 
-def _fps(gen: UNetGenerator, seconds: float, min_iters: int = 10) -> float:
+def measure_fps(gen: UNetGenerator, seconds: float, min_iters: int = 10) -> float:
     gen.eval()
     s = gen.config.input_size
     x = torch.rand((1, 3, s, s)) * 2.0 - 1.0
@@ -70,9 +70,9 @@ def bench_depth(
         path = Path(checkpoint) if checkpoint is not None else default_weights_path()
         est = DepthEstimator.load(path) if (checkpoint is not None or path.is_file()) else None
         gen = est.generator if est is not None else build_generator()
-        fps = _fps(gen, seconds)
+        fps = measure_fps(gen, seconds)
         ref = build_reference_generator()
-        ref_fps = _fps(ref, seconds, min_iters=5)
+        ref_fps = measure_fps(ref, seconds, min_iters=5)
         e2e = None
         if est is not None:
             frame = np.random.default_rng(0).integers(0, 256, (est.camera.height, est.camera.width, 3), dtype=np.uint8)

@@ -79,7 +79,7 @@ def _burn(stop: Any) -> None:  # pragma: no cover - runs in a child process
             x += 1
 
 
-def _sender(
+def stamped_sender(
     transport: str, target: str, port: int, width: int, height: int, fps: float, max_s: float, stop: Any, out: Any
 ) -> None:  # pragma: no cover - runs in a child process
     from sim.simworld import SimulatedWorld
@@ -159,7 +159,7 @@ def _measure_one(
     else:
         target = url = f"jpeg+udp://127.0.0.1:{port}"
     proc = ctx.Process(
-        target=_sender, args=(transport, target, port, width, height, fps, duration_s + 30.0, stop, out)
+        target=stamped_sender, args=(transport, target, port, width, height, fps, duration_s + 30.0, stop, out)
     )
     proc.start()
     result: dict[str, Any] = {}
