@@ -172,6 +172,8 @@ def _add_eval(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--episodes", type=int, default=200)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--clean", action="store_true", help="clean depth instead of the paper's noisy depth")
+    p.add_argument("--predicted-depth", action="store_true",
+                   help="the shipped depth network on the rendered camera (what uav-oa fly flies on)")
     p.add_argument("--checkpoint", action="append", default=[], metavar="NAME=PATH",
                    help="weights of a network policy (default: shipped models/weights/NAME.pt)")
     p.add_argument("--no-energy", action="store_true", help="skip the energy hallway")
@@ -292,6 +294,7 @@ def _dispatch(args: argparse.Namespace) -> int:
             checkpoints[name] = Path(path)
         ecfg = EvalConfig(policies=tuple(args.policy), worlds=tuple(args.world),
                           episodes=_positive("episodes", args.episodes), seed=args.seed, noise=not args.clean,
+                          predicted_depth=args.predicted_depth,
                           checkpoints=checkpoints, energy=not args.no_energy, progress=not args.no_progress,
                           energy_episodes=_positive("energy-episodes", args.energy_episodes),
                           max_episode_steps=_positive("max-steps", args.max_steps))

@@ -35,11 +35,12 @@ def test_eval_contract_and_resume(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert set(result["energy_wh_per_m"]) == {"straight", "random", "dqn"}
     assert set(result["wobble_count"]) == {"straight", "random", "dqn"}
     assert result["seed"] == 7
-    for name in ("control_eval.json", "control_eval.md", "control_eval.csv", "steps_until_collision.png",
-                 "hallway_paths.png"):
+    # --max-steps 150 is not the paper's 1000: the files say so and leave control_eval.json alone
+    for name in ("control_eval_max150.json", "control_eval_max150.md", "control_eval_max150.csv",
+                 "steps_until_collision_max150.png", "hallway_paths_max150.png"):
         assert (out / name).exists(), name
-    assert "| straight |" in (out / "control_eval.md").read_text()
-    assert "How they flew" in (out / "control_eval.md").read_text()
+    assert "| straight |" in (out / "control_eval_max150.md").read_text()
+    assert "How they flew" in (out / "control_eval_max150.md").read_text()
     # resume: finished shards are read back, not flown again
     shards = sorted((out / "shards").rglob("*.json"))
     stamps = [p.stat().st_mtime_ns for p in shards]
@@ -64,3 +65,17 @@ def test_missing_weights_is_a_clear_error(tmp_path: Path, capsys: pytest.Capture
                "--checkpoint", f"darqn={tmp_path / 'nope.pt'}", "--out", str(tmp_path)])
     assert rc == 2
     assert "nope.pt" in capsys.readouterr().err
+
+
+def test_variants_never_overwrite_the_papers_table(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    base = ["eval", "--policy", "straight", "--world", "Env-1", "--episodes", "1", "--no-energy", "--no-progress",
+            "--out", str(tmp_path), "--json"]
+    assert main([*base, "--predicted-depth", "--max-steps", "8"]) == 0
+    predicted = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert predicted["depth"] == "predicted" and predicted["max_episode_steps"] == 8 and not predicted["noise"]
+    assert predicted["steps_until_collision"]["straight"]["Env-1"]["mean"] <= 8
+    assert main([*base, "--clean", "--max-steps", "8"]) == 0
+    capsys.readouterr()
+    names = {p.name for p in tmp_path.iterdir()}
+    assert {"control_eval_predicted_max8.json", "control_eval_clean_max8.json"} <= names
+    assert "control_eval.json" not in names

@@ -3,7 +3,8 @@
 * Steps until collision: each policy (straight, random, dqn, d3qn, drqn, darqn) in each test world
   Env-1..Env-6, ``episodes`` episodes each (default 200); episode ``i`` resets with seed
   ``seed + i`` so every policy meets the same start poses. The controller sees the paper's noisy
-  depth (``noise=True``, default) or clean depth. Episodes that reach the 1000-step truncation count
+  depth (``noise=True``, default), clean depth, or the shipped depth network's depth from the rendered
+  camera (``predicted_depth``: what ``uav-oa fly`` flies on). Episodes that reach the 1000-step truncation count
   as 1000 and are reported as ``truncated``.
 * Energy: each policy flies the energy hallway (``Hallway``) from its start to its goal; Wh/m from the
   battery model and the wobble count from :mod:`flight.metrics`.
@@ -55,6 +56,9 @@ class EvalConfig:
     seed: int = 0
     noise: bool = True
     """The controller sees the paper's depth noise (as in the paper); False: clean depth."""
+    predicted_depth: bool = False
+    """The controller sees the shipped depth network's depth from the rendered camera (what ``uav-oa fly``
+    flies on) instead of the simulator's depth; ``noise`` is then not applied."""
     checkpoints: dict[str, Path] = field(default_factory=dict)
     """Weights per network policy (default: the shipped ``models/weights/<name>.pt``)."""
     energy: bool = True
@@ -104,8 +108,22 @@ def _make_env(world: str, cfg: EvalConfig) -> Any:
     from sim.env import EnvConfig, UavOAEnv
     from sim.wrappers import DepthNoise
 
-    env: Any = UavOAEnv(world, EnvConfig(max_episode_steps=cfg.max_episode_steps))
+    if cfg.predicted_depth:
+        import gymnasium as gym
+
+        from models.depth.control_eval import PredictedDepth
+        from models.depth.estimator import DepthEstimator
+
+        env: Any = UavOAEnv(world, EnvConfig(max_episode_steps=cfg.max_episode_steps, rgb_size=(320, 240)))
+        env = PredictedDepth(env, DepthEstimator.load(None))
+        return gym.wrappers.TransformObservation(env, lambda o: o["depth"], env.observation_space["depth"])
+    env = UavOAEnv(world, EnvConfig(max_episode_steps=cfg.max_episode_steps))
     return DepthNoise(env) if cfg.noise else env
+
+
+def depth_tag(cfg: EvalConfig) -> str:
+    """What the controller saw: ``noisy`` (the paper), ``clean`` or ``predicted``."""
+    return "predicted" if cfg.predicted_depth else ("noisy" if cfg.noise else "clean")
 
 
 def _atomic_json(obj: Any, path: Path) -> None:
@@ -179,7 +197,8 @@ def summarise(shards: Sequence[dict[str, Any]], energy: Sequence[dict[str, Any]]
         wh[en["policy"]] = float(np.mean([r["wh_per_m"] for r in ok])) if ok else None
         wobble[en["policy"]] = float(np.mean([r["wobble_count"] for r in en["runs"]])) if en["runs"] else None
     return {"steps_until_collision": table, "energy_wh_per_m": wh, "wobble_count": wobble, "seed": cfg.seed,
-            "noise": cfg.noise, "episodes": cfg.episodes}
+            "noise": cfg.noise and not cfg.predicted_depth, "depth": depth_tag(cfg), "episodes": cfg.episodes,
+            "max_episode_steps": cfg.max_episode_steps}
 
 
 def markdown(result: dict[str, Any]) -> str:
@@ -197,14 +216,14 @@ def markdown(result: dict[str, Any]) -> str:
                 continue
             paper = PAPER_TABLE.get(policy)
             ref = f" ({paper[TEST_WORLDS.index(w)]})" if paper and w in TEST_WORLDS else ""
-            trunc = f", {r['truncated']} at 1000" if r["truncated"] else ""
+            trunc = f", {r['truncated']} at {result.get('max_episode_steps', 1000)}" if r["truncated"] else ""
             cells.append(f"{r['mean']:.0f} +- {r['std']:.0f}{ref}{trunc}")
         e = result["energy_wh_per_m"].get(policy)
         wob = result["wobble_count"].get(policy)
         cells.append("" if e is None else f"{e:.4f}")
         cells.append("" if wob is None else f"{wob:.1f}")
         lines.append(f"| {policy} | " + " | ".join(cells) + " |")
-    noise = "noisy" if result.get("noise") else "clean"
+    noise = result.get("depth") or ("noisy" if result.get("noise") else "clean")
     text = "\n".join(lines) + (f"\n\nMean +- std of steps until collision over {result.get('episodes')} episodes per "
                                f"world ({noise} depth, seed {result['seed']}); the paper's mean in parentheses.\n")
     if any("reach_m" in r for row in table.values() for r in row.values()):
@@ -248,7 +267,8 @@ def bar_chart(result: dict[str, Any], path: Path) -> None:
     ax.set_xticks(np.arange(len(worlds)) + width * (len(policies) - 1) / 2, worlds)
     ax.set_ylabel("steps until collision")
     ax.legend(ncol=len(policies), fontsize=8)
-    ax.set_title(f"Steps until collision ({'noisy' if result.get('noise') else 'clean'} depth)")
+    depth = result.get("depth") or ("noisy" if result.get("noise") else "clean")
+    ax.set_title(f"Steps until collision ({depth} depth)")
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
@@ -256,8 +276,9 @@ def bar_chart(result: dict[str, Any], path: Path) -> None:
 
 def run(cfg: EvalConfig, out: Path) -> dict[str, Any]:
     """Every shard (resuming finished ones), then the tables, the chart and the JSON."""
-    tag = "noisy" if cfg.noise else "clean"
-    shard_dir = out / "shards" / f"{tag}-seed{cfg.seed}-n{cfg.episodes}"
+    tag = depth_tag(cfg)
+    trunc = "" if cfg.max_episode_steps == 1000 else f"-max{cfg.max_episode_steps}"
+    shard_dir = out / "shards" / f"{tag}-seed{cfg.seed}-n{cfg.episodes}{trunc}"
     shards = []
     for policy in cfg.policies:
         for world in cfg.worlds:
@@ -281,17 +302,28 @@ def run(cfg: EvalConfig, out: Path) -> dict[str, Any]:
             energy.append(en)
     result = summarise(shards, energy, cfg)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "control_eval.json").write_text(json.dumps(result) + "\n")
-    (out / "control_eval.md").write_text(markdown(result))
-    (out / "control_eval.csv").write_text(csv_text(result))
-    bar_chart(result, out / "steps_until_collision.png")
+    suffix = output_suffix(cfg)
+    (out / f"control_eval{suffix}.json").write_text(json.dumps(result) + "\n")
+    (out / f"control_eval{suffix}.md").write_text(markdown(result))
+    (out / f"control_eval{suffix}.csv").write_text(csv_text(result))
+    bar_chart(result, out / f"steps_until_collision{suffix}.png")
     if energy:
-        energy_paths_png(energy, out / "hallway_paths.png")
-    if cfg.attention and "darqn" in cfg.policies and "Env-6" in cfg.worlds:
+        energy_paths_png(energy, out / f"hallway_paths{suffix}.png")
+    if cfg.attention and "darqn" in cfg.policies and "Env-6" in cfg.worlds and not suffix:
         from models.evaluation.attention import write_attention_figure
 
         write_attention_figure(out, cfg.checkpoints.get("darqn"), "Env-6", cfg.seed, cfg.noise)
     return result
+
+
+def output_suffix(cfg: EvalConfig) -> str:
+    """``""`` for the paper's setting (noisy depth, 1000 steps: ``control_eval.json``), else e.g. ``_clean``,
+    ``_predicted_max300``, so a variant never overwrites the paper's table."""
+    tag = depth_tag(cfg)
+    parts = [] if tag == "noisy" else [tag]
+    if cfg.max_episode_steps != 1000:
+        parts.append(f"max{cfg.max_episode_steps}")
+    return "".join(f"_{p}" for p in parts)
 
 
 def energy_paths_png(energy: Sequence[dict[str, Any]], path: Path) -> None:
@@ -331,7 +363,7 @@ def main(cfg: EvalConfig, out: Path, as_json: bool = False) -> int:
     result = run(cfg, out)
     text = markdown(result)
     print(text, file=sys.stderr if as_json else sys.stdout)
-    print(f"eval: wrote {out}/control_eval.json, .md, .csv and PNGs", file=sys.stderr)
+    print(f"eval: wrote {out}/control_eval{output_suffix(cfg)}.json, .md, .csv and PNGs", file=sys.stderr)
     if as_json:
         print(json.dumps(result))
     return 0
