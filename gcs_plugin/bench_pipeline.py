@@ -176,7 +176,7 @@ def measure_glass_to_command(
     depth_fn: DepthFn, controller: Controller, camera: CameraModel, duration_s: float, port: int, fps: float = 30.0
 ) -> dict[str, Any]:
     """The SITL camera over RTP/H.264 (loopback) into the pipeline's threads; render -> command latency."""
-    from sim.stream.bench import stamped_sender  # the stream benchmark's stamped-RTP sender process
+    from sim.stream.bench import stamped_sender, stop_sender  # the stream benchmark's stamped-RTP sender process
     from sim.stream.errors import StreamError
     from sim.stream.rtp import find_ffmpeg
 
@@ -246,19 +246,7 @@ def measure_glass_to_command(
                     "perception_errors": perception.errors,
                 })
         finally:
-            stop.set()
-            try:
-                while True:
-                    kind, payload = out.get(timeout=15.0)
-                    if kind == "done":
-                        result["sender"] = payload
-                        break
-            except queue.Empty:
-                result["sender"] = "no report"
-            proc.join(timeout=10.0)
-            if proc.is_alive():
-                proc.kill()
-                proc.join()
+            result["sender"] = stop_sender(proc, out, stop)
     result.update({"glass_to_receive_ms": _summary(g2r), "glass_to_perceived_ms": _summary(g2p),
                    "receive_to_command_ms": _summary(r2c), "glass_to_command_ms": _summary(g2c)})
     return result

@@ -8,7 +8,6 @@ Each flight is a few seconds; the processes are checked by pid, never by name.
 from __future__ import annotations
 
 import json
-import os
 import queue
 import re
 import signal
@@ -20,6 +19,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from processes import alive
 
 from gcs_plugin import topics
 
@@ -42,18 +42,6 @@ def _demo_cmd(out: Path, api_port: int, video_port: int, *extra: str) -> list[st
             "--video-port", str(video_port), *extra]
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    stat = Path(f"/proc/{pid}/stat")
-    try:
-        return stat.read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
-
-
 def _descendants(pid: int) -> list[int]:
     out = subprocess.run(["ps", "-o", "pid=", "--ppid", str(pid)], capture_output=True, text=True).stdout
     children = [int(p) for p in out.split()]
@@ -68,9 +56,9 @@ def _sitl_pid(stderr_text: str) -> int:
 
 def _wait_gone(pids: list[int], timeout_s: float = 10.0) -> list[int]:
     deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline and any(_alive(p) for p in pids):
+    while time.monotonic() < deadline and any(alive(p) for p in pids):
         time.sleep(0.1)
-    return [p for p in pids if _alive(p)]
+    return [p for p in pids if alive(p)]
 
 
 class _Lines:
@@ -151,7 +139,7 @@ def test_demo_flies_lands_and_reports(tmp_path: Path, darqn_checkpoint: Path) ->
     assert len(snaps) >= 2 and snaps[0].name == "view_00001.png"
     assert all(p.read_bytes()[:8] == PNG_MAGIC for p in snaps)
     assert "perception" in done.stderr and "battery" in done.stderr  # the plain status line (not a TTY)
-    assert not _alive(_sitl_pid(done.stderr)), "the SITL child ends with the demo"
+    assert not alive(_sitl_pid(done.stderr)), "the SITL child ends with the demo"
 
 
 def test_missing_shipped_weights_fail_before_anything_starts(
@@ -199,7 +187,7 @@ def test_sigkill_of_the_demo_takes_the_sitl_along(
     assert err.wait_for("offboard; avoiding", 180), err.text[-3000:]
     sitl = _sitl_pid(err.text)
     family = [sitl, *_descendants(sitl)]
-    assert _alive(sitl)
+    assert alive(sitl)
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=10)
     assert _wait_gone(family) == [], "the SITL (and anything it started) must die with the demo"
@@ -230,4 +218,4 @@ def test_sitl_child_that_dies_or_hangs_is_a_clear_error() -> None:
                       ready_timeout_s=1.0)
     with pytest.raises(PluginError, match=r"did not come up within 1 s.*starting"):
         hangs.start()
-    assert hangs.pid is not None and not _alive(hangs.pid), "a child that never came up is stopped"
+    assert hangs.pid is not None and not alive(hangs.pid), "a child that never came up is stopped"

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import asyncio
-import os
 import signal
 import subprocess
 import sys
@@ -11,6 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
+from processes import alive
 
 from gcs_plugin.video import FrameSource
 
@@ -22,15 +22,6 @@ JPEG_PORT = 5721
 def _children(pid: int) -> list[int]:
     out = subprocess.run(["ps", "-o", "pid=", "--ppid", str(pid)], capture_output=True, text=True).stdout
     return [int(p) for p in out.split()]
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    stat = Path(f"/proc/{pid}/stat")
-    return stat.exists() and stat.read_text().split()[2] != "Z"
 
 
 def _start(tmp_path: Path, *extra: str) -> tuple[subprocess.Popen[str], list[str]]:
@@ -85,7 +76,7 @@ def test_sitl_command_streams_video_flies_mavsdk_and_exits_cleanly(tmp_path: Pat
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=20) == 0
         time.sleep(0.5)
-        assert not any(_alive(p) for p in ffmpegs), "ffmpeg reaped on SIGTERM"
+        assert not any(alive(p) for p in ffmpegs), "ffmpeg reaped on SIGTERM"
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -99,9 +90,9 @@ def test_killed_sitl_leaves_no_ffmpeg(tmp_path: Path) -> None:
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=10)
         deadline = time.monotonic() + 5
-        while time.monotonic() < deadline and any(_alive(p) for p in ffmpegs):
+        while time.monotonic() < deadline and any(alive(p) for p in ffmpegs):
             time.sleep(0.1)
-        assert not any(_alive(p) for p in ffmpegs), "ffmpeg must die with its parent"
+        assert not any(alive(p) for p in ffmpegs), "ffmpeg must die with its parent"
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -27,6 +27,7 @@ from typing import Any
 import cv2
 import numpy as np
 import pytest
+from processes import alive
 
 from flight.camera import CameraModel
 from gcs_plugin.errors import PluginError, VideoError
@@ -144,15 +145,6 @@ def match_psnr(received: list[np.ndarray], reference: list[np.ndarray]) -> list[
     return scores
 
 
-def proc_alive(pid: int) -> bool:
-    """True while ``pid`` runs (a zombie or a missing process is not alive)."""
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return False
-    return stat.rsplit(")", 1)[1].split()[0] != "Z"
-
-
 @pytest.fixture()
 def rtp(tmp_path: Path, indexed: list[np.ndarray]) -> Iterator[tuple[RtpH264Streamer, Pump]]:
     """A running RTP/H.264 streamer fed by a pump cycling through the indexed frames (each held 2 frames)."""
@@ -224,7 +216,7 @@ def test_rtp_frame_source_reports_a_stopped_stream_and_recovers(rtp: tuple[RtpH2
 def test_rtp_send_never_blocks_and_close_reaps_ffmpeg(tmp_path: Path, indexed: list) -> None:
     streamer = RtpH264Streamer(W, H, 30, port=free_udp_port(pair=True), sdp_path=tmp_path / "a.sdp").start()
     pid = streamer.pid
-    assert pid is not None and proc_alive(pid) and streamer.sdp_path.is_file()
+    assert pid is not None and alive(pid) and streamer.sdp_path.is_file()
     os.kill(pid, signal.SIGSTOP)  # ffmpeg stops reading its pipe
     try:
         t0 = time.monotonic()
@@ -235,7 +227,7 @@ def test_rtp_send_never_blocks_and_close_reaps_ffmpeg(tmp_path: Path, indexed: l
     finally:
         os.kill(pid, signal.SIGCONT)
     streamer.close()
-    assert not proc_alive(pid)
+    assert not alive(pid)
     with pytest.raises(ChildProcessError):
         os.waitpid(pid, os.WNOHANG)  # already reaped: not our child any more
     assert not streamer.sdp_path.exists()
@@ -260,14 +252,14 @@ def test_rtp_ffmpeg_ends_when_its_parent_is_killed(tmp_path: Path) -> None:
         line = parent.stdout.readline()
         ffmpeg_pid = int(line)
         assert "ffmpeg" in Path(f"/proc/{ffmpeg_pid}/cmdline").read_bytes().decode(errors="replace")
-        assert proc_alive(ffmpeg_pid)
+        assert alive(ffmpeg_pid)
     finally:
         parent.kill()  # SIGKILL: no cleanup code runs in the parent
         parent.wait(timeout=10)
     deadline = time.monotonic() + 5.0
-    while proc_alive(ffmpeg_pid) and time.monotonic() < deadline:
+    while alive(ffmpeg_pid) and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert not proc_alive(ffmpeg_pid), "an orphan ffmpeg survived its killed parent"
+    assert not alive(ffmpeg_pid), "an orphan ffmpeg survived its killed parent"
 
 
 def test_rtp_streamer_errors(tmp_path: Path) -> None:

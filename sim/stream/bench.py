@@ -200,20 +200,31 @@ def _measure_one(
             result["barcode_unreadable"] = undecoded
         result.update(_percentiles(latencies))
     finally:
-        stop.set()
-        try:
-            while True:
-                kind, payload = out.get(timeout=15.0)
-                if kind == "done":
-                    result.update(payload)
-                    break
-        except queue.Empty:
-            result["sender"] = "no report"
-        proc.join(timeout=10.0)
-        if proc.is_alive():
-            proc.kill()
-            proc.join()
+        report = stop_sender(proc, out, stop)
+        if isinstance(report, dict):
+            result.update(report)
+        else:
+            result["sender"] = report
     return result
+
+
+def stop_sender(proc: Any, out: Any, stop: Any) -> dict[str, Any] | str:
+    """Stop a :func:`stamped_sender` process; its final report, or ``"no report"`` if it sent none in 15 s."""
+    stop.set()
+    report: dict[str, Any] | str = "no report"
+    try:
+        while True:
+            kind, payload = out.get(timeout=15.0)
+            if kind == "done":
+                report = payload
+                break
+    except queue.Empty:
+        pass
+    proc.join(timeout=10.0)
+    if proc.is_alive():
+        proc.kill()
+        proc.join()
+    return report
 
 
 def measure_transports(
