@@ -383,8 +383,11 @@ def _run_fly(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(result))
     else:
-        for key in ("steps", "collisions", "distance_m", "latency_ms_p50", "latency_ms_p99", "end_reason"):
+        for key in ("steps", "collisions", "distance_m", "latency_ms_p50", "latency_ms_p99", "end_reason", "landed"):
             print(f"{key}: {result[key]}")
+    if not summary.landed:
+        print("uav-oa: the landing was never confirmed (no disarm seen): check the vehicle", file=sys.stderr)
+        return 3
     return 0
 
 

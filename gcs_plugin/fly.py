@@ -99,6 +99,8 @@ class FlightSummary:
     latency_ms_p99: float | None = None
     duration_s: float = 0.0
     end_reason: str = ""
+    landed: bool = False
+    """The vehicle was seen disarmed at the end (False: the landing was never confirmed)."""
     transitions: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     bag: str | None = None
@@ -407,7 +409,8 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
                     flight_log.setpoint(VelocityCommand.zero(), time.monotonic())  # _make_safe sends it now
                 feed.set_state("landing")
                 status(f"ending flight ({summary.end_reason or 'error'}): hold, land, disarm")
-                await _make_safe(link, offboard_started, config, status, already_landing=vehicle_told.is_set())
+                summary.landed = await _make_safe(link, offboard_started, config, status,
+                                                  already_landing=vehicle_told.is_set())
                 feed.set_state("armed" if link.snapshot.armed else "landed")
                 summary.steps = decisions.decisions
                 lat = np.asarray(decisions.latencies) * 1e3
@@ -430,16 +433,23 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
 
 
 async def _make_safe(link: VehicleLink, offboard_started: bool, config: FlyConfig,
-                     status: Callable[[str], None], already_landing: bool = False) -> None:
+                     status: Callable[[str], None], already_landing: bool = False) -> bool:
     """Zero velocity, leave offboard, land, wait for disarm; each step tolerates the previous failing.
 
     ``already_landing``: the vehicle accepted the supervisor's land or RTL; it is not switched to Hold
-    (offboard stop) and back, which would interrupt the descent and cancel an RTL.
+    (offboard stop) and back, which would interrupt the descent and cancel an RTL. A vehicle whose
+    telemetry is gone gets no commands that would only time out (PX4 lands on its own on data-link
+    loss when ``NAV_DLL_ACT`` is set). Returns True when the disarm was seen.
     """
     try:
         link.send_velocity(VelocityCommand.zero())
     except LinkError as err:
         log.error("could not send zero velocity: %s", err)
+    seen = link.snapshot.position_time
+    if seen is not None and time.monotonic() - seen > link.config.lost_after_s:
+        log.error("vehicle lost: no telemetry for %.1f s; it is not commanded any more, PX4's data-link-loss "
+                  "failsafe (NAV_DLL_ACT) must bring it down", time.monotonic() - seen)
+        return False
     if offboard_started and not already_landing:
         try:
             await asyncio.wait_for(link.stop_offboard(), timeout=5.0)
@@ -454,8 +464,10 @@ async def _make_safe(link: VehicleLink, offboard_started: bool, config: FlyConfi
     try:
         await link.wait_until(lambda s: not s.armed, config.land_timeout_s, "landing and disarm", progress=status)
         status("landed and disarmed")
+        return True
     except LinkError as err:
         log.error("%s", err)
+        return False
 
 
 def install_signal_stop(stop: threading.Event) -> Callable[[], None]:

@@ -243,6 +243,7 @@ def test_sigint_mid_flight_holds_lands_disarms_and_leaves_a_readable_bag(tmp_pat
     assert "Traceback" not in err
     summary = summary_of(pilot)
     assert summary["end_reason"] == "operator stop", summary
+    assert summary["landed"] is True, summary
     assert summary["steps"] > 0 and summary["collisions"] == 0 and summary["bag"] == str(bag)
     assert any(t.endswith("->land: operator stop") for t in summary["transitions"]), summary["transitions"]
     # the vehicle's own account: armed, offboard, then a landing on the ground and a disarm
@@ -307,8 +308,10 @@ def test_vehicle_killed_mid_flight_is_reported_and_fly_exits_in_bounded_time(tmp
     assert re.search(r"no telemetry for \d+\.\d s", err), pilot.describe()
     assert "vehicle lost: no telemetry" in err, pilot.describe()
     assert exited_after < 30.0, f"exit {exited_after:.1f} s after the vehicle vanished:\n{pilot.describe()}"
-    assert rc == 0, pilot.describe()
+    assert rc == 3, pilot.describe()  # the landing was never confirmed: not a success
+    assert "the landing was never confirmed" in err, pilot.describe()
     summary = summary_of(pilot)
+    assert summary["landed"] is False, summary
     assert summary["end_reason"].startswith("vehicle: no telemetry for"), summary
     assert summary["steps"] > 0
     assert not list(bag.glob(".open_*"))
