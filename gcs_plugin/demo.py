@@ -75,11 +75,10 @@ class DemoConfig:
 
 def missing_weights_message(policy: str, path: Path) -> str:
     """Why the demo cannot fly ``policy`` and the three ways out."""
-    return (f"policy {policy!r} needs its trained weights at {path}, which are not there (the trained "
-            f"controllers are shipped separately). Either train and ship them (`uav-oa train control --algo "
-            f"{policy}`, then models.control.ship.ship_policy(Path('runs/control/{policy}-seed0')) writes "
-            f"{path.name}), or fly a baseline now (`uav-oa demo --policy straight` or `--policy random`), or "
-            f"pass weights of your own (`--checkpoint PATH`)")
+    return (f"policy {policy!r} needs its trained weights at {path}, which are not there (not shipped yet). "
+            f"Either train and ship them (`uav-oa train control --algo {policy}`, then `uav-oa control ship "
+            f"runs/control/{policy}-seed0` writes {path.name}), or fly a baseline now (`uav-oa demo --policy "
+            f"straight` or `--policy random`), or pass weights of your own (`--checkpoint PATH`)")
 
 
 def controller_weights(policy: str, checkpoint: Path | None) -> Path | None:
