@@ -33,6 +33,7 @@ from flight.periodic import run_periodic
 from flight.safety import Decision as SafetyDecision
 from gcs_plugin.controllers import Controller, Decision
 from gcs_plugin.video import Frame, FrameSource, to_camera_model
+from gcs_plugin.worker import Worker
 
 log = logging.getLogger(__name__)
 
@@ -57,8 +58,10 @@ def true_depth_from_frame(frame: Frame) -> npt.NDArray[np.float32]:
     return np.where(mm > 0, mm / 1000.0, np.inf).astype(np.float32)
 
 
-class Perception:
+class Perception(Worker):
     """Frames -> depth -> observation at frame rate, newest result wins (a thread)."""
+
+    thread_name = "perception"
 
     def __init__(
         self,
@@ -76,23 +79,12 @@ class Perception:
         self.observation_config = observation or ObservationConfig()
         self._lock = threading.Lock()
         self._latest: Perceived | None = None
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        super().__init__()
         self.frames = 0
         self.errors = 0
         self.frozen = threading.Event()
         """Test hook: while set, perception stalls (as a hung depth network would)."""
         self.on_result = on_result
-
-    def start(self) -> Perception:
-        self._thread = threading.Thread(target=self._loop, name="perception", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
 
     @property
     def latest(self) -> Perceived | None:
@@ -195,8 +187,10 @@ class DecisionRecord:
     """Frame receive -> command handed to the gate."""
 
 
-class DecisionLoop:
+class DecisionLoop(Worker):
     """Advance the History and decide every ``commands.decision_period_s`` (a thread)."""
+
+    thread_name = "decisions"
 
     def __init__(
         self,
@@ -216,8 +210,7 @@ class DecisionLoop:
         size = perception.observation_config.size
         self.history = History(history_length, (size, size))
         self.on_decision = on_decision
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        super().__init__()
         self.last_command_time: float | None = None
         self.decisions = 0
         self.latencies: list[float] = []
@@ -228,14 +221,7 @@ class DecisionLoop:
     def start(self) -> DecisionLoop:
         self.controller.reset()
         self.history.reset()
-        self._thread = threading.Thread(target=self._loop, name="decisions", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
+        return super().start()
 
     def step(self) -> DecisionRecord | None:
         """One decision from the newest perception (None when there is none yet)."""

@@ -121,7 +121,7 @@ class StatusPrinter:
             return True
 
     def _write(self, text: str) -> None:
-        try:
+        with contextlib.suppress(OSError, ValueError):  # a closed terminal must not stop the flight
             if self.tty:
                 self.stream.write("\r" + text + "\x1b[K")
                 self._shown = text
@@ -129,8 +129,6 @@ class StatusPrinter:
                 self.stream.write(text + "\n")
             self.stream.flush()
             self.lines += 1
-        except (OSError, ValueError):  # a closed terminal must not stop the flight
-            pass
 
     @contextlib.contextmanager
     def aside(self) -> Iterator[None]:
@@ -146,11 +144,9 @@ class StatusPrinter:
                     self._write(shown)
 
     def _raw(self, text: str) -> None:
-        try:
+        with contextlib.suppress(OSError, ValueError):  # a closed terminal must not stop the flight
             self.stream.write(text)
             self.stream.flush()
-        except (OSError, ValueError):
-            pass
 
     def finish(self) -> None:
         """Show the newest state if the throttle held it back, and end the line on a terminal."""

@@ -15,14 +15,17 @@ from collections.abc import Callable
 
 from flight.periodic import run_periodic
 from flight.safety import Decision, Supervisor, SupervisorConfig, SupervisorInputs, Transition
+from gcs_plugin.worker import Worker
 
 log = logging.getLogger(__name__)
 
 InputsFn = Callable[[float], SupervisorInputs]
 
 
-class SupervisorThread:
+class SupervisorThread(Worker):
     """Evaluates the supervisor at a fixed rate and applies its decision."""
+
+    thread_name = "supervisor"
 
     def __init__(
         self,
@@ -41,8 +44,7 @@ class SupervisorThread:
         self._on_latch = on_latch
         self._on_transition = on_transition
         self._period = 1.0 / rate_hz
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        super().__init__()
         self._latched = False
         self.latched = threading.Event()
         """Set once the decision is LAND or RTL."""
@@ -54,16 +56,6 @@ class SupervisorThread:
     @property
     def transitions(self) -> list[Transition]:
         return self.supervisor.transitions
-
-    def start(self) -> SupervisorThread:
-        self._thread = threading.Thread(target=self._loop, name="supervisor", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
 
     def tick(self, now: float | None = None) -> Decision:
         """One evaluation (the thread calls this; tests may too)."""

@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import shutil
 from typing import Any
 
 import pytest
@@ -23,7 +22,6 @@ def _positive(x: Any) -> bool:
 
 
 @pytest.mark.timeout(120)
-@pytest.mark.skipif(shutil.which("ffmpeg") is None, reason="the RTP stream needs ffmpeg")
 def test_short_run_reports_the_contract(capsys: pytest.CaptureFixture[str]) -> None:
     parser = argparse.ArgumentParser()
     add_arguments(parser)

@@ -14,7 +14,6 @@ import json
 import math
 import os
 import re
-import shutil
 import signal
 import subprocess
 import sys
@@ -34,7 +33,6 @@ from sim.sitl.runner import EVENT_PREFIX
 
 ROOT = Path(__file__).resolve().parents[1]
 CLI = (sys.executable, "-m", "gcs_plugin.cli")
-needs_ffmpeg = pytest.mark.skipif(shutil.which("ffmpeg") is None, reason="Debian's ffmpeg (with libx264) not installed")
 SITL_UP_S = 60.0
 """Longest wait for the SITL's "Running for" line (imports and numba on a loaded machine)."""
 FLY_UP_S = 90.0
@@ -350,7 +348,6 @@ def check_camera_flight(pilot: Cli, vehicle: Cli, bag: Path, duration_s: float) 
     assert len(msgs[topics.ACTION.name]) == summary["steps"]
 
 
-@needs_ffmpeg
 def test_predicted_depth_flight_on_the_rtp_h264_stream(tmp_path: Path) -> None:
     """``--video cam.sdp`` (PX4's RTP/H.264 on UDP) with the shipped depth network: take off, decide, land."""
     api, rtp = 14844, 5844
@@ -367,7 +364,6 @@ def test_predicted_depth_flight_on_the_rtp_h264_stream(tmp_path: Path) -> None:
             pilot.kill()
 
 
-@needs_ffmpeg
 def test_predicted_depth_flight_on_an_mpegts_udp_stream(tmp_path: Path) -> None:
     """``--video udp://...`` MPEG-TS: the SITL's H.264 re-muxed by ffmpeg (as a companion computer or an
     IP camera would send it), the shipped depth network on it: take off, decide, land."""

@@ -32,6 +32,7 @@ discriminator are retrained on the ``Shift-*`` split, as the paper does with rea
 from __future__ import annotations
 
 import json
+import logging
 import math
 import signal
 import sys
@@ -65,6 +66,8 @@ from models.depth.networks import (
     normalize_depth,
     normalize_rgb,
 )
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -339,7 +342,7 @@ def train(
                     val = checkpoint(elapsed)
                     t_ckpt = time.perf_counter()
         except KeyboardInterrupt:
-            pass
+            log.warning("train depth: interrupted; writing a final checkpoint")  # Ctrl-C ends a run, resumably
         finally:
             bar.close()
         val = checkpoint(elapsed)

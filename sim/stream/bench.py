@@ -17,6 +17,7 @@ prints them as JSON.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import math
@@ -212,14 +213,12 @@ def stop_sender(proc: Any, out: Any, stop: Any) -> dict[str, Any] | str:
     """Stop a :func:`stamped_sender` process; its final report, or ``"no report"`` if it sent none in 15 s."""
     stop.set()
     report: dict[str, Any] | str = "no report"
-    try:
+    with contextlib.suppress(queue.Empty):  # no report within 15 s: say so, and stop the process anyway
         while True:
             kind, payload = out.get(timeout=15.0)
             if kind == "done":
                 report = payload
                 break
-    except queue.Empty:
-        pass
     proc.join(timeout=10.0)
     if proc.is_alive():
         proc.kill()
