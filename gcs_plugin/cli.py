@@ -155,10 +155,18 @@ def _add_train(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> argp
     train_sub = p.add_subparsers(dest="train_command", required=True)
     c = train_sub.add_parser("control", help="DQN / D3QN / DRQN / DARQN on the training curriculum")
     c.add_argument("--algo", choices=("dqn", "d3qn", "drqn", "darqn"), default="darqn")
-    c.add_argument("--run-dir", type=Path, default=None, help="default runs/control/<algo>-seed<seed>")
+    c.add_argument("--run-dir", type=Path, default=None,
+                   help="default runs/control/<algo>-seed<seed>[-stall<N>]")
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--env-steps", type=int, default=200_000, help="environment-step budget (same for every algo)")
     c.add_argument("--threads", type=int, default=1, help="torch threads (1 on a shared 2-core machine)")
+    c.add_argument("--stall-steps", type=int, default=0,
+                   help="end a training episode when the drone stayed inside a --stall-radius-m disc this many "
+                        "steps (0 = off, the paper; see sim/stall.py)")
+    c.add_argument("--stall-radius-m", type=float, default=2.0)
+    c.add_argument("--init-from", type=Path, default=None,
+                   help="start a new --run-dir from this run's newest checkpoint (or a checkpoints/step_* "
+                        "folder); only the budget and the stall rule may differ")
     c.add_argument("--device", default="auto", help="auto (CUDA when present), cpu or cuda")
     c.add_argument("--no-progress", action="store_true")
     return train_sub
@@ -278,10 +286,14 @@ def _dispatch(args: argparse.Namespace) -> int:
         from models.control.trainer import TrainConfig
         from models.control.trainer import main as train_main
 
-        run_dir = args.run_dir or Path("runs") / "control" / f"{args.algo}-seed{args.seed}"
+        stage = f"-stall{args.stall_steps}" if args.stall_steps else ""
+        run_dir = args.run_dir or Path("runs") / "control" / f"{args.algo}-seed{args.seed}{stage}"
         tcfg = TrainConfig(algo=args.algo, seed=args.seed, total_env_steps=_positive("env-steps", args.env_steps),
-                           torch_threads=args.threads, device=args.device, progress=not args.no_progress)
-        return train_main(tcfg, run_dir)
+                           torch_threads=args.threads, device=args.device, progress=not args.no_progress,
+                           stall_steps=args.stall_steps, stall_radius_m=args.stall_radius_m)
+        if args.init_from is not None and run_dir.resolve() == args.init_from.resolve():
+            raise ValueError("--init-from must name another run than --run-dir (it is left as it was)")
+        return train_main(tcfg, run_dir, args.init_from)
     if args.command == "eval":
         from models.evaluation.run import EvalConfig
         from models.evaluation.run import main as eval_main

@@ -1,7 +1,8 @@
-"""Wrappers: the paper's depth noise and the frame history, kept outside the environment.
+"""Wrappers: the paper's depth noise, the frame history and the training-only stall rule, kept outside
+the environment.
 
-Both work on the plain depth observation and on the Dict observation (``{"depth", "rgb"}``), where
-they touch only ``"depth"``.
+The first two work on the plain depth observation and on the Dict observation (``{"depth", "rgb"}``),
+where they touch only ``"depth"``.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from gymnasium import spaces
 
 from flight.observation import HISTORY_LENGTH, History
 from sim.noise import DepthNoiseConfig, degrade_depth
+from sim.stall import StallConfig, StallDetector
 
 
 def _depth_space(space: spaces.Space[Any]) -> spaces.Box:
@@ -75,3 +77,29 @@ class FrameHistory(gym.Wrapper[dict[str, Any], Any, Any, Any]):
     def step(self, action: Any) -> tuple[dict[str, Any], SupportsFloat, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
         return self._stack(obs), reward, terminated, truncated, info
+
+
+class StallTermination(gym.Wrapper[Any, Any, Any, Any]):
+    """End an episode (``terminated``, ``info["stall"] = True``) when the drone stalls (:mod:`sim.stall`).
+
+    The reward is left as the environment gives it; only the episode ends, as at a collision, so a
+    Q-learner gets no future value from circling on the spot. Training only: evaluation measures
+    steps until collision without it, as the paper does.
+    """
+
+    def __init__(self, env: gym.Env[Any, Any], config: StallConfig | None = None) -> None:
+        super().__init__(env)
+        self.stall_config = config or StallConfig()
+        self._detector = StallDetector(self.stall_config)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._detector.reset(info["position"])
+        info["stall"] = False
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        stalled = self._detector.update(info["position"])
+        info["stall"] = bool(stalled and not terminated)
+        return obs, reward, bool(terminated or info["stall"]), bool(truncated and not info["stall"]), info

@@ -39,9 +39,14 @@ are never touched here. Steps until collision per episode (an episode that reach
 as the limit) go to the log and to the learning curve.
 
 Logged metrics (``run_dir/log.jsonl``, one JSON object per line, ``kind`` says which): ``config``;
-``episode`` (env_step, episode, world, steps, return, collision, epsilon, updates, loss, q_mean, wall_s);
-``eval`` (env_step, per-world mean/std/episodes/steps, mean_steps); ``promote`` (from, to, reason);
-``checkpoint``; ``resume``. ``run_dir/learning_curve.png``: steps until collision vs env steps.
+``episode`` (env_step, episode, world, steps, return, collision, epsilon, stall, updates, loss, q_mean,
+wall_s); ``eval`` (env_step, per-world mean/std/episodes/steps, mean_steps); ``promote`` (from, to,
+reason); ``checkpoint``; ``resume`` and ``init`` (with the config ``changes``).
+``run_dir/learning_curve.png``: steps until collision vs env steps.
+
+Stages: ``train(config, new_run_dir, init_from=old_run)`` continues another run's newest checkpoint in a
+new folder with a changed training rule (:data:`INIT_CHANGES`: the budget and the stall rule), leaving the
+old run as it was; the new log starts with the old one's rows.
 
 Checkpoints (``run_dir/checkpoints/step_<env_step>/``, written into a temporary folder and renamed, so a
 checkpoint is complete or absent; the newest ``keep_checkpoints`` are kept): ``state.pt`` with the
@@ -59,7 +64,8 @@ network alone (:func:`load_policy`).
 Where this differs from the paper: Huber loss by default (``loss="mse"`` is the paper's squared residual);
 gradient-norm clipping at 10; double-Q targets for the recurrent networks; the recurrent networks see a
 window of L = 10 frames with a zero LSTM start (see :mod:`models.control.networks`); our worlds, not the
-paper's Gazebo worlds.
+paper's Gazebo worlds; optionally (``stall_steps``) training episodes end when the drone circles on the
+spot (:mod:`sim.stall`).
 """
 
 from __future__ import annotations
@@ -96,6 +102,7 @@ from models.control.replay import ReplayBuffer, ReplayConfig, ReplaySamples, dec
 from models.control.schedule import EpsilonSchedule
 from models.control.serde import from_dict, to_dict
 from models.control.targets import GAMMA, TARGET_KINDS, td_loss, td_target
+from sim.stall import StallConfig
 
 TRAIN_WORLDS: tuple[str, ...] = tuple(f"Train-{i:02d}" for i in range(1, 13))
 """The training worlds, in curriculum order."""
@@ -105,6 +112,9 @@ FORMAT_VERSION = 1
 RESUMABLE_CHANGES = frozenset({"total_env_steps", "progress", "device", "keep_checkpoints", "torch_threads"})
 """TrainConfig fields that may differ between a run and its resumption (bit-identical continuation needs the
 same device and thread count)."""
+INIT_CHANGES = RESUMABLE_CHANGES | {"stall_steps", "stall_radius_m"}
+"""Fields that may also differ when a new run starts from another run's checkpoint (``init_from``): a
+training-rule stage on top of an earlier run, recorded in the new run's log."""
 
 
 @dataclass(frozen=True)
@@ -151,6 +161,12 @@ class TrainConfig:
     """Episode step limit (paper: 1000)."""
     depth_noise: bool = True
     """Degrade training observations with the paper's noise (:class:`sim.wrappers.DepthNoise`)."""
+    stall_steps: int = 0
+    """Training episodes end (terminal, reward untouched) when the drone has stayed within ``stall_radius_m``
+    for this many steps (:mod:`sim.stall`); 0 = off, the paper's rule. Not in the paper: without it the
+    100k-step policies learned to circle on the spot in open rooms (see ``sim/stall.py``)."""
+    stall_radius_m: float = 2.0
+    """Radius of the stall disc (m)."""
     curriculum: tuple[str, ...] = TRAIN_WORLDS
     """Worlds in curriculum order (training worlds only)."""
     promote_mean_steps: float = 300.0
@@ -209,6 +225,10 @@ class TrainConfig:
         if self.replay_capacity <= self.max_episode_steps + 64:
             raise ValueError(f"TrainConfig.replay_capacity ({self.replay_capacity}) must exceed max_episode_steps "
                              f"({self.max_episode_steps}) + 64")
+        if self.stall_steps < 0:
+            raise ValueError(f"TrainConfig.stall_steps must be >= 0 (0 = off), got {self.stall_steps}")
+        if self.stall_steps:
+            StallConfig(self.stall_steps, self.stall_radius_m)
         if self.loss not in ("huber", "mse"):
             raise ValueError(f"TrainConfig.loss must be 'huber' or 'mse', got {self.loss!r}")
         EpsilonSchedule(self.epsilon_start, self.epsilon_end, self.epsilon_decay_steps)
@@ -373,14 +393,17 @@ def episode_seed(seed: int, episode: int) -> int:
 
 
 # ---- environments and evaluation -----------------------------------------------------------------
-def make_env(world: str, config: TrainConfig, noise: bool | None = None) -> Any:
-    """``UavOAEnv(world)`` with the run's step limit, wrapped in :class:`sim.wrappers.DepthNoise`."""
+def make_env(world: str, config: TrainConfig, noise: bool | None = None, stall: bool = False) -> Any:
+    """``UavOAEnv(world)`` with the run's step limit, wrapped in :class:`sim.wrappers.DepthNoise`, and with
+    ``stall`` (training rollouts only) in the run's :class:`sim.wrappers.StallTermination`."""
     from sim.env import EnvConfig, UavOAEnv
-    from sim.wrappers import DepthNoise
+    from sim.wrappers import DepthNoise, StallTermination
 
     env: Any = UavOAEnv(world, EnvConfig(max_episode_steps=config.max_episode_steps))
     if config.depth_noise if noise is None else noise:
         env = DepthNoise(env)
+    if stall and config.stall_steps:
+        env = StallTermination(env, StallConfig(config.stall_steps, config.stall_radius_m))
     return env
 
 
@@ -661,14 +684,26 @@ def _save_checkpoint(run_dir: Path, config: TrainConfig, learner: Learner, repla
     return final
 
 
-def _check_resumable(saved: dict[str, Any], config: TrainConfig, source: Path) -> None:
+def config_changes(saved: dict[str, Any], config: TrainConfig) -> dict[str, tuple[Any, Any]]:
+    """Fields where ``config`` differs from a checkpoint's ``train_config`` (fields the checkpoint predates
+    count as their defaults): ``{name: (saved, now)}``."""
+    try:
+        before = TrainConfig.from_dict(saved).to_dict()
+    except (TypeError, ValueError) as exc:
+        raise CheckpointError(f"the checkpoint's train_config is not one this version reads: {exc}") from exc
     now = config.to_dict()
-    diff = [f"{k}: checkpoint {saved.get(k)!r} vs now {now[k]!r}" for k in now
-            if k not in RESUMABLE_CHANGES and saved.get(k) != now[k]]
+    return {k: (before.get(k), now[k]) for k in now if before.get(k) != now[k]}
+
+
+def _check_resumable(saved: dict[str, Any], config: TrainConfig, source: Path,
+                     allowed: frozenset[str] = RESUMABLE_CHANGES) -> dict[str, tuple[Any, Any]]:
+    changes = config_changes(saved, config)
+    diff = [f"{k}: checkpoint {a!r} vs now {b!r}" for k, (a, b) in changes.items() if k not in allowed]
     if diff:
         raise CheckpointError(f"{source} was written by a run with another config; use a new run_dir or the same "
-                              "config (only " + ", ".join(sorted(RESUMABLE_CHANGES)) + " may change). Differences: "
+                              "config (only " + ", ".join(sorted(allowed)) + " may change). Differences: "
                               + "; ".join(diff))
+    return changes
 
 
 @contextlib.contextmanager
@@ -683,18 +718,45 @@ def _progress_bar(config: TrainConfig, initial: int) -> Iterator[Any]:
         bar.close()
 
 
-def train(config: TrainConfig, run_dir: Path) -> TrainResult:
-    """Train (or resume, when ``run_dir`` holds a checkpoint) until ``total_env_steps``; see the module."""
+def train(config: TrainConfig, run_dir: Path, init_from: Path | None = None) -> TrainResult:
+    """Train (or resume, when ``run_dir`` holds a checkpoint) until ``total_env_steps``; see the module.
+
+    ``init_from`` (a run folder or one of its ``checkpoints/step_*``) starts a new ``run_dir`` from that
+    checkpoint: networks, optimiser, replay, schedule and curriculum as they were, with the fields of
+    :data:`INIT_CHANGES` allowed to differ (a later training stage). Its log up to that step is copied, so
+    the learning curve stays whole. Ignored once ``run_dir`` has checkpoints of its own (plain resume).
+    """
     threads = torch.get_num_threads()
     if config.torch_threads:
         torch.set_num_threads(config.torch_threads)
     try:
-        return _train(config, Path(run_dir))
+        return _train(config, Path(run_dir), None if init_from is None else Path(init_from))
     finally:
         torch.set_num_threads(threads)
 
 
-def _train(config: TrainConfig, run_dir: Path) -> TrainResult:
+def _init_source(init_from: Path) -> Path:
+    """The checkpoint folder that ``init_from`` names (itself, or the newest of a run folder)."""
+    if (init_from / "state.pt").is_file():
+        return init_from
+    found = checkpoint_dirs(init_from)
+    if not found:
+        raise CheckpointError(f"--init-from {init_from}: neither a checkpoint folder (with state.pt) nor a run "
+                              "folder with checkpoints/step_*")
+    return found[-1]
+
+
+def _copy_log(source_run: Path, log: JsonlLog, env_step: int) -> None:
+    """The source run's log rows up to ``env_step`` (the config row included), so one log tells the story."""
+    src = source_run / "log.jsonl"
+    if not src.is_file():
+        return
+    for row in read_log(src):
+        if int(row.get("env_step", 0)) <= env_step and row.get("kind") != "checkpoint":
+            log.write(row)
+
+
+def _train(config: TrainConfig, run_dir: Path, init_from: Path | None = None) -> TrainResult:
     run_dir.mkdir(parents=True, exist_ok=True)
     device = resolve_device(config.device)
     if device.type == "cuda":  # same code on a GPU; deterministic kernels so a seed means one run
@@ -711,9 +773,16 @@ def _train(config: TrainConfig, run_dir: Path) -> TrainResult:
     learning_from = config.learning_starts
 
     found = checkpoint_dirs(run_dir)
+    source = init_source = None
     if found:
-        ckpt = load_checkpoint(found[-1])
-        _check_resumable(ckpt["train_config"], config, found[-1])
+        source = found[-1]
+    elif init_from is not None:
+        source = init_source = _init_source(init_from)
+    if source is not None:
+        ckpt = load_checkpoint(source)
+        changes = _check_resumable(ckpt["train_config"], config, source,
+                                   INIT_CHANGES if init_source is not None else RESUMABLE_CHANGES)
+        found = [source]
         load_network_state(learner.online, ckpt["online"], str(found[-1]), ckpt["algo"])
         load_network_state(learner.target, ckpt["target"], str(found[-1]), ckpt["algo"])
         learner.optimizer.load_state_dict(ckpt["optimizer"])
@@ -726,9 +795,16 @@ def _train(config: TrainConfig, run_dir: Path) -> TrainResult:
             replay.load_state_dict(torch.load(found[-1] / str(ckpt["replay"]), weights_only=True))
         else:
             learning_from = progress.env_step + config.learning_starts
-        log.truncate_after(progress.env_step)
-        log.write({"kind": "resume", "env_step": progress.env_step, "checkpoint": found[-1].name,
-                   "replay": "restored" if ckpt["replay"] is not None else "refill"})
+        replay_how = "restored" if ckpt["replay"] is not None else "refill"
+        if init_source is not None:
+            log.truncate_after(-1)
+            _copy_log(init_source.parent.parent, log, progress.env_step)
+            log.write({"kind": "init", "env_step": progress.env_step, "from": str(init_source),
+                       "replay": replay_how, "changes": {k: list(v) for k, v in changes.items()}})
+        else:
+            log.truncate_after(progress.env_step)
+            log.write({"kind": "resume", "env_step": progress.env_step, "checkpoint": found[-1].name,
+                       "replay": replay_how, "changes": {k: list(v) for k, v in changes.items()}})
     else:
         log.truncate_after(-1)
         log.write({"kind": "config", "env_step": 0, "algo": config.algo, "config": config.to_dict(),
@@ -746,7 +822,7 @@ def _train(config: TrainConfig, run_dir: Path) -> TrainResult:
             while progress.env_step < config.total_env_steps:
                 world = episode_world(config, cur, rng)
                 if world not in envs:
-                    envs[world] = make_env(world, config)
+                    envs[world] = make_env(world, config, stall=True)
                 env = envs[world]
                 obs, _ = env.reset(seed=episode_seed(config.seed, progress.episode))
                 replay.start_episode(obs)
@@ -780,7 +856,7 @@ def _train(config: TrainConfig, run_dir: Path) -> TrainResult:
                 log.write({
                     "kind": "episode", "env_step": progress.env_step, "episode": progress.episode, "world": world,
                     "steps": steps, "return": ep_return, "collision": bool(info["collision"]), "epsilon": eps,
-                    "updates": learner.updates,
+                    "stall": bool(info.get("stall", False)), "updates": learner.updates,
                     "loss": float(torch.stack(losses).mean()) if losses else None,
                     "q_mean": float(torch.stack(qs).mean()) if qs else None,
                     "wall_s": round(time.perf_counter() - t_start, 3),
@@ -811,9 +887,9 @@ def _train(config: TrainConfig, run_dir: Path) -> TrainResult:
     return TrainResult(run_dir, progress.env_step, learner.updates, progress.episode, final_ckpt, policy_path)
 
 
-def main(config: TrainConfig, run_dir: Path) -> int:
+def main(config: TrainConfig, run_dir: Path, init_from: Path | None = None) -> int:
     """Entry point for a CLI: train, print a one-line summary, return 0."""
-    res = train(config, run_dir)
+    res = train(config, run_dir, init_from)
     print(json.dumps({"run_dir": str(res.run_dir), "env_steps": res.env_steps, "updates": res.updates,
                       "episodes": res.episodes, "checkpoint": str(res.final_checkpoint),
                       "policy": str(res.policy_path)}))
@@ -821,6 +897,7 @@ def main(config: TrainConfig, run_dir: Path) -> int:
 
 
 __all__ = [
+    "INIT_CHANGES",
     "TRAIN_WORLDS",
     "CurriculumState",
     "Learner",
