@@ -48,6 +48,15 @@ def test_eval_contract_and_resume(tmp_path: Path, capsys: pytest.CaptureFixture[
     again = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert again == result
     assert [p.stat().st_mtime_ns for p in shards] == stamps
+    # retrained weights at the same path: the dqn shards are stale and flown again, the baselines' are not
+    torch.manual_seed(1)
+    export_policy(make_network("dqn"), ckpt)
+    assert main(argv) == 0
+    capsys.readouterr()
+    redone = {p.name for p, t in zip(shards, stamps, strict=True) if p.stat().st_mtime_ns != t}
+    assert redone == {"dqn__Env-5.json", "dqn__Env-6.json", "dqn__Hallway-energy.json"}
+    fp = json.loads((shards[0].parent / "dqn__Env-5.json").read_text())["fingerprint"]
+    assert fp["weights"] and fp["depth_weights"] is None
 
 
 def test_same_seed_same_figures(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -10,7 +10,9 @@
   battery model and the wobble count from :mod:`flight.metrics`.
 
 Work is sharded per (policy, world): each shard is one JSON file under ``out/shards`` written
-atomically when it completes, so an interrupted evaluation resumes where it stopped. The results are
+atomically when it completes, so an interrupted evaluation resumes where it stopped. A shard records
+the content hash of the weights it was flown with (:func:`fingerprint`); retrained weights make it
+stale, and it is flown again. The results are
 written as ``control_eval.json`` (one line, the contract below), ``control_eval.md`` and
 ``control_eval.csv`` (the paper's table layout) and ``steps_until_collision.png``; with DARQN and Env-6
 evaluated, also the attention figure ``attention_Env-6.png`` (:mod:`models.evaluation.attention`).
@@ -133,6 +135,47 @@ def _atomic_json(obj: Any, path: Path) -> None:
     os.replace(tmp, path)
 
 
+def _file_id(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+
+
+def fingerprint(policy: str, cfg: EvalConfig) -> dict[str, str | None]:
+    """What a shard's numbers depend on besides the config in its folder name: the policy's weights (and
+    the depth network's, on predicted depth), as content hashes. A shard whose fingerprint differs from
+    the files now in place is stale (the weights were retrained) and is flown again."""
+    weights = None
+    if policy not in ("straight", "random"):
+        from gcs_plugin.controllers import shipped_weights
+
+        path = cfg.checkpoints.get(policy) or shipped_weights(policy)
+        weights = _file_id(path) if path.exists() else None
+    depth = None
+    if cfg.predicted_depth:
+        from gcs_plugin.controllers import shipped_weights
+
+        depth_path = shipped_weights("depth_g")
+        depth = _file_id(depth_path) if depth_path.exists() else None
+    return {"weights": weights, "depth_weights": depth}
+
+
+def _load_shard(path: Path, expected: dict[str, str | None]) -> dict[str, Any] | None:
+    """A finished shard that still matches ``expected``, else None (missing, unreadable or stale)."""
+    if not path.exists():
+        return None
+    try:
+        shard: dict[str, Any] = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        print(f"eval: {path} is unreadable ({exc}); flying it again", file=sys.stderr)
+        return None
+    if shard.get("fingerprint") != expected:
+        print(f"eval: {path.name} was flown with other weights ({shard.get('fingerprint')} vs {expected}); "
+              "flying it again", file=sys.stderr)
+        return None
+    return shard
+
+
 def steps_shard(policy: str, world: str, cfg: EvalConfig) -> dict[str, Any]:
     """Episodes of one (policy, world): steps of each, whether it collided."""
     from sim.episodes import fly_episodes
@@ -147,7 +190,7 @@ def steps_shard(policy: str, world: str, cfg: EvalConfig) -> dict[str, Any]:
             "collided": [r.collided for r in results], "distance_m": [round(r.distance_m, 3) for r in results],
             "reach_m": [round(r.reach_m, 3) for r in results],
             "straight_fraction": [round(r.straight_fraction, 4) for r in results], "seed": cfg.seed,
-            "noise": cfg.noise}
+            "noise": cfg.noise, "fingerprint": fingerprint(policy, cfg)}
 
 
 def energy_shard(policy: str, cfg: EvalConfig) -> dict[str, Any]:
@@ -174,7 +217,7 @@ def energy_shard(policy: str, cfg: EvalConfig) -> dict[str, Any]:
                          "path": np.asarray(positions)[:, :2].round(3).tolist()})
     finally:
         env.close()
-    return {"policy": policy, "runs": runs}
+    return {"policy": policy, "runs": runs, "fingerprint": fingerprint(policy, cfg)}
 
 
 def summarise(shards: Sequence[dict[str, Any]], energy: Sequence[dict[str, Any]], cfg: EvalConfig) -> dict[str, Any]:
@@ -281,10 +324,12 @@ def run(cfg: EvalConfig, out: Path) -> dict[str, Any]:
     shard_dir = out / "shards" / f"{tag}-seed{cfg.seed}-n{cfg.episodes}{trunc}"
     shards = []
     for policy in cfg.policies:
+        expected = fingerprint(policy, cfg)
         for world in cfg.worlds:
             path = shard_dir / f"{policy}__{world}.json"
-            if path.exists():
-                shards.append(json.loads(path.read_text()))
+            done = _load_shard(path, expected)
+            if done is not None:
+                shards.append(done)
                 continue
             print(f"eval: {policy} in {world} ({cfg.episodes} episodes)", file=sys.stderr)
             shard = steps_shard(policy, world, cfg)
@@ -294,8 +339,9 @@ def run(cfg: EvalConfig, out: Path) -> dict[str, Any]:
     if cfg.energy:
         for policy in cfg.policies:
             path = shard_dir / f"{policy}__Hallway-energy.json"
-            if path.exists():
-                energy.append(json.loads(path.read_text()))
+            done = _load_shard(path, fingerprint(policy, cfg))
+            if done is not None:
+                energy.append(done)
                 continue
             en = energy_shard(policy, cfg)
             _atomic_json(en, path)
