@@ -511,11 +511,12 @@ def export_policy(network: QNetwork, path: Path, *, half: bool = False, extra: d
                         **(extra or {})}, path)
 
 
-def load_policy(path: Path, algo: str | None = None, device: str | torch.device = "cpu") -> QNetwork:
+def load_policy(path: Path | str, algo: str | None = None, device: str | torch.device = "cpu") -> QNetwork:
     """A network from ``policy.pt``, a checkpoint's ``state.pt`` or a checkpoint/run folder (newest checkpoint).
 
     Raises :class:`CheckpointError` when the file holds another network than ``algo`` (when given).
     """
+    path = Path(path)
     if path.is_dir() and not (path / "state.pt").exists():
         found = checkpoint_dirs(path)
         if (path / "policy.pt").exists():
