@@ -4,9 +4,10 @@ Two real processes (``uav-oa sitl`` in Env-5, the enclosed area with poles, and 
 MAVSDK over UDP loopback, the SITL's true-depth stream, the flight's bag read back with rosbags. The same
 start pose (``--seed``) is flown twice: by the shipped DRQN, which must fly the whole time without a
 collision and really move, and by ``--policy straight``, which must collide (so the world is not
-trivially empty). DRQN rather than the default DARQN: at 100k env steps DARQN circles on the spot in
-this world (reach 3.8 m in ``results/control_eval.md``), which would pass "no collision" without
-avoiding anything; DRQN flies it (75 % "go straight", 25 of 30 evaluation episodes survive 1000 steps).
+trivially empty). DRQN rather than the default DARQN: in this small world the shipped DARQN (140k env
+steps) also flies 30 s without a collision, but from this start pose it turns a lot (15 m, reach 2.2 m),
+too close to the bounds below to be a steady test; DRQN flies it with margin (24 m, reach 7 m; 75 % "go
+straight" and 25 of 30 evaluation episodes surviving 1000 steps in ``results/control_eval.md``).
 """
 
 from __future__ import annotations
