@@ -88,3 +88,14 @@ def test_variants_never_overwrite_the_papers_table(tmp_path: Path, capsys: pytes
     names = {p.name for p in tmp_path.iterdir()}
     assert {"control_eval_predicted_max8.json", "control_eval_clean_max8.json"} <= names
     assert "control_eval.json" not in names
+
+
+def test_circled_episodes_are_those_that_lasted_without_leaving_the_start() -> None:
+    from models.evaluation.run import CIRCLE_REACH_M, circled_episodes
+
+    steps = [1000, 1000, 1000, 120, 40]
+    reach = [1.2, CIRCLE_REACH_M, 14.0, 0.8, 2.0]  # circled; left the disc; flew; crashed early (twice)
+    assert circled_episodes(steps, reach, 1000) == 1
+    assert circled_episodes(steps, reach, 100) == 2  # a shorter limit: the early crash at 120 lasted it
+    with pytest.raises(ValueError):
+        circled_episodes(steps, reach[:-1], 1000)

@@ -17,7 +17,8 @@ written as ``control_eval.json`` (one line, the contract below), ``control_eval.
 ``control_eval.csv`` (the paper's table layout) and ``steps_until_collision.png``; with DARQN and Env-6
 evaluated, also the attention figure ``attention_Env-6.png`` (:mod:`models.evaluation.attention`).
 
-JSON: ``{"steps_until_collision": {policy: {world: {"mean", "std", "episodes", "truncated"}}},
+JSON: ``{"steps_until_collision": {policy: {world: {"mean", "std", "episodes", "truncated", "distance_m",
+"reach_m", "straight_fraction", "circled"}}},
 "energy_wh_per_m": {policy: x}, "wobble_count": {policy: n}, "seed": s, "noise": bool}``.
 """
 
@@ -220,6 +221,16 @@ def energy_shard(policy: str, cfg: EvalConfig) -> dict[str, Any]:
     return {"policy": policy, "runs": runs, "fingerprint": fingerprint(policy, cfg)}
 
 
+CIRCLE_REACH_M = 3.0
+"""An episode that lasts to the step limit without ever getting this far from its start circled on the spot."""
+
+
+def circled_episodes(steps: Sequence[int], reach_m: Sequence[float], max_steps: int) -> int:
+    """Episodes that reached the step limit without leaving a :data:`CIRCLE_REACH_M` disc around the start:
+    they count as surviving by the paper's measure but avoided nothing (pure)."""
+    return sum(1 for n, r in zip(steps, reach_m, strict=True) if n >= max_steps and r < CIRCLE_REACH_M)
+
+
 def summarise(shards: Sequence[dict[str, Any]], energy: Sequence[dict[str, Any]], cfg: EvalConfig) -> dict[str, Any]:
     """The JSON contract from the shards."""
     table: dict[str, dict[str, Any]] = {}
@@ -232,6 +243,8 @@ def summarise(shards: Sequence[dict[str, Any]], energy: Sequence[dict[str, Any]]
         for key in ("distance_m", "reach_m", "straight_fraction"):  # absent from shards of older runs
             if key in sh:
                 cell[key] = float(np.mean(sh[key]))
+        if "reach_m" in sh:
+            cell["circled"] = circled_episodes(sh["steps"], sh["reach_m"], cfg.max_episode_steps)
         table.setdefault(sh["policy"], {})[sh["world"]] = cell
     wh: dict[str, float | None] = {}
     wobble: dict[str, float | None] = {}
@@ -276,10 +289,13 @@ def markdown(result: dict[str, Any]) -> str:
             for w in worlds:
                 r = row.get(w, {})
                 flown = f"{r['distance_m']:.0f} m, reach {r['reach_m']:.1f} m" if "reach_m" in r else ""
-                cells.append(f"{flown}, {100 * r['straight_fraction']:.0f} % S" if flown else "")
+                circled = f", {r['circled']} circled" if r.get("circled") else ""
+                cells.append(f"{flown}, {100 * r['straight_fraction']:.0f} % S{circled}" if flown else "")
             how.append(f"| {policy} | " + " | ".join(cells) + " |")
         text += ("\nHow they flew: mean path length per episode, mean reach (farthest from the start; a policy "
-                 "circling on the spot stays under ~1.3 m) and the share of \"go straight\" actions.\n\n"
+                 "circling on the spot stays under ~1.3 m), the share of \"go straight\" actions, and how many "
+                 f"episodes circled (lasted {result.get('max_episode_steps', 1000)} steps without getting "
+                 f"{CIRCLE_REACH_M:g} m from the start).\n\n"
                  + "\n".join(how) + "\n")
     return text
 
