@@ -76,6 +76,10 @@ class FlyConfig:
     """Arming is retried this often until ``ready_timeout_s``."""
     takeoff_timeout_s: float = 30.0
     land_timeout_s: float = 60.0
+    """Longest wait for the disarm after a land command."""
+    rtl_timeout_s: float = 300.0
+    """Longest wait for the disarm after a geofence RTL: PX4 climbs to RTL_RETURN_ALT (60 m by default),
+    flies home and descends, which takes minutes where a land takes seconds."""
     video_open_timeout_s: float = 10.0
     stop_file: Path | None = None
     """Operator stop: the flight lands when this file appears."""
@@ -336,6 +340,9 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
             stop_event = hk.stop
             flight_start = time.monotonic()
 
+            vehicle_told = threading.Event()  # the supervisor's land / RTL was accepted: leave it alone
+            returning = threading.Event()  # ... and it was an RTL (a longer wait for the disarm)
+
             def inputs(now: float) -> SupervisorInputs:
                 snap: TelemetrySnapshot = link.snapshot
                 latest = perception.latest
@@ -343,7 +350,10 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
                 vehicle_fault = fault[0] if fault else None
                 if vehicle_fault is None and telemetry_age is not None and telemetry_age > 3.0:
                     vehicle_fault = f"no telemetry for {telemetry_age:.1f} s"
-                if vehicle_fault is None and offboard_started and snap.flight_mode not in ("OFFBOARD", "UNKNOWN"):
+                if (vehicle_fault is None and offboard_started and not vehicle_told.is_set()
+                        and snap.flight_mode not in ("OFFBOARD", "UNKNOWN")):
+                    # not after the supervisor's own land/RTL: that mode change is expected, and treating it
+                    # as a fault would turn an RTL into a land on the spot
                     vehicle_fault = f"vehicle left offboard (mode {snap.flight_mode})"
                 stop = stop_event.is_set() or (config.stop_file is not None and config.stop_file.exists())
                 return SupervisorInputs(
@@ -357,11 +367,11 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
                     vehicle_fault=vehicle_fault,
                 )
 
-            vehicle_told = threading.Event()  # the supervisor's land / RTL was accepted: leave it alone
 
             def on_latch(decision: Decision, reason: str) -> None:
                 gate.set_decision(decision)
                 if decision is Decision.RTL:
+                    returning.set()
                     link.return_to_launch_blocking()
                 else:
                     link.land_blocking()
@@ -410,7 +420,8 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
                 feed.set_state("landing")
                 status(f"ending flight ({summary.end_reason or 'error'}): hold, land, disarm")
                 summary.landed = await _make_safe(link, offboard_started, config, status,
-                                                  already_landing=vehicle_told.is_set())
+                                                  already_landing=vehicle_told.is_set(),
+                                                  returning=returning.is_set() and vehicle_told.is_set())
                 feed.set_state("armed" if link.snapshot.armed else "landed")
                 summary.steps = decisions.decisions
                 lat = np.asarray(decisions.latencies) * 1e3
@@ -433,7 +444,7 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
 
 
 async def _make_safe(link: VehicleLink, offboard_started: bool, config: FlyConfig,
-                     status: Callable[[str], None], already_landing: bool = False) -> bool:
+                     status: Callable[[str], None], already_landing: bool = False, returning: bool = False) -> bool:
     """Zero velocity, leave offboard, land, wait for disarm; each step tolerates the previous failing.
 
     ``already_landing``: the vehicle accepted the supervisor's land or RTL; it is not switched to Hold
@@ -462,7 +473,9 @@ async def _make_safe(link: VehicleLink, offboard_started: bool, config: FlyConfi
         except Exception as err:
             log.error("could not command land: %s", err)
     try:
-        await link.wait_until(lambda s: not s.armed, config.land_timeout_s, "landing and disarm", progress=status)
+        timeout, what = (config.rtl_timeout_s, "return to launch and disarm") if returning else (
+            config.land_timeout_s, "landing and disarm")
+        await link.wait_until(lambda s: not s.armed, timeout, what, progress=status)
         status("landed and disarmed")
         return True
     except LinkError as err:

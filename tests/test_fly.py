@@ -130,3 +130,19 @@ def test_failsafe_hovers_within_half_a_second_then_lands(fault: str) -> None:
         if fault == "loop":
             assert "LAND" in str(marks["mode_while_frozen"]).upper(), marks["mode_while_frozen"]
         assert not vehicle.armed
+
+
+def test_geofence_returns_to_launch_and_waits_for_the_disarm() -> None:
+    """Flying out of a 3 m geofence: RTL (latched), PX4's return home and landing, disarm seen; the
+    plugin neither switches the vehicle to Hold nor lands it on the spot (that would cancel the RTL)."""
+    with sitl(14788, 5788) as (vehicle, _stream):
+        home = vehicle.state.position
+        cfg = fly_config(14788, 5788, duration_s=30.0, land_timeout_s=1.0,  # a land-sized wait would give up
+                         supervisor=SupervisorConfig(max_distance_m=3.0))
+        summary = asyncio.run(run_flight(cfg))
+        end = vehicle.state.position
+    assert summary.end_reason.startswith("geofence"), summary.end_reason
+    assert any("->rtl" in t for t in summary.transitions), summary.transitions
+    assert summary.landed and not vehicle.armed
+    back = ((end[0] - home[0]) ** 2 + (end[1] - home[1]) ** 2) ** 0.5
+    assert back < 1.5, f"landed {back:.1f} m from home"
