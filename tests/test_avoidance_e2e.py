@@ -2,12 +2,11 @@
 
 Two real processes (``uav-oa sitl`` in Env-5, the enclosed area with poles, and ``uav-oa fly``), real
 MAVSDK over UDP loopback, the SITL's true-depth stream, the flight's bag read back with rosbags. The same
-start pose (``--seed``) is flown twice: by the shipped DRQN, which must fly the whole time without a
-collision and really move, and by ``--policy straight``, which must collide (so the world is not
-trivially empty). DRQN rather than the default DARQN: in this small world the shipped DARQN (140k env
-steps) also flies 30 s without a collision, but from this start pose it turns a lot (15 m, reach 2.2 m),
-too close to the bounds below to be a steady test; DRQN flies it with margin (24 m, reach 7 m; 75 % "go
-straight" and 25 of 30 evaluation episodes surviving 1000 steps in ``results/control_eval.md``).
+start pose (``--seed``) is flown twice: by the plugin's default controller, the shipped DARQN, which must
+fly the whole time without a collision and really move (not circle on the spot), and by ``--policy
+straight``, which must collide (so the world is not trivially empty). In Env-5 the DARQN lasted 1000
+steps in all 30 evaluation episodes (``results/control_eval.md``); from this start pose it flew 22-23 m
+in 30 s with a reach of 6.7-6.9 m in three runs here, straight collided after ~10 s.
 """
 
 from __future__ import annotations
@@ -21,7 +20,7 @@ from cli_harness import FLY_UP_S, fly, read_bag, sitl, summary_of, true_depth_vi
 from gcs_plugin import topics
 
 WORLD = "Env-5"
-SEED = "4"
+SEED = "5"
 DURATION_S = 30.0
 """Seconds of avoidance: 150 decisions, three times what straight flight lasts in Env-5 (46 steps)."""
 STRAIGHT_SPEED_MPS = 1.0
@@ -51,7 +50,7 @@ def _odometry_path(bag: Path) -> tuple[float, float]:
 
 
 def test_shipped_controller_avoids_where_straight_collides(tmp_path: Path) -> None:
-    summary, bag = _flight(tmp_path, "drqn", 14880, 5880, "drqn")
+    summary, bag = _flight(tmp_path, "darqn", 14880, 5880, "darqn")
     assert summary["collisions"] == 0, summary
     assert summary["end_reason"] == "duration", summary
     assert summary["steps"] >= 0.9 * DURATION_S / 0.2, summary
