@@ -137,3 +137,13 @@ def test_evaluate_writes_the_papers_table(data: Path, tmp_path: Path) -> None:
     md, js = write_report(result, tmp_path / "eval")
     assert "| Training set | Testing set |" in md.read_text() and "n/a" in markdown(result)
     assert json.loads(js.read_text())["table"][1]["training_set"] == "Depth-* (same training)"
+    # the sample grid: one row (RGB | predicted | true) per test world present, read back as an image
+    import cv2
+
+    from models.depth.evaluate import write_test_world_samples
+
+    png = write_test_world_samples(EvalConfig(checkpoint=str(src), finetuned=None, data_dir=str(root),
+                                              out_dir=str(tmp_path / "eval")))
+    img = cv2.imread(str(png))
+    size = load_split(root / "test").rgb.shape[1]
+    assert img is not None and img.shape == (size, 3 * size, 3)  # all synthetic pairs are world 0: one row

@@ -246,14 +246,35 @@ def write_report(result: dict[str, Any], out_dir: str | Path) -> tuple[Path, Pat
     return md, js
 
 
+def test_world_samples(gen: UNetGenerator, test: DepthSplit) -> npt.NDArray[np.uint8]:
+    """The sample grid of the first held-out view of each test world (one row per world, in order)."""
+    idx = [int(np.flatnonzero(test.world == wi)[0]) for wi in range(len(test.manifest["worlds"]))
+           if np.any(test.world == wi)]
+    return sample_grid(gen, test, idx)
+
+
+def write_test_world_samples(cfg: EvalConfig) -> Path:
+    """``out_dir/test_world_samples.png``: RGB | predicted | true for one view per test world."""
+    import cv2
+
+    gen, _, _ = _load_model(cfg.checkpoint)
+    grid = test_world_samples(gen, load_split(Path(cfg.data_dir) / "test", limit=cfg.limit))
+    out = Path(cfg.out_dir) / "test_world_samples.png"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(out), cv2.cvtColor(grid, cv2.COLOR_RGB2BGR)):
+        raise OSError(f"could not write {out}")
+    return out
+
+
 def main(cfg: EvalConfig, as_json: bool = False) -> int:
     """Entry point of ``uav-oa depth evaluate``."""
     if not Path(cfg.checkpoint).is_file():
         raise DepthCheckpointError(f"depth checkpoint {cfg.checkpoint} does not exist")
     result = evaluate(cfg)
     md, js = write_report(result, cfg.out_dir)
+    png = write_test_world_samples(cfg)
     print(markdown(result), file=sys.stderr if as_json else sys.stdout)
-    print(f"wrote {md} and {js}", file=sys.stderr)
+    print(f"wrote {md}, {js} and {png}", file=sys.stderr)
     if as_json:
         print(json.dumps(result))
     return 0
