@@ -77,6 +77,9 @@ def test_depth_scaling_round_trip_and_ends(scaling: DepthScaling) -> None:
     assert torch.allclose(denormalize_depth(normalize_depth(d, cfg), cfg), d, atol=1e-5)
     ends = normalize_depth(torch.tensor([0.1, 0.3, 10.0, 50.0, math.inf, math.nan]), cfg)
     assert torch.allclose(ends, torch.tensor([-1.0, -1.0, 1.0, 1.0, 1.0, 1.0]))
+    # the output never leaves the valid range, not even by float32 rounding at the ends
+    out = denormalize_depth(torch.linspace(-1.5, 1.5, 10001), cfg)
+    assert float(out.min()) >= 0.3 and float(out.max()) <= 10.0
 
 
 def test_log_scaling_midpoint_is_the_geometric_mean() -> None:

@@ -125,9 +125,8 @@ def denormalize_depth(t: torch.Tensor, cfg: GeneratorConfig) -> torch.Tensor:
     """The generator's output space (-1, 1) -> metres in ``[min_depth_m, max_depth_m]``."""
     lo, hi = cfg.min_depth_m, cfg.max_depth_m
     u = ((t + 1.0) * 0.5).clamp(0.0, 1.0)
-    if cfg.scaling is DepthScaling.LOG:
-        return lo * torch.exp(u * math.log(hi / lo))
-    return lo + u * (hi - lo)
+    d = lo * torch.exp(u * math.log(hi / lo)) if cfg.scaling is DepthScaling.LOG else lo + u * (hi - lo)
+    return d.clamp(lo, hi)  # float32 rounding of exp() gave 10.000001 m at the far end
 
 
 def normalize_rgb(rgb_u8: torch.Tensor) -> torch.Tensor:
