@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import threading
+from abc import ABC, abstractmethod
 from typing import Self
 
 
-class Worker:
+class Worker(ABC):
     """Runs :meth:`_loop` on a daemon thread; :meth:`_loop` returns once ``self._stop`` is set."""
 
     thread_name = "worker"
@@ -26,5 +27,6 @@ class Worker:
         if self._thread is not None:
             self._thread.join(timeout=2.0)
 
+    @abstractmethod
     def _loop(self) -> None:
-        raise NotImplementedError
+        """The thread's body: run until ``self._stop`` is set."""

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from cli_harness import read_bag
 from rosbags.highlevel import AnyReader
 
 from flight.actions import Action, VelocityCommand
@@ -30,14 +31,6 @@ from gcs_plugin.recorder import (
 
 ROOT = Path(__file__).resolve().parents[1]
 T0 = 1_750_000_000_000_000_000
-
-
-def read_all(path: Path) -> dict[str, list[tuple[int, Any]]]:
-    out: dict[str, list[tuple[int, Any]]] = {}
-    with AnyReader([path]) as reader:
-        for conn, ts, raw in reader.messages():
-            out.setdefault(conn.topic, []).append((ts, reader.deserialize(raw, conn.msgtype)))
-    return out
 
 
 def stamp(msg: Any) -> int:
@@ -68,7 +61,7 @@ def test_every_topic_round_trips(tmp_path: Path, storage: str) -> None:
     assert (bag / f"flight_0.{'mcap' if storage == 'mcap' else 'db3'}").is_file()
     with AnyReader([bag]) as reader:
         assert {c.topic: c.msgtype for c in reader.connections} == {t.name: t.msgtype for t in topics.ALL_TOPICS}
-    msgs = read_all(bag)
+    msgs = read_bag(bag)
     (ts, cam), = msgs[topics.CAMERA.name]
     assert (ts, stamp(cam), cam.format, bytes(cam.data)) == (T0 + 1, T0, "jpeg", b"\xff\xd8jpeg-bytes\xff\xd9")
     assert cam.header.frame_id == topics.CAMERA_FRAME
@@ -127,7 +120,7 @@ def test_segments_are_listed_and_read_together(tmp_path: Path) -> None:
     assert len(files) == rec.stats.segments
     text = (bag / "metadata.yaml").read_text()
     assert all(f in text for f in files)
-    msgs = read_all(bag)[topics.ACTION.name]
+    msgs = read_bag(bag)[topics.ACTION.name]
     assert [m.data for _, m in msgs] == [i % 3 for i in range(40)]
 
 
@@ -154,7 +147,7 @@ def test_full_queue_drops_oldest_or_newest_and_counts(tmp_path: Path) -> None:
         stats = rec.close()
         assert stats.dropped == {topics.Q_VALUES.name: 6}
         assert stats.queue_high_water == 4 and stats.written == 4
-        assert [int(m.data[0]) for _, m in read_all(bag)[topics.Q_VALUES.name]] == kept
+        assert [int(m.data[0]) for _, m in read_bag(bag)[topics.Q_VALUES.name]] == kept
 
 
 def test_recording_after_close_is_dropped_and_counted(tmp_path: Path) -> None:
@@ -171,7 +164,7 @@ def test_exception_in_the_with_block_still_closes_the_bag(tmp_path: Path) -> Non
     with pytest.raises(RuntimeError, match="boom"), BagRecorder(bag) as rec:
         rec.record_action(2, log_time_ns=T0)
         raise RuntimeError("boom")
-    assert [m.data for _, m in read_all(bag)[topics.ACTION.name]] == [2]
+    assert [m.data for _, m in read_bag(bag)[topics.ACTION.name]] == [2]
 
 
 def test_bad_input_and_existing_bag_are_refused(tmp_path: Path) -> None:
@@ -276,7 +269,7 @@ def test_sigterm_handler_and_atexit_close_the_bag(tmp_path: Path) -> None:
     proc, bag = _child(tmp_path, "exit")
     assert proc.wait(timeout=10) == 0
     assert not list(bag.glob(".open_*"))
-    assert len(read_all(bag)[topics.CAMERA.name]) == 50
+    assert len(read_bag(bag)[topics.CAMERA.name]) == 50
 
 
 def test_write_throughput_is_far_above_a_flight(tmp_path: Path) -> None:

@@ -177,8 +177,9 @@ def _load_shard(path: Path, expected: dict[str, str | None]) -> dict[str, Any] |
     return shard
 
 
-def steps_shard(policy: str, world: str, cfg: EvalConfig) -> dict[str, Any]:
-    """Episodes of one (policy, world): steps of each, whether it collided."""
+def steps_shard(policy: str, world: str, cfg: EvalConfig, weights: dict[str, str | None]) -> dict[str, Any]:
+    """Episodes of one (policy, world): steps of each, whether it collided; ``weights`` is its
+    :func:`fingerprint`."""
     from sim.episodes import fly_episodes
 
     agent = _Agent(policy, cfg.checkpoints.get(policy), cfg.seed)
@@ -191,10 +192,10 @@ def steps_shard(policy: str, world: str, cfg: EvalConfig) -> dict[str, Any]:
             "collided": [r.collided for r in results], "distance_m": [round(r.distance_m, 3) for r in results],
             "reach_m": [round(r.reach_m, 3) for r in results],
             "straight_fraction": [round(r.straight_fraction, 4) for r in results], "seed": cfg.seed,
-            "noise": cfg.noise, "fingerprint": fingerprint(policy, cfg)}
+            "noise": cfg.noise, "fingerprint": weights}
 
 
-def energy_shard(policy: str, cfg: EvalConfig) -> dict[str, Any]:
+def energy_shard(policy: str, cfg: EvalConfig, weights: dict[str, str | None]) -> dict[str, Any]:
     """The energy hallway, start to goal: Wh/m and wobbles per episode (failed runs are marked)."""
     agent = _Agent(policy, cfg.checkpoints.get(policy), cfg.seed)
     env = _make_env("Hallway", cfg)
@@ -218,7 +219,7 @@ def energy_shard(policy: str, cfg: EvalConfig) -> dict[str, Any]:
                          "path": np.asarray(positions)[:, :2].round(3).tolist()})
     finally:
         env.close()
-    return {"policy": policy, "runs": runs, "fingerprint": fingerprint(policy, cfg)}
+    return {"policy": policy, "runs": runs, "fingerprint": weights}
 
 
 CIRCLE_REACH_M = 3.0
@@ -339,8 +340,9 @@ def run(cfg: EvalConfig, out: Path) -> dict[str, Any]:
     trunc = "" if cfg.max_episode_steps == 1000 else f"-max{cfg.max_episode_steps}"
     shard_dir = out / "shards" / f"{tag}-seed{cfg.seed}-n{cfg.episodes}{trunc}"
     shards = []
+    prints = {policy: fingerprint(policy, cfg) for policy in cfg.policies}  # hashes each weights file once
     for policy in cfg.policies:
-        expected = fingerprint(policy, cfg)
+        expected = prints[policy]
         for world in cfg.worlds:
             path = shard_dir / f"{policy}__{world}.json"
             done = _load_shard(path, expected)
@@ -348,18 +350,18 @@ def run(cfg: EvalConfig, out: Path) -> dict[str, Any]:
                 shards.append(done)
                 continue
             print(f"eval: {policy} in {world} ({cfg.episodes} episodes)", file=sys.stderr)
-            shard = steps_shard(policy, world, cfg)
+            shard = steps_shard(policy, world, cfg, expected)
             _atomic_json(shard, path)
             shards.append(shard)
     energy = []
     if cfg.energy:
         for policy in cfg.policies:
             path = shard_dir / f"{policy}__Hallway-energy.json"
-            done = _load_shard(path, fingerprint(policy, cfg))
+            done = _load_shard(path, prints[policy])
             if done is not None:
                 energy.append(done)
                 continue
-            en = energy_shard(policy, cfg)
+            en = energy_shard(policy, cfg, prints[policy])
             _atomic_json(en, path)
             energy.append(en)
     result = summarise(shards, energy, cfg)
