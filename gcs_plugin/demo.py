@@ -99,12 +99,9 @@ def controller_weights(policy: str, checkpoint: Path | None) -> Path | None:
 
 def load_world(name: str) -> World:
     """A shipped world by name or a world file (SimError with the choices when unknown)."""
-    from sim.world_io import load_world as load_file
-    from sim.worlds.catalog import world_path
+    from sim.worlds.catalog import resolve_world
 
-    if name.endswith(".toml") or Path(name).exists():
-        return load_file(Path(name))
-    return load_file(world_path(name))
+    return resolve_world(name)
 
 
 def check_port_free(port: int, option: str) -> None:

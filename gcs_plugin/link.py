@@ -32,6 +32,25 @@ from gcs_plugin.errors import LinkError
 log = logging.getLogger(__name__)
 
 DEFAULT_URL = "udpin://0.0.0.0:14540"
+URL_SCHEMES = ("udpin", "udpout", "tcpin", "tcpout", "serial", "serial_flowcontrol", "udp", "tcp")
+"""The connection schemes MAVSDK 4 accepts (``udp://`` and ``tcp://`` are its older spellings)."""
+
+
+def check_connection_url(url: object) -> str:
+    """``url`` if it has the shape of a MAVSDK connection URL, else a :class:`LinkError` naming it.
+
+    Only the shape (a known scheme and something after ``://``) is checked here, so a typo fails before
+    the video is opened or anything flies; MAVSDK itself stays the judge of the rest (it rejects
+    ``udpin://:14540``, for one) when the link opens.
+    """
+    if not isinstance(url, str):
+        raise LinkError(f"the MAVLink connection URL must be a string, got {type(url).__name__}")
+    scheme, sep, rest = url.partition("://")
+    if not sep or scheme not in URL_SCHEMES or not rest.strip():
+        raise LinkError(f"{url!r} is not a MAVSDK connection URL: expected <scheme>://<address> with a scheme "
+                        f"of {', '.join(URL_SCHEMES)} (e.g. {DEFAULT_URL}, serial:///dev/ttyACM0:57600, "
+                        "tcpout://127.0.0.1:5760)")
+    return url
 
 
 @dataclass(frozen=True)
@@ -79,6 +98,9 @@ class LinkConfig:
     :meth:`VehicleLink.wait_until` then fails at once instead of waiting out its timeout."""
 
     def __post_init__(self) -> None:
+        check_connection_url(self.url)
+        if self.sysid is not None and not (isinstance(self.sysid, int) and 1 <= self.sysid <= 255):
+            raise LinkError(f"LinkConfig.sysid must be a MAVLink system id 1-255, got {self.sysid!r}")
         for name in ("connect_timeout_s", "lost_after_s"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):

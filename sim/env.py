@@ -32,6 +32,7 @@ from sim.humans import Crowd
 from sim.raycast import SceneGrid
 from sim.scene import World
 from sim.simworld import SimulatedWorld
+from sim.worlds.catalog import resolve_world
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -70,7 +71,7 @@ class UavOAEnv(gym.Env[Any, np.int64]):
         render_mode: str | None = None,
     ) -> None:
         self.config = config or EnvConfig()
-        self.world = _resolve_world(world)
+        self.world = resolve_world(world)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.render_mode = render_mode
@@ -229,15 +230,3 @@ def _parse_pose(pose: Any) -> tuple[float, float, float]:
         raise ValueError(f"options['pose'] must be finite, got {pose!r}")
     return x, y, yaw
 
-
-def _resolve_world(world: str | Path | World) -> World:
-    from sim.world_io import load_world
-    from sim.worlds.catalog import world_path
-
-    if isinstance(world, World):
-        return world
-    text = str(world)
-    if text.endswith(".toml") or Path(text).exists():
-        return load_world(Path(text))
-    name = text.removeprefix("UavOA/").removesuffix("-v0")
-    return load_world(world_path(name))

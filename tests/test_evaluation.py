@@ -99,3 +99,21 @@ def test_circled_episodes_are_those_that_lasted_without_leaving_the_start() -> N
     assert circled_episodes(steps, reach, 100) == 2  # a shorter limit: the early crash at 120 lasted it
     with pytest.raises(ValueError):
         circled_episodes(steps, reach[:-1], 1000)
+
+
+@pytest.mark.parametrize("bad", ["world", "checkpoint"])
+def test_bad_world_or_checkpoint_fails_before_any_shard_is_flown(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], bad: str
+) -> None:
+    """A typo in the last world or checkpoint must not cost the hours of the shards before it."""
+    worlds = ["Env-6", "Env-9"] if bad == "world" else ["Env-6"]
+    ckpt = tmp_path / ("nope.pt" if bad == "checkpoint" else "dqn.pt")
+    if bad == "world":
+        export_policy(make_network("dqn"), ckpt)
+    rc = main(["eval", "--policy", "straight", "dqn", "--world", *worlds, "--episodes", "1", "--no-energy",
+               "--checkpoint", f"dqn={ckpt}", "--out", str(tmp_path / "out"), "--no-progress"])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert ("Env-9" if bad == "world" else "nope.pt") in err
+    assert "eval: straight in" not in err
+    assert not (tmp_path / "out").exists()

@@ -9,7 +9,7 @@ import pytest
 
 from flight.actions import VelocityCommand
 from gcs_plugin.errors import LinkError
-from gcs_plugin.link import LinkConfig, VehicleLink
+from gcs_plugin.link import LinkConfig, VehicleLink, check_connection_url
 from sim.sitl.vehicle import SitlConfig, SitlVehicle
 
 PORT = 14760
@@ -66,3 +66,23 @@ def test_bad_url_is_a_clear_error() -> None:
 
     with pytest.raises(LinkError, match="udpin://:14540"):
         asyncio.run(connect())
+
+
+@pytest.mark.parametrize("url", ["udpin://0.0.0.0:14540", "udp://:14540", "udpout://127.0.0.1:14541",
+                                 "tcpout://127.0.0.1:5760", "serial:///dev/ttyACM0:57600"])
+def test_connection_urls_of_every_scheme_pass_the_shape_check(url: str) -> None:
+    assert check_connection_url(url) == url
+    assert LinkConfig(url=url).url == url
+
+
+@pytest.mark.parametrize("url", ["bogus://x", "127.0.0.1:14540", "udpin://", "http://127.0.0.1:14540", ""])
+def test_malformed_connection_url_fails_when_configured_naming_it(url: str) -> None:
+    with pytest.raises(LinkError, match="not a MAVSDK connection URL") as info:
+        LinkConfig(url=url)
+    assert repr(url) in str(info.value)
+
+
+@pytest.mark.parametrize("sysid", [0, 256, -1])
+def test_sysid_out_of_the_mavlink_range_is_refused(sysid: int) -> None:
+    with pytest.raises(LinkError, match="sysid"):
+        LinkConfig(sysid=sysid)

@@ -334,8 +334,30 @@ def bar_chart(result: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
+def preflight(cfg: EvalConfig) -> None:
+    """Fail before anything flies: every world must resolve and every network's weights must load (and
+    fit its network), the depth network's too on predicted depth. Otherwise a typo in the last world or
+    checkpoint would surface only after hours of the earlier shards.
+
+    Raises:
+        SimError (unknown world, bad world file), FileNotFoundError, ControlError or DepthError.
+    """
+    from sim.worlds.catalog import resolve_world
+
+    for world in cfg.worlds:
+        resolve_world(world)
+    for policy in cfg.policies:
+        if policy not in ("straight", "random"):
+            _Agent(policy, cfg.checkpoints.get(policy), cfg.seed)
+    if cfg.predicted_depth:
+        from models.depth.estimator import DepthEstimator
+
+        DepthEstimator.load(None)
+
+
 def run(cfg: EvalConfig, out: Path) -> dict[str, Any]:
     """Every shard (resuming finished ones), then the tables, the chart and the JSON."""
+    preflight(cfg)
     tag = depth_tag(cfg)
     trunc = "" if cfg.max_episode_steps == 1000 else f"-max{cfg.max_episode_steps}"
     shard_dir = out / "shards" / f"{tag}-seed{cfg.seed}-n{cfg.episodes}{trunc}"

@@ -125,6 +125,7 @@ from sim.sitl.px4 import (
     SetpointKind,
     Severity,
 )
+from sim.worlds.catalog import resolve_world
 
 __all__ = [
     "API_LINK_RATES_HZ",
@@ -217,18 +218,6 @@ _CAPABILITIES = (
 _FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255  # "v1.15.0 release", PX4's encoding
 _EARTH_RADIUS_M = 6378137.0
 _UINT16_MAX = 0xFFFF
-
-
-def _resolve_world(world: str | Path | World) -> World:
-    from sim.world_io import load_world
-    from sim.worlds.catalog import world_path
-
-    if isinstance(world, World):
-        return world
-    text = str(world)
-    if text.endswith(".toml") or Path(text).exists():
-        return load_world(Path(text))
-    return load_world(world_path(text))
 
 
 @dataclass(frozen=True)
@@ -528,7 +517,7 @@ class SitlVehicle:
         if self._thread is not None or self._world is not None:
             raise RuntimeError("a SitlVehicle starts once; make a new one to run again")
         cfg = self.config
-        world = _resolve_world(cfg.world)
+        world = resolve_world(cfg.world)
         self._world = SimulatedWorld(world, cfg.camera, cfg.dynamics)
         try:
             self._world.reset_people(self._rng)

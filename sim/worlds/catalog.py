@@ -167,3 +167,20 @@ def world_path(name: str) -> Path:
         available = sorted(set(shipped_names()) | set(CATALOG))
         raise UnknownWorldError(f"unknown world {name!r}; available: {', '.join(available)}")
     return Path(str(resource))
+
+
+def resolve_world(world: str | os.PathLike[str] | World) -> World:
+    """A :class:`World` from a world, a world file (``*.toml`` or an existing path), a shipped world's
+    name (``Env-1``) or its gymnasium id (``UavOA/Env-1-v0``): the one rule every command uses.
+
+    Raises:
+        UnknownWorldError: no such shipped world (the message lists them); SimError: a bad world file.
+    """
+    from sim.world_io import load_world
+
+    if isinstance(world, World):
+        return world
+    text = os.fspath(world)
+    if text.endswith(".toml") or Path(text).exists():
+        return load_world(Path(text))
+    return load_world(world_path(text.removeprefix("UavOA/").removesuffix("-v0")))
