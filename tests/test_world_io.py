@@ -7,10 +7,10 @@ from pathlib import Path
 
 import pytest
 
-from sim.errors import SimError, WorldFileError
+from sim.errors import SimError, UnknownWorldError, WorldFileError
 from sim.scene import Box, Cylinder, Goal, Human, Lighting, Material, Region, Sphere, Texture, World
 from sim.world_io import dump_world, load_world, loads_world, save_world
-from sim.worlds.catalog import CATALOG, world_path
+from sim.worlds.catalog import CATALOG, resolve_world, world_path
 
 
 def sample_world() -> World:
@@ -217,3 +217,18 @@ def test_unreadable_and_non_utf8_files(tmp_path: Path) -> None:
     path.write_bytes(b'name = "\xe9"\n')
     with pytest.raises(WorldFileError, match="UTF-8"):
         load_world(path)
+
+
+def test_resolve_world_takes_a_name_a_gym_id_a_file_or_a_world(tmp_path: Path) -> None:
+    by_name = resolve_world("Env-5")
+    assert by_name.name == "Env-5"
+    assert resolve_world("UavOA/Env-5-v0") == by_name
+    assert resolve_world(world_path("Env-5")) == by_name
+    assert resolve_world(by_name) is by_name
+    copy = tmp_path / "mine.toml"
+    copy.write_text(world_path("Env-5").read_text())
+    assert resolve_world(str(copy)) == by_name
+    with pytest.raises(UnknownWorldError, match="'Env-9'.*Env-1"):
+        resolve_world("Env-9")
+    with pytest.raises(SimError, match="nope.toml"):
+        resolve_world(tmp_path / "nope.toml")
