@@ -228,7 +228,7 @@ def test_resolve_world_takes_a_name_a_gym_id_a_file_or_a_world(tmp_path: Path) -
     copy = tmp_path / "mine.toml"
     copy.write_text(world_path("Env-5").read_text())
     assert resolve_world(str(copy)) == by_name
-    with pytest.raises(UnknownWorldError, match="'Env-9'.*Env-1"):
+    with pytest.raises(UnknownWorldError, match=r"'Env-9'.*Env-1"):
         resolve_world("Env-9")
-    with pytest.raises(SimError, match="nope.toml"):
+    with pytest.raises(SimError, match=r"nope\.toml"):
         resolve_world(tmp_path / "nope.toml")
