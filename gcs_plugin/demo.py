@@ -97,13 +97,6 @@ def controller_weights(policy: str, checkpoint: Path | None) -> Path | None:
     return path
 
 
-def load_world(name: str) -> World:
-    """A shipped world by name or a world file (SimError with the choices when unknown)."""
-    from sim.worlds.catalog import resolve_world
-
-    return resolve_world(name)
-
-
 def check_port_free(port: int, option: str) -> None:
     """PluginError when UDP ``127.0.0.1:port`` cannot be bound (another demo, a PX4, a test)."""
     if not 1 <= port <= 65535:
@@ -131,7 +124,9 @@ def preflight(cfg: DemoConfig) -> World:
     if not depth.exists():
         raise PluginError(f"the depth network's weights are missing at {depth}: reinstall the package "
                           "(they ship with it) or train them (`uav-oa train depth`, then `uav-oa depth ship`)")
-    world = load_world(cfg.world)
+    from sim.worlds.catalog import resolve_world
+
+    world = resolve_world(cfg.world)
     make_controller(cfg.policy, cfg.checkpoint, cfg.seed)  # a file that does not load fails here, not mid-air
     if cfg.api_port == cfg.video_port:
         raise ValueError(f"--api-port and --video-port must differ, both are {cfg.api_port}")

@@ -37,7 +37,9 @@ import numpy as np
 
 from flight.metrics import flight_metrics
 
-POLICIES = ("straight", "random", "dqn", "d3qn", "drqn", "darqn")
+BASELINES = ("straight", "random")
+"""Policies without weights."""
+POLICIES = (*BASELINES, "dqn", "d3qn", "drqn", "darqn")
 TEST_WORLDS = ("Env-1", "Env-2", "Env-3", "Env-4", "Env-5", "Env-6")
 PAPER_TABLE: dict[str, tuple[int, ...]] = {
     "straight": (61, 58, 76, 65, 42, 27),
@@ -78,7 +80,7 @@ class _Agent:
 
     def __init__(self, name: str, checkpoint: Path | None, seed: int) -> None:
         self.name = name
-        if name in ("straight", "random"):
+        if name in BASELINES:
             from flight.policy import make_baseline
 
             self._baseline: Any = make_baseline(name, seed)
@@ -147,7 +149,7 @@ def fingerprint(policy: str, cfg: EvalConfig) -> dict[str, str | None]:
     the depth network's, on predicted depth), as content hashes. A shard whose fingerprint differs from
     the files now in place is stale (the weights were retrained) and is flown again."""
     weights = None
-    if policy not in ("straight", "random"):
+    if policy not in BASELINES:
         from gcs_plugin.controllers import shipped_weights
 
         path = cfg.checkpoints.get(policy) or shipped_weights(policy)
@@ -347,7 +349,7 @@ def preflight(cfg: EvalConfig) -> None:
     for world in cfg.worlds:
         resolve_world(world)
     for policy in cfg.policies:
-        if policy not in ("straight", "random"):
+        if policy not in BASELINES:
             _Agent(policy, cfg.checkpoints.get(policy), cfg.seed)
     if cfg.predicted_depth:
         from models.depth.estimator import DepthEstimator
