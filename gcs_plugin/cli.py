@@ -51,6 +51,9 @@ def _add_bench(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> argp
     st.add_argument("--load", type=int, default=1, help="busy processes standing in for the plugin (0: none)")
     st.add_argument("--json", action="store_true")
     ctl = bench_sub.add_parser("control", help="Q-network inference Hz (incremental, batch 1) and updates/s")
+    ctl.add_argument("--steps", type=int, default=300, help="inference steps per timed round")
+    ctl.add_argument("--rounds", type=int, default=5, help="timed rounds (the best and the median are reported)")
+    ctl.add_argument("--updates", type=int, default=8, help="training updates per timed round")
     ctl.add_argument("--json", action="store_true")
     from gcs_plugin.bench_pipeline import add_arguments as add_pipeline_arguments
 
@@ -104,6 +107,8 @@ def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--depth-url", default="depth+udp://0.0.0.0:5602", help="true-depth stream (--depth-source true)")
     p.add_argument("--policy", choices=("darqn", "drqn", "d3qn", "dqn", "straight", "random"), default="darqn")
     p.add_argument("--checkpoint", type=Path, default=None, help="controller weights (default: shipped)")
+    p.add_argument("--int8", action="store_true",
+                   help="the controller's encoder layer in int8 weights (faster step; off: fp32)")
     p.add_argument("--depth-checkpoint", type=Path, default=None, help="depth weights (default: shipped)")
     p.add_argument("--duration", type=float, default=60.0, help="seconds of avoidance before landing")
     p.add_argument("--altitude", type=float, default=1.2, help="avoidance altitude (m)")
@@ -316,7 +321,8 @@ def _dispatch(args: argparse.Namespace) -> int:
 
         from models.control.bench import bench_control
 
-        bres = bench_control()
+        bres = bench_control(steps=_positive("steps", args.steps), rounds=_positive("rounds", args.rounds),
+                             updates=_positive("updates", args.updates))
         print(json.dumps(bres) if args.json else json.dumps(bres, indent=2))
         return 0
     if args.command == "control" and args.control_command == "ship":
@@ -379,7 +385,7 @@ def _run_fly(args: argparse.Namespace) -> int:
         raise ValueError(f"--duration must be > 0 seconds, got {args.duration}")
     cfg = FlyConfig(
         link=LinkConfig(url=args.url, sysid=args.sysid), video_url=args.video, depth_source=args.depth_source,
-        depth_url=args.depth_url, policy=args.policy, checkpoint=args.checkpoint,
+        depth_url=args.depth_url, policy=args.policy, checkpoint=args.checkpoint, int8=args.int8,
         depth_checkpoint=args.depth_checkpoint, duration_s=args.duration,
         commands=CommandConfig(altitude_m=args.altitude), stop_file=args.stop_file, seed=args.seed,
         bag=_flight_bag(args),

@@ -61,8 +61,9 @@ def shipped_weights(name: str) -> Path:
 class NetworkController:
     """A Q-network flown incrementally: one encoder pass per decision (``models.control``)."""
 
-    def __init__(self, name: str, checkpoint: Path | None = None) -> None:
+    def __init__(self, name: str, checkpoint: Path | None = None, int8: bool = False) -> None:
         from models.control.networks import IncrementalPolicy
+        from models.control.quantize import quantize_for_inference
         from models.control.trainer import load_policy
 
         path = checkpoint if checkpoint is not None else shipped_weights(name)
@@ -73,8 +74,14 @@ class NetworkController:
             network = load_policy(path, algo=name)
         except Exception as err:  # CheckpointError and torch's own: name the file
             raise PluginError(f"policy {name!r}: cannot load {path}: {err}") from err
+        if int8:
+            try:
+                network = quantize_for_inference(network)
+            except RuntimeError as err:
+                raise PluginError(f"policy {name!r}: --int8: {err}") from err
         self.name = name
         self.path = path
+        self.int8 = int8
         self._policy = IncrementalPolicy(network)
 
     def reset(self) -> None:
@@ -87,10 +94,15 @@ class NetworkController:
         return Decision(Action(int(np.argmax(q))), q, att)
 
 
-def make_controller(name: str, checkpoint: Path | None = None, seed: int | None = None) -> Controller:
-    """A controller by ``--policy`` name; networks load ``checkpoint`` (or the shipped weights)."""
+def make_controller(
+    name: str, checkpoint: Path | None = None, seed: int | None = None, int8: bool = False
+) -> Controller:
+    """A controller by ``--policy`` name; networks load ``checkpoint`` (or the shipped weights).
+
+    ``int8``: the encoder's big layer in int8 (:mod:`models.control.quantize`); the baselines ignore it.
+    """
     if name in ("straight", "random"):
         return BaselineController(name, seed)
     if name in NETWORK_POLICIES:
-        return NetworkController(name, checkpoint)
+        return NetworkController(name, checkpoint, int8)
     raise PluginError(f"unknown policy {name!r}; choose one of {', '.join(POLICIES)}")

@@ -63,6 +63,9 @@ class FlyConfig:
     policy: str = "darqn"
     checkpoint: Path | None = None
     """Controller weights (default: the shipped ones)."""
+    int8: bool = False
+    """Fly the network with its encoder's big layer in int8 (~1.2x faster control step, same actions on
+    ~99 % of steps; :mod:`models.control.quantize`). Off by default: control is ~1 ms of a ~20 ms frame."""
     depth_checkpoint: Path | None = None
     """Depth-network weights (default: the shipped ones)."""
     duration_s: float = 60.0
@@ -273,7 +276,7 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
             hk.on_status(msg)
         feed.push()
 
-    controller: Controller = make_controller(config.policy, config.checkpoint, config.seed)
+    controller: Controller = make_controller(config.policy, config.checkpoint, config.seed, config.int8)
     depth_fn = make_depth_fn(config)
     source_url = config.depth_url if config.depth_source == "true" else config.video_url
     source = FrameSource(source_url, open_timeout_s=config.video_open_timeout_s).start()

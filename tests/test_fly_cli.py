@@ -175,13 +175,14 @@ def check_camera_flight(pilot: Cli, vehicle: Cli, bag: Path, duration_s: float) 
 
 
 def test_predicted_depth_flight_on_the_rtp_h264_stream(tmp_path: Path) -> None:
-    """``--video cam.sdp`` (PX4's RTP/H.264 on UDP) with the shipped depth network: take off, decide, land."""
+    """``--video cam.sdp`` (PX4's RTP/H.264 on UDP) with the shipped depth network and DARQN in int8
+    (``--int8``): take off, decide, land."""
     api, rtp = 14844, 5844
     sdp, bag = tmp_path / "cam.sdp", tmp_path / "flight"
     with sitl(api, *camera_video(rtp, sdp), first_frame=sdp) as vehicle:
         assert sdp.is_file()
         # no OPENCV_FFMPEG_CAPTURE_OPTIONS from outside: the plugin sets protocol_whitelist;file,rtp,udp itself
-        pilot = Cli("fly", "--url", f"udpin://0.0.0.0:{api}", "--video", str(sdp), "--policy", "straight",
+        pilot = Cli("fly", "--url", f"udpin://0.0.0.0:{api}", "--video", str(sdp), "--policy", "darqn", "--int8",
                     "--duration", "4", "--bag", str(bag), "--json", env={"OPENCV_FFMPEG_LOGLEVEL": "8"},
                     unset=("OPENCV_FFMPEG_CAPTURE_OPTIONS",))
         try:

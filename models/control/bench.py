@@ -3,8 +3,11 @@
 Measured in one run, with baselines from the same run so the speed-ups are ratios:
 
 * ``inference_hz[name]``: :meth:`IncrementalPolicy.step` calls per second (one new 84x84 frame each,
-  batch 1); ``baseline.darqn_full_window_hz``: the naive alternative, DARQN's full forward over the
-  L = 10 frame window at every step (10 encoder passes).
+  batch 1), fp32 as trained and evaluated; ``inference_hz_int8[name]``: the same with the encoder's big
+  layer in int8 (:mod:`models.control.quantize`, CPU only), timed in alternation with the fp32 rounds so
+  both see the same machine; ``baseline.darqn_int8_speedup`` is their ratio. ``baseline.darqn_full_window_hz``:
+  the naive alternative, DARQN's full forward over the L = 10 frame window at every step (10 encoder
+  passes).
 * ``updates_per_s[name]``: :meth:`Learner.update` calls per second with the default TrainConfig
   (32 TD targets; recurrent nets as 8 sequences of 4 targets, 14 frames each), replay sampling included;
   ``baseline.darqn_naive_updates_per_s``: 32 independent windows of L + 1 frames (352 frames) per update.
@@ -31,6 +34,7 @@ import numpy as np
 import torch
 
 from models.control.networks import NETWORKS, IncrementalPolicy, count_parameters, make_network
+from models.control.quantize import int8_supported, quantize_for_inference
 from models.control.replay import ReplayBuffer, ReplayConfig
 from models.control.trainer import Learner, TrainConfig, resolve_device
 
@@ -89,17 +93,31 @@ def _bench(
     frames = torch.rand(64, 84, 84, device=dev) * 0.97 + 0.03
     inference: dict[str, float] = {}
     inference_median: dict[str, float] = {}
+    int8: dict[str, float] = {}
+    int8_median: dict[str, float] = {}
+    with_int8 = dev.type == "cpu" and int8_supported()
     params: dict[str, int] = {}
     for name in NETWORKS:
         net = make_network(name).to(dev).eval()
         params[name] = count_parameters(net)
-        policy = IncrementalPolicy(net)
-        for i in range(30):
-            policy.step(frames[i % 64])
-        def step(i: int, p: IncrementalPolicy = policy) -> object:
-            return p.step(frames[i % 64])
+        policies = {"fp32": IncrementalPolicy(net)}
+        if with_int8:
+            policies["int8"] = IncrementalPolicy(quantize_for_inference(net))
+        rates: dict[str, list[tuple[float, float]]] = {k: [] for k in policies}
+        for policy in policies.values():
+            for i in range(30):
+                policy.step(frames[i % 64])
+        for _ in range(rounds):  # alternate, so a burst of load on the shared host hits both alike
+            for kind, policy in policies.items():
+                def step(i: int, p: IncrementalPolicy = policy) -> object:
+                    return p.step(frames[i % 64])
 
-        inference[name], inference_median[name] = _rates(step, steps, rounds, sync)
+                rates[kind].append(_rates(step, steps, 1, sync))
+        inference[name] = max(r[0] for r in rates["fp32"])
+        inference_median[name] = statistics.median(r[0] for r in rates["fp32"])
+        if with_int8:
+            int8[name] = max(r[0] for r in rates["int8"])
+            int8_median[name] = statistics.median(r[0] for r in rates["int8"])
 
     darqn = make_network("darqn").to(dev).eval()
     window = torch.rand(1, darqn.window, 84, 84, device=dev)
@@ -131,11 +149,14 @@ def _bench(
         "inference_hz": {k: round(v, 1) for k, v in inference.items()},
         "updates_per_s": {k: round(v, 2) for k, v in upd.items()},
         "inference_hz_median": {k: round(v, 1) for k, v in inference_median.items()},
+        "inference_hz_int8": {k: round(v, 1) for k, v in int8.items()},
+        "inference_hz_int8_median": {k: round(v, 1) for k, v in int8_median.items()},
         "updates_per_s_median": {k: round(v, 2) for k, v in upd_median.items()},
         "baseline": {
             "darqn_full_window_hz": round(full_hz, 1),
             "darqn_full_window_hz_median": round(full_median, 1),
             "darqn_incremental_speedup": round(inference["darqn"] / full_hz, 2),
+            "darqn_int8_speedup": round(int8["darqn"] / inference["darqn"], 2) if with_int8 else None,
             "darqn_naive_updates_per_s": round(naive, 2),
             "darqn_naive_updates_per_s_median": round(naive_median, 2),
             "darqn_amortised_update_speedup": round(upd["darqn"] / naive, 2),
