@@ -59,6 +59,18 @@ def test_eval_contract_and_resume(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert fp["weights"] and fp["depth_weights"] is None
 
 
+def test_baseline_shards_do_not_depend_on_any_weights() -> None:
+    """Straight and random never read their observation: new depth weights must not re-fly them."""
+    from models.evaluation.run import EvalConfig, fingerprint
+
+    predicted = EvalConfig(predicted_depth=True)
+    for policy in ("straight", "random"):
+        assert fingerprint(policy, predicted) == {"weights": None, "depth_weights": None}
+    network = fingerprint("darqn", predicted)
+    assert network["weights"] and network["depth_weights"]  # both shipped files hashed
+    assert fingerprint("darqn", EvalConfig())["depth_weights"] is None
+
+
 def test_same_seed_same_figures(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     figs = []
     for k in range(2):

@@ -147,17 +147,18 @@ def _file_id(path: Path) -> str:
 def fingerprint(policy: str, cfg: EvalConfig) -> dict[str, str | None]:
     """What a shard's numbers depend on besides the config in its folder name: the policy's weights (and
     the depth network's, on predicted depth), as content hashes. A shard whose fingerprint differs from
-    the files now in place is stale (the weights were retrained) and is flown again."""
-    weights = None
-    if policy not in BASELINES:
-        from gcs_plugin.controllers import shipped_weights
+    the files now in place is stale (the weights were retrained) and is flown again.
 
-        path = cfg.checkpoints.get(policy) or shipped_weights(policy)
-        weights = _file_id(path) if path.exists() else None
+    The baselines have neither: straight and random never read their observation, so new depth weights
+    do not change a single step they fly and their shards stay valid."""
+    if policy in BASELINES:
+        return {"weights": None, "depth_weights": None}
+    from gcs_plugin.controllers import shipped_weights
+
+    path = cfg.checkpoints.get(policy) or shipped_weights(policy)
+    weights = _file_id(path) if path.exists() else None
     depth = None
     if cfg.predicted_depth:
-        from gcs_plugin.controllers import shipped_weights
-
         depth_path = shipped_weights("depth_g")
         depth = _file_id(depth_path) if depth_path.exists() else None
     return {"weights": weights, "depth_weights": depth}
