@@ -4,9 +4,9 @@ Two real processes (``uav-oa sitl`` in Env-5, the enclosed area with poles, and 
 MAVSDK over UDP loopback, the SITL's true-depth stream, the flight's bag read back with rosbags. The same
 start pose (``--seed``) is flown twice: by the plugin's default controller, the shipped DARQN, which must
 fly the whole time without a collision and really move (not circle on the spot), and by ``--policy
-straight``, which must collide (so the world is not trivially empty). In Env-5 the DARQN lasted 1000
-steps in all 30 evaluation episodes (``results/control_eval.md``); from this start pose it flew 22-23 m
-in 30 s with a reach of 6.7-6.9 m in three runs here, straight collided after ~10 s.
+straight``, which must collide (so the world is not trivially empty). In Env-5 the shipped DARQN lasted
+947 +- 180 steps over 200 evaluation episodes, 179 of them the full 1000 (``results/control_eval.md``);
+straight collides after ~10 s.
 """
 
 from __future__ import annotations
