@@ -34,8 +34,9 @@ if TYPE_CHECKING:  # the flight's modules load with the command, not with the pa
 
 log = logging.getLogger(__name__)
 
-DEMO_WORLD = "Env-1"
-"""The world the demo flies by default (to become the test world where DARQN survives longest)."""
+DEMO_WORLD = "Env-5"
+"""The world the demo flies by default: the test world where the shipped DARQN, on predicted depth, most
+often lasts the demo's 60 s while really flying (27 of 30 evaluation episodes; README, "Demo")."""
 DEMO_API_PORT = 14640
 """UDP port the demo's MAVSDK listens on (PX4 SITL's 14540 + 100, so a running PX4 is left alone)."""
 DEMO_VIDEO_PORT = 5640

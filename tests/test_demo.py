@@ -22,6 +22,7 @@ import pytest
 from processes import alive
 
 from gcs_plugin import topics
+from gcs_plugin.demo import DEMO_WORLD
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -124,7 +125,7 @@ def test_demo_flies_lands_and_reports(tmp_path: Path, darqn_checkpoint: Path) ->
     for key in ("steps", "collisions", "distance_m", "energy_wh_per_m", "latency_ms_p50", "latency_ms_p99", "bag",
                 "trajectory_png", "world", "policy", "end_reason"):
         assert key in summary, key
-    assert summary["steps"] >= 10 and summary["policy"] == "darqn" and summary["world"] == "Env-1"
+    assert summary["steps"] >= 10 and summary["policy"] == "darqn" and summary["world"] == DEMO_WORLD
     assert summary["end_reason"]  # "duration" unless a loaded machine starved perception into a failsafe
     assert summary["latency_ms_p99"] is not None and summary["latency_ms_p99"] > 0
     from rosbags.highlevel import AnyReader
