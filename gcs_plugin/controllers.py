@@ -81,7 +81,6 @@ class NetworkController:
                 raise PluginError(f"policy {name!r}: --int8: {err}") from err
         self.name = name
         self.path = path
-        self.int8 = int8
         self._policy = IncrementalPolicy(network)
 
     def reset(self) -> None:

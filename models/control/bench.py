@@ -103,7 +103,7 @@ def _bench(
         policies = {"fp32": IncrementalPolicy(net)}
         if with_int8:
             policies["int8"] = IncrementalPolicy(quantize_for_inference(net))
-        rates: dict[str, list[tuple[float, float]]] = {k: [] for k in policies}
+        rates: dict[str, list[float]] = {k: [] for k in policies}
         for policy in policies.values():
             for i in range(30):
                 policy.step(frames[i % 64])
@@ -112,12 +112,10 @@ def _bench(
                 def step(i: int, p: IncrementalPolicy = policy) -> object:
                     return p.step(frames[i % 64])
 
-                rates[kind].append(_rates(step, steps, 1, sync))
-        inference[name] = max(r[0] for r in rates["fp32"])
-        inference_median[name] = statistics.median(r[0] for r in rates["fp32"])
+                rates[kind].append(_rates(step, steps, 1, sync)[0])  # one round: its rate
+        inference[name], inference_median[name] = max(rates["fp32"]), statistics.median(rates["fp32"])
         if with_int8:
-            int8[name] = max(r[0] for r in rates["int8"])
-            int8_median[name] = statistics.median(r[0] for r in rates["int8"])
+            int8[name], int8_median[name] = max(rates["int8"]), statistics.median(rates["int8"])
 
     darqn = make_network("darqn").to(dev).eval()
     window = torch.rand(1, darqn.window, 84, 84, device=dev)
