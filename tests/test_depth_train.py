@@ -14,7 +14,7 @@ from models.depth.dataset import SplitWriter, load_split
 from models.depth.errors import DepthCheckpointError, DepthDatasetError
 from models.depth.evaluate import evaluate_generator
 from models.depth.networks import DiscriminatorConfig, GeneratorConfig, UNetGenerator
-from models.depth.train import TrainConfig, ship_generator, train, training_losses
+from models.depth.train import TrainConfig, learning_rate, ship_generator, train, training_losses
 
 torch.set_num_threads(1)
 GCFG = GeneratorConfig(input_size=32, base_filters=8)
@@ -79,6 +79,37 @@ def test_resume_is_exact(data: Path, tmp_path: Path) -> None:
             assert torch.equal(v, b[part][k]), f"{part}.{k} differs after resume"
     assert torch.equal(a["opt_g"]["state"][0]["exp_avg"], b["opt_g"]["state"][0]["exp_avg"])
     assert torch.equal(a["torch_rng"], b["torch_rng"])
+
+
+def test_learning_rate_schedule() -> None:
+    assert learning_rate(2e-4, 50.0, 100.0, None) == 2e-4  # constant without a decay
+    assert learning_rate(2e-4, 40.0, 100.0, 0.5) == 2e-4  # first half: the base rate
+    assert learning_rate(2e-4, 75.0, 100.0, 0.5) == pytest.approx(1e-4)  # halfway down
+    assert learning_rate(2e-4, 100.0, 100.0, 0.5) == 0.0
+    assert learning_rate(2e-4, 150.0, 100.0, 0.5) == 0.0  # past the budget: never negative
+    with pytest.raises(ValueError, match="lr_decay_start"):
+        TrainConfig(lr_decay_start=1.0)
+    with pytest.raises(ValueError, match="not both"):
+        TrainConfig(finetune_from="a.pt", init_from="b.pt")
+
+
+def test_init_from_a_shipped_generator_trains_every_layer(data: Path, tmp_path: Path) -> None:
+    src = train(_cfg(data, tmp_path / "src", 4), GCFG, DCFG, progress=False).last
+    shipped = ship_generator(src, tmp_path / "g.pt")  # fp16, no discriminator
+    start = load_checkpoint(shipped)["generator"]
+    res = train(_cfg(data, tmp_path / "more", 5, init_from=str(shipped), lr=1e-3, lr_decay_start=0.5),
+                GeneratorConfig(input_size=64, base_filters=4), DCFG, progress=False)
+    ckpt = torch.load(res.last, weights_only=True)
+    assert ckpt["generator_config"]["input_size"] == 32  # the architecture comes from the file
+    after = ckpt["generator"]
+    changed = [k for k in start if start[k].is_floating_point() and not torch.equal(start[k].float(), after[k])]
+    assert any(k.startswith("down.") for k in changed) and any(k.startswith("up.") for k in changed)
+    lrs = [h["lr"] for h in ckpt["history"] if h.get("event") == "train"]
+    assert lrs and all(0.0 <= lr <= 1e-3 for lr in lrs)
+    # the first steps, before any training, are near the file's weights: init really loaded them
+    w = "down.0.weight" if "down.0.weight" in start else next(k for k in start if k.startswith("down."))
+    drift = (after[w] - start[w].float()).abs().max()
+    assert drift < (after[w] - UNetGenerator(GCFG).state_dict()[w]).abs().max()
 
 
 def test_finetune_leaves_frozen_weights_bit_identical(data: Path, tmp_path: Path) -> None:

@@ -65,7 +65,8 @@ def main_train(args: argparse.Namespace) -> int:
         batch_size=args.batch, lr=args.lr, lambda_l1=args.lambda_l1, budget_s=args.budget_min * 60.0,
         max_steps=args.max_steps, checkpoint_every_s=args.checkpoint_min * 60.0, threads=args.threads,
         seed=args.seed, finetune_from=str(args.finetune) if finetune else None, train_limit=args.train_limit,
-        val_limit=args.val_limit,
+        val_limit=args.val_limit, init_from=str(args.init_from) if args.init_from else None,
+        lr_decay_start=args.lr_decay_start,
     )  # fmt: skip
     gcfg = GeneratorConfig(input_size=args.input_size, base_filters=args.filters, scaling=args.scaling)
     dcfg = DiscriminatorConfig(base_filters=args.disc_filters)
@@ -159,6 +160,10 @@ def add_train_parser(sub: _Sub) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--finetune", type=Path, default=None,
                    help="fine-tune this Depth-trained checkpoint on shift_train with the encoder frozen")
+    p.add_argument("--init-from", type=Path, default=None,
+                   help="start a new run from this checkpoint's weights (a run's .pt or a shipped depth_g.pt)")
+    p.add_argument("--lr-decay-start", type=float, default=None,
+                   help="fraction of the budget after which the rate falls linearly to 0 (default: constant)")
     p.add_argument("--train-split", default=None, help="default train (shift_train with --finetune)")
     p.add_argument("--val-split", default=None, help="default val (shift_test with --finetune)")
     p.add_argument("--train-limit", type=int, default=None, help="use only the first N training pairs")

@@ -23,6 +23,13 @@ checkpoint); a run started again with the same folder resumes exactly where ``la
 ``max_steps``). The budget, ``max_steps``, ``checkpoint_every_s`` and ``threads`` of the new call
 apply; every other setting comes from the checkpoint. SIGTERM or Ctrl-C saves ``last.pt`` first.
 
+Learning rate: constant (pix2pix's first half), or with ``lr_decay_start`` linear to 0 over the
+rest of the budget (pix2pix's second half, by training time; :func:`learning_rate`).
+
+Continued training (``init_from``): a new run whose generator (and discriminator when the file has
+one) starts from a checkpoint's weights, every layer trainable, with fresh optimisers. It is how a
+longer run goes on from a shipped ``depth_g.pt`` when the original run folder is gone.
+
 Fine-tuning (``finetune_from``): the generator (and the discriminator when the file has one) starts
 from a Depth-trained checkpoint, the encoder (every down-sampling layer, BatchNorm statistics
 included) is frozen -- ``requires_grad = False`` and kept in eval mode -- and the decoder and the
@@ -104,12 +111,32 @@ class TrainConfig:
     seed: int = 0
     finetune_from: str | None = None
     """A Depth-trained checkpoint to fine-tune with the encoder frozen (None: train from scratch)."""
+    init_from: str | None = None
+    """A checkpoint (a training run's or a shipped generator) whose weights a new run starts from, every
+    layer trainable, with fresh optimisers (None: random initialisation)."""
+    lr_decay_start: float | None = None
+    """Fraction of the budget after which the rate falls linearly to 0 at its end (pix2pix's ``linear``
+    policy, by training time instead of epochs since the run is timed; None: constant rate)."""
 
     def __post_init__(self) -> None:
         if self.batch_size < 1 or self.log_every < 1 or self.threads < 1:
             raise ValueError("TrainConfig: batch_size, log_every and threads must be >= 1")
         if self.budget_s <= 0 or self.checkpoint_every_s <= 0:
             raise ValueError("TrainConfig: budget_s and checkpoint_every_s must be > 0")
+        if self.lr_decay_start is not None and not 0.0 <= self.lr_decay_start < 1.0:
+            raise ValueError(f"TrainConfig.lr_decay_start must be in [0, 1), got {self.lr_decay_start}")
+        if self.finetune_from and self.init_from:
+            raise ValueError("TrainConfig: give finetune_from or init_from, not both")
+
+
+def learning_rate(base_lr: float, elapsed_s: float, budget_s: float, decay_start: float | None) -> float:
+    """The rate at ``elapsed_s`` of a ``budget_s`` run: ``base_lr``, then linear to 0 from ``decay_start``."""
+    if decay_start is None:
+        return base_lr
+    frac = min(1.0, max(0.0, elapsed_s / budget_s))
+    if frac <= decay_start:
+        return base_lr
+    return base_lr * (1.0 - frac) / (1.0 - decay_start)
 
 
 class TrainResult(NamedTuple):
@@ -217,17 +244,18 @@ def train(
         dcfg = discriminator or DiscriminatorConfig()
 
     init: dict[str, Any] | None = None
-    if ckpt is None and cfg.finetune_from:
-        init = load_checkpoint(cfg.finetune_from)
-        gcfg = config_from_dict(GeneratorConfig, init["generator_config"], f"{cfg.finetune_from}: generator_config")
+    init_source = cfg.finetune_from or cfg.init_from
+    if ckpt is None and init_source:
+        init = load_checkpoint(init_source)
+        gcfg = config_from_dict(GeneratorConfig, init["generator_config"], f"{init_source}: generator_config")
         if "discriminator_config" in init:
             dcfg = config_from_dict(DiscriminatorConfig, init["discriminator_config"],
-                                    f"{cfg.finetune_from}: discriminator_config")
+                                    f"{init_source}: discriminator_config")
 
     gen = UNetGenerator(gcfg)
     disc = PatchDiscriminator(dcfg)
     if init is not None:
-        gen = generator_from_checkpoint(init, str(cfg.finetune_from))
+        gen = generator_from_checkpoint(init, str(init_source)).float()
         if "discriminator" in init:
             disc.load_state_dict(init["discriminator"])
     frozen = cfg.finetune_from is not None
@@ -311,6 +339,10 @@ def train(
                 if epoch != perm_epoch:
                     perm, perm_epoch = _epoch_perm(n, cfg.seed, epoch), epoch
                 x, y = batch_tensors(train_set, perm[offset * bs : (offset + 1) * bs], gcfg)
+                lr = learning_rate(cfg.lr, elapsed, cfg.budget_s, cfg.lr_decay_start)
+                for opt in (opt_g, opt_d):
+                    for group in opt.param_groups:
+                        group["lr"] = lr
                 fake = gen(x)
                 opt_d.zero_grad(set_to_none=True)
                 d_losses = discriminator_loss(disc(x, y), disc(x, fake.detach()))
@@ -330,7 +362,7 @@ def train(
                 bar.update(int(min(new_elapsed, cfg.budget_s)) - int(min(elapsed, cfg.budget_s)))
                 elapsed = new_elapsed
                 if step % cfg.log_every == 0:
-                    rec = {"event": "train", "step": step, "elapsed_s": round(elapsed, 1),
+                    rec = {"event": "train", "step": step, "elapsed_s": round(elapsed, 1), "lr": lr,
                            **{k: v / count for k, v in sums.items()},
                            "samples_per_s": count * bs / max(1e-9, now - t_log)}
                     history.append(rec)
@@ -384,6 +416,7 @@ def ship_generator(
         "data_dir": tcfg.get("data_dir"),
         "train_split": tcfg.get("train_split"),
         "finetune_from": tcfg.get("finetune_from"),
+        "init_from": tcfg.get("init_from"),
         "train_losses": training_losses(src.get("history", [])),
         "val": {k: v for k, v in evals[-1].items() if k != "event"} if evals else None,
         "data": _data_summary(tcfg),
@@ -412,4 +445,8 @@ def _train_command(tcfg: dict[str, Any]) -> str:
              f"--threads {tcfg.get('threads')}", f"--batch {tcfg.get('batch_size')}"]
     if tcfg.get("finetune_from"):
         parts.append(f"--finetune {tcfg['finetune_from']}")
+    if tcfg.get("init_from"):
+        parts.append(f"--init-from {tcfg['init_from']}")
+    if tcfg.get("lr_decay_start") is not None:
+        parts.append(f"--lr-decay-start {tcfg['lr_decay_start']:g}")
     return " ".join(parts)
