@@ -98,8 +98,17 @@ def test_variants_never_overwrite_the_papers_table(tmp_path: Path, capsys: pytes
     assert main([*base, "--clean", "--max-steps", "8"]) == 0
     capsys.readouterr()
     names = {p.name for p in tmp_path.iterdir()}
-    assert {"control_eval_predicted_max8.json", "control_eval_clean_max8.json"} <= names
+    assert {"control_eval_predicted_max8_n1.json", "control_eval_clean_max8_n1.json"} <= names
     assert "control_eval.json" not in names
+
+
+def test_output_names_carry_the_episode_count_and_seed() -> None:
+    from models.evaluation.run import EvalConfig, output_suffix
+
+    assert output_suffix(EvalConfig()) == ""  # the paper's table: results/control_eval.json
+    assert output_suffix(EvalConfig(episodes=20, seed=1)) == "_n20_seed1"  # a reproduction keeps apart
+    assert output_suffix(EvalConfig(max_episode_steps=300, episodes=10)) != output_suffix(
+        EvalConfig(max_episode_steps=300, episodes=30))
 
 
 def test_circled_episodes_are_those_that_lasted_without_leaving_the_start() -> None:

@@ -406,12 +406,17 @@ def run(cfg: EvalConfig, out: Path) -> dict[str, Any]:
 
 
 def output_suffix(cfg: EvalConfig) -> str:
-    """``""`` for the paper's setting (noisy depth, 1000 steps: ``control_eval.json``), else e.g. ``_clean``,
-    ``_predicted_max300``, so a variant never overwrites the paper's table."""
+    """``""`` for the paper's setting (noisy depth, 1000 steps, 200 episodes, seed 0: ``control_eval.json``),
+    else e.g. ``_clean_n30``, ``_predicted_max300_n10``, ``_n20_seed1``, so neither a variant nor a
+    shorter reproduction overwrites the paper's table, and two variants of different lengths keep apart."""
     tag = depth_tag(cfg)
     parts = [] if tag == "noisy" else [tag]
     if cfg.max_episode_steps != 1000:
         parts.append(f"max{cfg.max_episode_steps}")
+    if cfg.episodes != EvalConfig.episodes:
+        parts.append(f"n{cfg.episodes}")
+    if cfg.seed != EvalConfig.seed:
+        parts.append(f"seed{cfg.seed}")
     return "".join(f"_{p}" for p in parts)
 
 
