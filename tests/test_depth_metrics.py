@@ -35,8 +35,26 @@ def test_accumulator_pools_pixels() -> None:
     acc.add(pred[:1], true[:1])
     acc.add(pred[1:], true[1:])
     whole = depth_metrics(pred, true)
-    for a, b in zip(acc.result().as_dict().values(), whole.as_dict().values(), strict=True):
-        assert a == pytest.approx(b)
+    pooled = acc.result().as_dict()
+    for key, b in whole.as_dict().items():
+        if key == "delta1_by_depth":
+            for band, v in b.items():
+                assert pooled[key][band] == pytest.approx(v)
+        else:
+            assert pooled[key] == pytest.approx(b)
+
+
+def test_delta1_by_true_depth_band() -> None:
+    # true 0.5 (ratio 1.4: miss), 0.8 (1.1: hit) in 0.3-1; 1.5 (1.0: hit) in 1-2; 10.0 (1.0) in 7-10
+    true = np.array([0.5, 0.8, 1.5, 10.0, np.inf])
+    pred = np.array([0.7, 0.88, 1.5, 10.0, 3.0])
+    bands = depth_metrics(pred, true).delta1_by_depth
+    assert list(bands) == ["0.3-1", "1-2", "2-4", "4-7", "7-10"]
+    assert bands["0.3-1"] == pytest.approx({"share": 0.5, "delta1": 0.5})
+    assert bands["1-2"] == pytest.approx({"share": 0.25, "delta1": 1.0})
+    assert bands["7-10"] == pytest.approx({"share": 0.25, "delta1": 1.0})  # 10 m itself is in the last band
+    assert bands["2-4"]["share"] == 0.0 and math.isnan(bands["2-4"]["delta1"])
+    assert sum(b["share"] for b in bands.values()) == pytest.approx(1.0)
 
 
 def test_no_valid_pixel_gives_nan() -> None:

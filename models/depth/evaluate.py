@@ -224,6 +224,8 @@ def markdown(result: dict[str, Any]) -> str:
             lines.append(f"| {world} | {_f(m['l1_m'])} | {_f(m['abs_rel'])} | {_f(m['rmse_m'])} | "
                          f"{_f(m['delta1'])} | {_f(m['delta2'])} | {_f(m['delta3'])} | {m['n_images']} |")
         lines.append("")
+        lines += _band_table(f"delta1 by true depth ({model} model; share of the valid pixels in brackets):",
+                             {w: m for w, m in table.items() if "delta1_by_depth" in m})
     if "baselines" in result:
         lines += ["Trivial baselines (no image; fitted on the training split):", "",
                   "| predictor | scored on | L1 (m) | AbsRel | RMSE (m) | δ<1.25 |", "|---|---|---|---|---|---|"]
@@ -234,6 +236,18 @@ def markdown(result: dict[str, Any]) -> str:
                              f"{_f(m['delta1'])} |")
         lines.append("")
     return "\n".join(lines)
+
+
+def _band_table(title: str, rows: dict[str, dict[str, Any]]) -> list[str]:
+    """Markdown rows of delta1 per true-depth band (empty when no row has the bands)."""
+    if not rows:
+        return []
+    bands = list(next(iter(rows.values()))["delta1_by_depth"])
+    lines = [title, "", "| world | " + " | ".join(f"{b} m" for b in bands) + " |", "|---" * (len(bands) + 1) + "|"]
+    for world, m in rows.items():
+        cells = [f"{_f(v['delta1'], 2)} ({_f(v['share'], 2)})" for v in m["delta1_by_depth"].values()]
+        lines.append(f"| {world} | " + " | ".join(cells) + " |")
+    return [*lines, ""]
 
 
 def write_report(result: dict[str, Any], out_dir: str | Path) -> tuple[Path, Path]:

@@ -10,10 +10,15 @@ sensor's range); predictions are clipped to the same range first. Over the valid
 
 Over a data set, :class:`MetricAccumulator` pools *pixels* (every valid pixel weighs the same),
 not per-image means.
+
+``delta1_by_depth`` splits delta1 by the true depth of the pixel (bands :data:`DEPTH_BANDS_M`), with
+each band's share of the valid pixels: where the error lies matters more to a controller than the
+mean (an obstacle at 0.5 m read as 0.7 m is a crash; a wall at 8 m read as 9 m is not).
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -22,6 +27,14 @@ import numpy as np
 import numpy.typing as npt
 
 DELTA_BASE = 1.25
+DEPTH_BANDS_M = (0.3, 1.0, 2.0, 4.0, 7.0, 10.0)
+"""Edges of the true-depth bands of ``delta1_by_depth`` (m); a band holds ``lo <= d < hi``, the last
+one ``d <= hi`` as well."""
+
+
+def band_name(lo: float, hi: float) -> str:
+    """``"0.3-1"``: the key of a band in ``delta1_by_depth``."""
+    return f"{lo:g}-{hi:g}"
 
 
 @dataclass(frozen=True)
@@ -36,6 +49,9 @@ class DepthMetrics:
     delta3: float
     n_valid: int
     """Valid pixels counted."""
+    delta1_by_depth: dict[str, dict[str, float]]
+    """Per true-depth band (:func:`band_name`): ``{"share": fraction of the valid pixels, "delta1": ..}``
+    (delta1 NaN for an empty band)."""
 
     def as_dict(self) -> dict[str, Any]:
         """Plain dict (for JSON)."""
@@ -58,6 +74,8 @@ class MetricAccumulator:
         self.sum_rel = 0.0
         self.sum_sq = 0.0
         self.hits = [0, 0, 0]
+        self.band_n = [0] * (len(DEPTH_BANDS_M) - 1)
+        self.band_hits = [0] * (len(DEPTH_BANDS_M) - 1)
 
     def add(self, pred_m: npt.ArrayLike, true_m: npt.ArrayLike) -> None:
         """Add a prediction and its ground truth (same shape, any number of images)."""
@@ -76,12 +94,23 @@ class MetricAccumulator:
         ratio = np.maximum(pv / tv, tv / pv)
         for k in range(3):
             self.hits[k] += int((ratio < DELTA_BASE ** (k + 1)).sum())
+        hit1 = ratio < DELTA_BASE
+        last = len(DEPTH_BANDS_M) - 2
+        for b, (lo, hi) in enumerate(itertools.pairwise(DEPTH_BANDS_M)):
+            in_band = (tv >= lo) & ((tv <= hi) if b == last else (tv < hi))
+            self.band_n[b] += int(in_band.sum())
+            self.band_hits[b] += int((hit1 & in_band).sum())
 
     def result(self) -> DepthMetrics:
         """The metrics so far (NaN, with ``n_valid = 0``, when no valid pixel was seen)."""
+        bands = {
+            band_name(lo, hi): {"share": (self.band_n[b] / self.n) if self.n else math.nan,
+                                "delta1": (self.band_hits[b] / self.band_n[b]) if self.band_n[b] else math.nan}
+            for b, (lo, hi) in enumerate(itertools.pairwise(DEPTH_BANDS_M))
+        }
         if self.n == 0:
             nan = math.nan
-            return DepthMetrics(nan, nan, nan, nan, nan, nan, 0)
+            return DepthMetrics(nan, nan, nan, nan, nan, nan, 0, bands)
         n = self.n
         return DepthMetrics(
             l1_m=self.sum_abs / n,
@@ -91,6 +120,7 @@ class MetricAccumulator:
             delta2=self.hits[1] / n,
             delta3=self.hits[2] / n,
             n_valid=n,
+            delta1_by_depth=bands,
         )
 
 
