@@ -189,6 +189,8 @@ def _add_eval(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="the shipped depth network on the rendered camera (what uav-oa fly flies on)")
     p.add_argument("--checkpoint", action="append", default=[], metavar="NAME=PATH",
                    help="weights of a network policy (default: shipped models/weights/NAME.pt)")
+    p.add_argument("--depth-checkpoint", type=Path, default=None, metavar="PATH",
+                   help="depth network of --predicted-depth (default: shipped models/weights/depth_g.pt)")
     p.add_argument("--no-energy", action="store_true", help="skip the energy hallway")
     p.add_argument("--energy-episodes", type=int, default=5, help="hallway flights per policy")
     p.add_argument("--max-steps", type=int, default=1000, help="episode truncation (paper: 1000)")
@@ -309,9 +311,11 @@ def _dispatch(args: argparse.Namespace) -> int:
             if not sep or not path:
                 raise ValueError(f"--checkpoint takes NAME=PATH, got {item!r}")
             checkpoints[name] = Path(path)
+        if args.depth_checkpoint is not None and not args.predicted_depth:
+            raise ValueError("--depth-checkpoint needs --predicted-depth (only then does a depth network fly)")
         ecfg = EvalConfig(policies=tuple(args.policy), worlds=tuple(args.world),
                           episodes=_positive("episodes", args.episodes), seed=args.seed, noise=not args.clean,
-                          predicted_depth=args.predicted_depth,
+                          predicted_depth=args.predicted_depth, depth_checkpoint=args.depth_checkpoint,
                           checkpoints=checkpoints, energy=not args.no_energy, progress=not args.no_progress,
                           energy_episodes=_positive("energy-episodes", args.energy_episodes),
                           max_episode_steps=_positive("max-steps", args.max_steps))

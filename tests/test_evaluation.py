@@ -71,6 +71,32 @@ def test_baseline_shards_do_not_depend_on_any_weights() -> None:
     assert fingerprint("darqn", EvalConfig())["depth_weights"] is None
 
 
+def test_a_candidate_depth_network_flies_and_is_fingerprinted(tmp_path: Path,
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
+    """--depth-checkpoint: the predicted-depth evaluation flies the given depth network, not the shipped one."""
+    import hashlib
+
+    import torch
+
+    from models.depth.checkpoint import generator_checkpoint
+    from models.depth.networks import GeneratorConfig, UNetGenerator
+
+    cand = tmp_path / "candidate.pt"
+    torch.save(generator_checkpoint(UNetGenerator(GeneratorConfig(input_size=32, base_filters=4))), cand)
+    base = ["eval", "--policy", "darqn", "--world", "Env-1", "--episodes", "1", "--no-energy", "--no-progress",
+            "--max-steps", "5", "--out", str(tmp_path / "out"), "--predicted-depth"]
+    assert main([*base, "--depth-checkpoint", str(cand)]) == 0
+    capsys.readouterr()
+    shard = json.loads((tmp_path / "out/shards/predicted-seed0-n1-max5/darqn__Env-1.json").read_text())
+    assert shard["fingerprint"]["depth_weights"] == hashlib.sha256(cand.read_bytes()).hexdigest()[:16]
+    assert len(shard["steps"]) == 1 and shard["steps"][0] <= 5
+    cand.write_bytes(b"not a checkpoint")  # a broken candidate fails before anything flies, naming the file
+    assert main([*base, "--depth-checkpoint", str(cand)]) == 2
+    assert "candidate.pt" in capsys.readouterr().err
+    assert main(["eval", "--policy", "straight", "--depth-checkpoint", str(cand)]) == 2  # needs --predicted-depth
+    assert "--predicted-depth" in capsys.readouterr().err
+
+
 def test_same_seed_same_figures(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     figs = []
     for k in range(2):

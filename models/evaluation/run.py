@@ -66,6 +66,9 @@ class EvalConfig:
     flies on) instead of the simulator's depth; ``noise`` is then not applied."""
     checkpoints: dict[str, Path] = field(default_factory=dict)
     """Weights per network policy (default: the shipped ``models/weights/<name>.pt``)."""
+    depth_checkpoint: Path | None = None
+    """The depth network of ``predicted_depth`` (a training run's ``.pt`` or a shipped generator; default the
+    shipped ``models/weights/depth_g.pt``), so a candidate is judged in flight before it is shipped."""
     energy: bool = True
     """Also fly the energy hallway."""
     energy_episodes: int = 5
@@ -120,7 +123,7 @@ def _make_env(world: str, cfg: EvalConfig) -> Any:
         from models.depth.estimator import DepthEstimator
 
         env: Any = UavOAEnv(world, EnvConfig(max_episode_steps=cfg.max_episode_steps, rgb_size=(320, 240)))
-        env = PredictedDepth(env, DepthEstimator.load(None))
+        env = PredictedDepth(env, DepthEstimator.load(cfg.depth_checkpoint))
         return gym.wrappers.TransformObservation(env, lambda o: o["depth"], env.observation_space["depth"])
     env = UavOAEnv(world, EnvConfig(max_episode_steps=cfg.max_episode_steps))
     return DepthNoise(env) if cfg.noise else env
@@ -159,7 +162,7 @@ def fingerprint(policy: str, cfg: EvalConfig) -> dict[str, str | None]:
     weights = _file_id(path) if path.exists() else None
     depth = None
     if cfg.predicted_depth:
-        depth_path = shipped_weights("depth_g")
+        depth_path = cfg.depth_checkpoint or shipped_weights("depth_g")
         depth = _file_id(depth_path) if depth_path.exists() else None
     return {"weights": weights, "depth_weights": depth}
 
@@ -355,7 +358,7 @@ def preflight(cfg: EvalConfig) -> None:
     if cfg.predicted_depth:
         from models.depth.estimator import DepthEstimator
 
-        DepthEstimator.load(None)
+        DepthEstimator.load(cfg.depth_checkpoint)
 
 
 def run(cfg: EvalConfig, out: Path) -> dict[str, Any]:
