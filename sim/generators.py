@@ -213,6 +213,23 @@ _FLOORS: tuple[tuple[tuple[float, float, float], Texture, float], ...] = (
     ((0.35, 0.20, 0.22), Texture.STRIPES, 0.15),  # carpet
     ((0.45, 0.42, 0.40), Texture.TILES, 1.0),  # large tiles
 )
+FLOOR_NAMES = ("asphalt", "turf", "parquet", "tiles", "checker", "concrete", "carpet", "large_tiles")
+"""Names of the :data:`_FLOORS` entries, in order (a catalog spec's ``floor`` picks one)."""
+
+
+def floor_material(name: str, seed: int) -> Material:
+    """Flooring ``name`` of the table, colour and scale jittered from ``seed`` as a drawn floor's are.
+
+    The catalog uses it to make a world's floor a given entry, so the depth-training worlds cover
+    every flooring of the table (24 random draws had missed the turf)."""
+    if name not in FLOOR_NAMES:
+        raise ValueError(f"unknown floor {name!r}; floors: {', '.join(FLOOR_NAMES)}")
+    color, texture, scale = _FLOORS[FLOOR_NAMES.index(name)]
+    rng = Rng(seed, "floor")
+    c = [min(1.0, max(0.0, v + rng.uniform(-0.04, 0.04))) for v in color]
+    return Material((round(c[0], 3), round(c[1], 3), round(c[2], 3)), texture, round(scale * rng.uniform(0.8, 1.25), 2))
+
+
 _CEILINGS: tuple[tuple[tuple[float, float, float], Texture, float], ...] = (
     ((0.90, 0.90, 0.88), Texture.PLAIN, 1.0),
     ((0.85, 0.85, 0.82), Texture.TILES, 0.6),

@@ -140,7 +140,7 @@ def test_catalog_holds_the_split() -> None:
     names = set(CATALOG)
     assert {f"Train-{i:02d}" for i in range(1, 13)} <= names
     assert {f"Env-{i}" for i in range(1, 7)} <= names
-    assert {f"Depth-{i:02d}" for i in range(1, 25)} <= names
+    assert {f"Depth-{i:02d}" for i in range(1, 29)} <= names
     assert {f"Shift-{i:02d}" for i in range(1, 5)} <= names
     assert "Hallway" in names
     gens = {n: s.generator for n, s in CATALOG.items()}
@@ -150,6 +150,31 @@ def test_catalog_holds_the_split() -> None:
         ["hallway"] * 4 + ["room"] * 4 + ["maze", "poles", "cafe", "room"]
     )
     assert len(world_names("test")) == 6
+
+
+def test_depth_worlds_cover_every_flooring() -> None:
+    """The depth network must see every floor a world can draw: each entry of the flooring table is the
+    floor of some Depth-* world (same texture, colour within the draw's jitter)."""
+    from sim.generators import _FLOORS, FLOOR_NAMES
+    from sim.world_io import load_world
+    from sim.worlds.catalog import world_path
+
+    floors = [load_world(world_path(n)).floor for n in world_names("depth")]
+    for name, (color, texture, _scale) in zip(FLOOR_NAMES, _FLOORS, strict=True):
+        assert any(f.texture == texture and max(abs(a - b) for a, b in zip(f.color, color, strict=True)) <= 0.05
+                   for f in floors), f"no Depth-* world has the {name} floor"
+
+
+def test_floor_param_replaces_only_the_floor() -> None:
+    from sim.generators import floor_material
+    from sim.worlds.catalog import WorldSpec
+
+    plain = WorldSpec("room", 225, {"size": (20.0, 16.0)}).build("a")
+    turf = WorldSpec("room", 225, {"size": (20.0, 16.0), "floor": "turf"}).build("a")
+    assert turf.floor == floor_material("turf", 225) and turf.floor != plain.floor
+    assert turf.boxes == plain.boxes and turf.ceiling == plain.ceiling and turf.lighting == plain.lighting
+    with pytest.raises(ValueError, match="unknown floor 'lawn'"):
+        floor_material("lawn", 1)
 
 
 def test_test_seeds_are_held_out() -> None:

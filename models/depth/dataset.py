@@ -34,11 +34,12 @@ On disk (``<root>/<split>/``):
 Deterministic: view ``k`` of world ``w`` in a split depends only on ``(seed, split name, w, k)`` (and
 the configs), not on how many views are exported, so a smaller export is a prefix of a larger one.
 
-Default splits (:func:`default_splits`): ``train`` Depth-01..24 x 1000 = 24,000 augmented pairs;
-``val`` Depth-01..24 x 50 = 1,200 held-out views; ``shift_train`` Shift-01..04 x 1000 = 4,000
+Default splits (:func:`default_splits`): ``train`` Depth-01..28 x 1000 = 28,000 augmented pairs;
+``val`` Depth-01..28 x 50 = 1,400 held-out views; ``shift_train`` Shift-01..04 x 1000 = 4,000
 augmented pairs (fine-tuning); ``shift_test`` Shift-01..04 x 150 = 600 held-out views; ``test``
-Env-1..6 x 200 = 1,200 views (metrics only; never trained on). At 128x128 the 31,000 pairs are
-2.5 GB uncompressed, 0.87 GB as compressed shards; the export took 5.8 min on this machine.
+Env-1..6 x 200 = 1,200 views (metrics only; never trained on). At 128x128 the 35,200 pairs are
+2.9 GB uncompressed, about 1 GB as compressed shards; the export takes about 6.5 min on this
+machine (31,000 pairs of the 24 Depth-* worlds of sessions 2-5: 5.8 min).
 """
 
 from __future__ import annotations

@@ -6,12 +6,13 @@
 * ``Env-1``..``Env-6``: test only, the training generators with held-out seeds: rooms (1-3), a maze
   (4), a small enclosed area with poles (5), a cafe with 7 walking people (6).
 * ``Hallway``: the energy hallway (straight, two 45-degree turns, a goal after the second).
-* ``Depth-01``..``Depth-24``: depth-training data, the training generators with more seeds and
-  varied textures, colours and lighting.
+* ``Depth-01``..``Depth-28``: depth-training data, the training generators with more seeds and
+  varied textures, colours and lighting; Depth-25..28 have the turf floor, the one flooring of the
+  table that the random draws of Depth-01..24 missed (``floor`` param).
 * ``Shift-01``..``Shift-04``: the depth fine-tuning domain, unseen textures and lighting
   (``texture_set="shift"``); no other world uses those textures.
 
-Seeds: Train 101-112, Depth 201-224, Shift 301-304, Hallway 401, Env 9001-9006 (disjoint).
+Seeds: Train 101-112, Depth 201-228, Shift 301-304, Hallway 401, Env 9001-9006 (disjoint).
 
 The worlds are generated once and shipped as ``sim/worlds/<Name>.toml`` (``uav-oa sim generate``
 or :func:`regenerate_all` rewrites them); :func:`world_path` finds a shipped file. The density
@@ -23,13 +24,13 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib.resources import files
 from pathlib import Path
 from typing import Any
 
 from sim.errors import UnknownWorldError
-from sim.generators import generate, with_name
+from sim.generators import floor_material, generate, with_name
 from sim.scene import World
 from sim.world_io import save_world
 
@@ -47,8 +48,14 @@ class WorldSpec:
     """``train``, ``test``, ``energy``, ``depth`` or ``shift``."""
 
     def build(self, name: str) -> World:
-        """Generate the world, named ``name``."""
-        return with_name(generate(self.generator, self.seed, **dict(self.params)), name)
+        """Generate the world, named ``name``; a ``floor`` param (a :data:`sim.generators.FLOOR_NAMES`
+        entry) replaces the drawn floor after generation, leaving layout and every other material as drawn."""
+        params = dict(self.params)
+        floor = params.pop("floor", None)
+        world = generate(self.generator, self.seed, **params)
+        if floor is not None:
+            world = replace(world, floor=floor_material(str(floor), self.seed))
+        return with_name(world, name)
 
 
 def _spec(generator: str, seed: int, split: str, **params: Any) -> WorldSpec:
@@ -111,6 +118,11 @@ CATALOG: dict[str, WorldSpec] = {
     "Depth-22": _spec("cafe", 222, "depth", n_humans=5, high_table_fraction=0.7),
     "Depth-23": _spec("cafe", 223, "depth", n_humans=3, size=(12.0, 10.0), n_tables=6, lighting="default"),
     "Depth-24": _spec("room", 224, "depth", size=(18.0, 18.0), density=5.0, min_gap=1.4),
+    # floor coverage: every flooring of the table in some depth world (Depth-01..24 drew none of the turf)
+    "Depth-25": _spec("room", 225, "depth", size=(20.0, 16.0), density=5.0, floor="turf"),
+    "Depth-26": _spec("cafe", 226, "depth", n_humans=3, floor="turf"),
+    "Depth-27": _spec("poles", 227, "depth", floor="turf"),
+    "Depth-28": _spec("hallway", 228, "depth", length=35.0, **_WIDE, n_obstacles=4, floor="turf"),
     # -- unseen textures and lighting (depth fine-tuning) ----------------------------------------------
     "Shift-01": _spec("room", 301, "shift", size=(20.0, 18.0), density=6.0, **_SHIFT),
     "Shift-02": _spec("hallway", 302, "shift", length=35.0, **_NARROW, n_obstacles=4, **_SHIFT),
