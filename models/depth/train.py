@@ -443,6 +443,8 @@ def _train_command(tcfg: dict[str, Any]) -> str:
     parts = ["uav-oa train depth", f"--data {tcfg.get('data_dir')}", f"--run-dir {tcfg.get('run_dir')}",
              f"--budget-min {float(tcfg.get('budget_s', 0)) / 60:g}", f"--seed {tcfg.get('seed')}",
              f"--threads {tcfg.get('threads')}", f"--batch {tcfg.get('batch_size')}"]
+    if tcfg.get("lr") is not None and float(tcfg["lr"]) != TrainConfig.lr:
+        parts.append(f"--lr {float(tcfg['lr']):g}")
     if tcfg.get("finetune_from"):
         parts.append(f"--finetune {tcfg['finetune_from']}")
     if tcfg.get("init_from"):
