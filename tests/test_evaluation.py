@@ -35,12 +35,14 @@ def test_eval_contract_and_resume(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert set(result["energy_wh_per_m"]) == {"straight", "random", "dqn"}
     assert set(result["wobble_count"]) == {"straight", "random", "dqn"}
     assert result["seed"] == 7
-    # --max-steps 150 is not the paper's 1000: the files say so and leave control_eval.json alone
-    for name in ("control_eval_max150.json", "control_eval_max150.md", "control_eval_max150.csv",
-                 "steps_until_collision_max150.png", "hallway_paths_max150.png"):
+    # --max-steps 150, 3 episodes, seed 7 are not the paper's: the names say so, control_eval.json is left alone
+    stem = "_max150_n3_seed7"
+    for name in (f"control_eval{stem}.json", f"control_eval{stem}.md", f"control_eval{stem}.csv",
+                 f"steps_until_collision{stem}.png", f"hallway_paths{stem}.png"):
         assert (out / name).exists(), name
-    assert "| straight |" in (out / "control_eval_max150.md").read_text()
-    assert "How they flew" in (out / "control_eval_max150.md").read_text()
+    assert not (out / "control_eval.json").exists()
+    assert "| straight |" in (out / f"control_eval{stem}.md").read_text()
+    assert "How they flew" in (out / f"control_eval{stem}.md").read_text()
     # resume: finished shards are read back, not flown again
     shards = sorted((out / "shards").rglob("*.json"))
     stamps = [p.stat().st_mtime_ns for p in shards]
