@@ -329,10 +329,18 @@ class RawClient:
     def send(self, msg: Any) -> None:
         self.sock.sendto(msg.pack(self.mav), self.addr)
 
-    def command(self, cmd: int, *params: float) -> Any:
+    def command(self, cmd: int, *params: float, tries: int = 3) -> Any:
+        """COMMAND_LONG, resent with ``confirmation`` + 1 when no ACK comes (the MAVLink command protocol's
+        retransmission: a UDP reply can be dropped when this socket's buffer filled while it was not read)."""
         p = [*params, *[0.0] * (7 - len(params))]
-        self.send(self.mav.command_long_encode(1, 1, cmd, 0, *p))
-        return self.wait(lambda m: m.get_type() == "COMMAND_ACK" and m.command == cmd and m.target_system == 250)
+        for confirmation in range(tries):
+            self.send(self.mav.command_long_encode(1, 1, cmd, confirmation, *p))
+            try:
+                return self.wait(lambda m: m.get_type() == "COMMAND_ACK" and m.command == cmd
+                                 and m.target_system == 250, timeout=1.5)
+            except AssertionError:
+                continue
+        raise AssertionError(f"no COMMAND_ACK for command {cmd} after {tries} tries")
 
     def wait(self, match: Callable[[Any], bool], timeout: float = 3.0) -> Any:
         end = time.monotonic() + timeout
