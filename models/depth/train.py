@@ -255,7 +255,7 @@ def train(
     gen = UNetGenerator(gcfg)
     disc = PatchDiscriminator(dcfg)
     if init is not None:
-        gen = generator_from_checkpoint(init, str(init_source)).float()
+        gen = generator_from_checkpoint(init, str(init_source))  # fp16 weights come back fp32
         if "discriminator" in init:
             disc.load_state_dict(init["discriminator"])
     frozen = cfg.finetune_from is not None
