@@ -18,6 +18,7 @@ from models.depth.dataset import (
     export_dataset,
     load_split,
     read_manifest,
+    spread_indices,
 )
 from models.depth.errors import DepthDatasetError
 
@@ -50,6 +51,19 @@ def test_export_round_trip(exported: Path) -> None:
     assert np.all(np.abs(pose[:, 3:5]) <= np.radians(6.0) + 1e-6) and set(kind.tolist()) <= {0, 1, 2}
     plain = read_manifest(exported / "plain")
     assert plain["augmented"] is False and plain["augment"] is None and plain["worlds"] == ["Env-6"]
+
+
+def test_spread_subset_covers_every_world(exported: Path) -> None:
+    """A spread limit samples the whole split (both worlds); a plain limit keeps the first pairs."""
+    full = load_split(exported / "aug")
+    first = load_split(exported / "aug", limit=3)
+    spread = load_split(exported / "aug", limit=3, spread=True)
+    assert list(first.world) == [0, 0, 0] and list(spread.world) == [0, 1, 1]
+    assert np.array_equal(spread.rgb, full.rgb[[0, 4, 7]]) and np.array_equal(spread.depth_mm, full.depth_mm[[0, 4, 7]])
+    assert len(load_split(exported / "aug", limit=50, spread=True).rgb) == 8
+    assert list(spread_indices(10, 4)) == [0, 3, 6, 9] and list(spread_indices(5, 5)) == [0, 1, 2, 3, 4]
+    with pytest.raises(ValueError, match="count <= total"):
+        spread_indices(3, 4)
 
 
 def test_viewpoints_keep_clearance(exported: Path) -> None:

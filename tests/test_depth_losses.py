@@ -7,7 +7,14 @@ import math
 import pytest
 import torch
 
-from models.depth.losses import LAMBDA_L1, discriminator_loss, gan_loss, generator_loss, l1_loss
+from models.depth.losses import (
+    LAMBDA_L1,
+    discriminator_loss,
+    gan_loss,
+    generator_loss,
+    l1_loss,
+    near_pixel_weights,
+)
 
 
 def _softplus(x: float) -> float:
@@ -54,3 +61,17 @@ def test_l1_and_generator_loss() -> None:
 def test_l1_shape_mismatch_is_an_error() -> None:
     with pytest.raises(ValueError, match="differ"):
         l1_loss(torch.zeros(2), torch.zeros(3))
+
+
+def test_near_weighted_l1_against_a_hand_computation() -> None:
+    pred = torch.tensor([1.0, 2.0, 3.0])
+    target = torch.tensor([-0.5, 0.0, 5.0])  # errors 1.5, 2, 2
+    w = near_pixel_weights(target, near_threshold=-0.2, near_weight=3.0)
+    assert w.tolist() == [4.0, 1.0, 1.0]  # only the first pixel is nearer than the threshold
+    assert float(l1_loss(pred, target, w)) == pytest.approx((4 * 1.5 + 2 + 2) / 6.0)
+    assert float(generator_loss(torch.tensor([0.0]), pred, target, 1.0, w).l1) == pytest.approx(10.0 / 6.0)
+    assert near_pixel_weights(target, -0.2, 0.0).tolist() == [1.0, 1.0, 1.0]  # weight 0: the plain L1
+    with pytest.raises(ValueError, match="near_weight"):
+        near_pixel_weights(target, 0.0, -1.0)
+    with pytest.raises(ValueError, match="mask"):
+        l1_loss(pred, target, torch.ones(2))

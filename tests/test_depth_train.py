@@ -14,7 +14,14 @@ from models.depth.dataset import SplitWriter, load_split
 from models.depth.errors import DepthCheckpointError, DepthDatasetError
 from models.depth.evaluate import evaluate_generator
 from models.depth.networks import DiscriminatorConfig, GeneratorConfig, UNetGenerator
-from models.depth.train import TrainConfig, learning_rate, ship_generator, train, training_losses
+from models.depth.train import (
+    TrainConfig,
+    _train_command,
+    learning_rate,
+    ship_generator,
+    train,
+    training_losses,
+)
 
 torch.set_num_threads(1)
 GCFG = GeneratorConfig(input_size=32, base_filters=8)
@@ -91,6 +98,19 @@ def test_learning_rate_schedule() -> None:
         TrainConfig(lr_decay_start=1.0)
     with pytest.raises(ValueError, match="not both"):
         TrainConfig(finetune_from="a.pt", init_from="b.pt")
+
+
+def test_near_weight_changes_the_training_and_is_recorded(data: Path, tmp_path: Path) -> None:
+    plain = train(_cfg(data, tmp_path / "plain", 4, seed=3), GCFG, DCFG, progress=False).last
+    near = train(_cfg(data, tmp_path / "near", 4, seed=3, near_weight=3.0, near_depth_m=1.0), GCFG, DCFG,
+                 progress=False).last
+    a, b = torch.load(plain, weights_only=True), torch.load(near, weights_only=True)
+    assert b["train_config"]["near_weight"] == 3.0 and b["train_config"]["near_depth_m"] == 1.0
+    assert any(not torch.equal(v, b["generator"][k]) for k, v in a["generator"].items())  # the loss saw it
+    assert "--near-weight 3 --near-depth-m 1" in _train_command(b["train_config"])
+    assert "--near-weight" not in _train_command(a["train_config"])
+    with pytest.raises(ValueError, match="near_weight"):
+        TrainConfig(near_weight=-1.0)
 
 
 def test_init_from_a_shipped_generator_trains_every_layer(data: Path, tmp_path: Path) -> None:

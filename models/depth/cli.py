@@ -66,7 +66,7 @@ def main_train(args: argparse.Namespace) -> int:
         max_steps=args.max_steps, checkpoint_every_s=args.checkpoint_min * 60.0, threads=args.threads,
         seed=args.seed, finetune_from=str(args.finetune) if finetune else None, train_limit=args.train_limit,
         val_limit=args.val_limit, init_from=str(args.init_from) if args.init_from else None,
-        lr_decay_start=args.lr_decay_start,
+        lr_decay_start=args.lr_decay_start, near_weight=args.near_weight, near_depth_m=args.near_depth_m,
     )  # fmt: skip
     gcfg = GeneratorConfig(input_size=args.input_size, base_filters=args.filters, scaling=args.scaling)
     dcfg = DiscriminatorConfig(base_filters=args.disc_filters)
@@ -164,10 +164,14 @@ def add_train_parser(sub: _Sub) -> argparse.ArgumentParser:
                    help="start a new run from this checkpoint's weights (a run's .pt or a shipped depth_g.pt)")
     p.add_argument("--lr-decay-start", type=float, default=None,
                    help="fraction of the budget after which the rate falls linearly to 0 (default: constant)")
+    p.add_argument("--near-weight", type=float, default=0.0,
+                   help="extra L1 weight on pixels nearer than --near-depth-m (default 0: pix2pix's plain L1)")
+    p.add_argument("--near-depth-m", type=float, default=1.5, help="near threshold of --near-weight (m)")
     p.add_argument("--train-split", default=None, help="default train (shift_train with --finetune)")
     p.add_argument("--val-split", default=None, help="default val (shift_test with --finetune)")
     p.add_argument("--train-limit", type=int, default=None, help="use only the first N training pairs")
-    p.add_argument("--val-limit", type=int, default=300, help="validation pairs scored per checkpoint")
+    p.add_argument("--val-limit", type=int, default=300,
+                   help="validation pairs scored per checkpoint, evenly spaced over the split")
     p.add_argument("--input-size", type=int, default=128, help="generator input side (new runs only)")
     p.add_argument("--filters", type=int, default=32, help="generator base filters (new runs only)")
     p.add_argument("--disc-filters", type=int, default=32, help="discriminator base filters (new runs only)")

@@ -479,14 +479,28 @@ def read_manifest(split_dir: str | os.PathLike[str]) -> dict[str, Any]:
     return manifest
 
 
-def load_split(split_dir: str | os.PathLike[str], limit: int | None = None, verify: bool = False) -> DepthSplit:
-    """Load a split into memory (the first ``limit`` pairs if given); ``verify`` checks the sha256s."""
+def spread_indices(total: int, count: int) -> npt.NDArray[np.int64]:
+    """``count`` distinct indices evenly spaced over ``range(total)``, first and last included."""
+    if not 0 < count <= total:
+        raise ValueError(f"spread_indices needs 0 < count <= total, got count={count}, total={total}")
+    return np.unique(np.linspace(0, total - 1, num=count).round().astype(np.int64))
+
+
+def load_split(
+    split_dir: str | os.PathLike[str], limit: int | None = None, verify: bool = False, spread: bool = False
+) -> DepthSplit:
+    """Load a split into memory; ``verify`` checks the sha256s.
+
+    ``limit`` keeps ``limit`` pairs: the first ones, or with ``spread`` ones evenly spaced over the whole
+    split (a split is stored world by world, so the first pairs are the first worlds only; a
+    validation subset should see every world).
+    """
     d = Path(split_dir)
     manifest = read_manifest(d)
     rgbs, depths, worlds = [], [], []
     n = 0
     for shard in manifest["shards"]:
-        if limit is not None and n >= limit:
+        if limit is not None and n >= limit and not spread:
             break
         try:
             with np.load(d / shard["file"]) as z:
@@ -502,6 +516,7 @@ def load_split(split_dir: str | os.PathLike[str], limit: int | None = None, veri
     if not rgbs:
         raise DepthDatasetError(f"{d}: the split holds no pairs")
     rgb_all, depth_all, world_all = np.concatenate(rgbs), np.concatenate(depths), np.concatenate(worlds)
-    if limit is not None:
-        rgb_all, depth_all, world_all = rgb_all[:limit], depth_all[:limit], world_all[:limit]
+    if limit is not None and limit < len(rgb_all):
+        keep = spread_indices(len(rgb_all), limit) if spread else slice(0, limit)
+        rgb_all, depth_all, world_all = rgb_all[keep], depth_all[keep], world_all[keep]
     return DepthSplit(rgb_all, depth_all, world_all.astype(np.int16), manifest)

@@ -64,7 +64,7 @@ from models.depth.checkpoint import (
 )
 from models.depth.dataset import TEST_WORLDS, DepthSplit, depth_mm_to_m, load_split
 from models.depth.errors import DepthCheckpointError, DepthDatasetError
-from models.depth.losses import discriminator_loss, generator_loss
+from models.depth.losses import discriminator_loss, generator_loss, near_pixel_weights
 from models.depth.networks import (
     DiscriminatorConfig,
     GeneratorConfig,
@@ -103,7 +103,7 @@ class TrainConfig:
     log_every: int = 25
     """Steps between two ``train`` lines of ``log.jsonl``."""
     val_limit: int = 300
-    """Validation pairs scored at each checkpoint (the first ones of the split)."""
+    """Validation pairs scored at each checkpoint, evenly spaced over the split (so every world is in)."""
     train_limit: int | None = None
     """Use only the first pairs of the training split (tests, quick runs)."""
     threads: int = 1
@@ -117,6 +117,11 @@ class TrainConfig:
     lr_decay_start: float | None = None
     """Fraction of the budget after which the rate falls linearly to 0 at its end (pix2pix's ``linear``
     policy, by training time instead of epochs since the run is timed; None: constant rate)."""
+    near_weight: float = 0.0
+    """Extra L1 weight on pixels whose true depth is below ``near_depth_m`` (0: pix2pix's plain L1;
+    :mod:`models.depth.losses`)."""
+    near_depth_m: float = 1.5
+    """Depth (m) below which a pixel counts as near for ``near_weight``."""
 
     def __post_init__(self) -> None:
         if self.batch_size < 1 or self.log_every < 1 or self.threads < 1:
@@ -125,6 +130,9 @@ class TrainConfig:
             raise ValueError("TrainConfig: budget_s and checkpoint_every_s must be > 0")
         if self.lr_decay_start is not None and not 0.0 <= self.lr_decay_start < 1.0:
             raise ValueError(f"TrainConfig.lr_decay_start must be in [0, 1), got {self.lr_decay_start}")
+        if self.near_weight < 0 or self.near_depth_m <= 0:
+            raise ValueError(f"TrainConfig: near_weight must be >= 0 and near_depth_m > 0, got {self.near_weight}, "
+                             f"{self.near_depth_m}")
         if self.finetune_from and self.init_from:
             raise ValueError("TrainConfig: give finetune_from or init_from, not both")
 
@@ -281,10 +289,11 @@ def train(
     data = Path(cfg.data_dir)
     train_set = load_split(data / cfg.train_split, limit=cfg.train_limit)
     _check_train_worlds(train_set, cfg.train_split)
-    val_set = load_split(data / cfg.val_split, limit=cfg.val_limit)
+    val_set = load_split(data / cfg.val_split, limit=cfg.val_limit, spread=True)
     n = len(train_set.rgb)
     bs = min(cfg.batch_size, n)
     steps_per_epoch = max(1, n // bs)
+    near_t = float(normalize_depth(torch.tensor(cfg.near_depth_m), gcfg))  # threshold in the output space
     grid_idx = np.linspace(0, len(val_set.rgb) - 1, num=min(6, len(val_set.rgb))).astype(int)
 
     def checkpoint(elapsed: float) -> dict[str, Any]:
@@ -349,7 +358,8 @@ def train(
                 d_losses.total.backward()
                 opt_d.step()
                 opt_g.zero_grad(set_to_none=True)
-                g_losses = generator_loss(disc(x, fake), fake, y, cfg.lambda_l1)
+                weights = near_pixel_weights(y, near_t, cfg.near_weight) if cfg.near_weight > 0 else None
+                g_losses = generator_loss(disc(x, fake), fake, y, cfg.lambda_l1, weights)
                 g_losses.total.backward()
                 opt_g.step()
                 step += 1
@@ -451,4 +461,6 @@ def _train_command(tcfg: dict[str, Any]) -> str:
         parts.append(f"--init-from {tcfg['init_from']}")
     if tcfg.get("lr_decay_start") is not None:
         parts.append(f"--lr-decay-start {tcfg['lr_decay_start']:g}")
+    if float(tcfg.get("near_weight") or 0.0) > 0:
+        parts.append(f"--near-weight {float(tcfg['near_weight']):g} --near-depth-m {float(tcfg['near_depth_m']):g}")
     return " ".join(parts)
