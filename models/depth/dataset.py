@@ -483,7 +483,7 @@ def spread_indices(total: int, count: int) -> npt.NDArray[np.int64]:
     """``count`` distinct indices evenly spaced over ``range(total)``, first and last included."""
     if not 0 < count <= total:
         raise ValueError(f"spread_indices needs 0 < count <= total, got count={count}, total={total}")
-    return np.unique(np.linspace(0, total - 1, num=count).round().astype(np.int64))
+    return np.linspace(0, total - 1, num=count).round().astype(np.int64)  # steps >= 1: rounding keeps them distinct
 
 
 def load_split(
