@@ -110,6 +110,8 @@ def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--int8", action="store_true",
                    help="the controller's encoder layer in int8 weights (faster step; off: fp32)")
     p.add_argument("--depth-checkpoint", type=Path, default=None, help="depth weights (default: shipped)")
+    p.add_argument("--backend", choices=("onnxruntime", "torch"), default="onnxruntime",
+                   help="runtime of the depth and control networks (default onnxruntime: faster on a CPU)")
     p.add_argument("--duration", type=float, default=60.0, help="seconds of avoidance before landing")
     p.add_argument("--altitude", type=float, default=1.2, help="avoidance altitude (m)")
     p.add_argument("--stop-file", type=Path, default=None, help="land when this file appears")
@@ -390,7 +392,7 @@ def _run_fly(args: argparse.Namespace) -> int:
     cfg = FlyConfig(
         link=LinkConfig(url=args.url, sysid=args.sysid), video_url=args.video, depth_source=args.depth_source,
         depth_url=args.depth_url, policy=args.policy, checkpoint=args.checkpoint, int8=args.int8,
-        depth_checkpoint=args.depth_checkpoint, duration_s=args.duration,
+        depth_checkpoint=args.depth_checkpoint, backend=args.backend, duration_s=args.duration,
         commands=CommandConfig(altitude_m=args.altitude), stop_file=args.stop_file, seed=args.seed,
         bag=_flight_bag(args),
     )

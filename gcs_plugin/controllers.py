@@ -61,10 +61,14 @@ def shipped_weights(name: str) -> Path:
 class NetworkController:
     """A Q-network flown incrementally: one encoder pass per decision (``models.control``)."""
 
-    def __init__(self, name: str, checkpoint: Path | None = None, int8: bool = False) -> None:
+    def __init__(self, name: str, checkpoint: Path | None = None, int8: bool = False,
+                 backend: str = "onnxruntime") -> None:
+        """``backend``: ``onnxruntime`` (the encoder pass traced into ONNX Runtime) or ``torch``; with
+        ``int8`` the network stays in torch (its quantised layer does not trace)."""
         from models.control.networks import IncrementalPolicy
         from models.control.quantize import quantize_for_inference
         from models.control.trainer import load_policy
+        from models.onnx_runtime import OnnxRuntimeError
 
         path = checkpoint if checkpoint is not None else shipped_weights(name)
         if not path.exists():
@@ -81,7 +85,10 @@ class NetworkController:
                 raise PluginError(f"policy {name!r}: --int8: {err}") from err
         self.name = name
         self.path = path
-        self._policy = IncrementalPolicy(network)
+        try:
+            self._policy = IncrementalPolicy(network, backend="torch" if int8 else backend)
+        except (OnnxRuntimeError, ValueError) as err:
+            raise PluginError(f"policy {name!r}: {err}") from err
 
     def reset(self) -> None:
         self._policy.reset()
@@ -94,14 +101,16 @@ class NetworkController:
 
 
 def make_controller(
-    name: str, checkpoint: Path | None = None, seed: int | None = None, int8: bool = False
+    name: str, checkpoint: Path | None = None, seed: int | None = None, int8: bool = False,
+    backend: str = "onnxruntime",
 ) -> Controller:
     """A controller by ``--policy`` name; networks load ``checkpoint`` (or the shipped weights).
 
-    ``int8``: the encoder's big layer in int8 (:mod:`models.control.quantize`); the baselines ignore it.
+    ``int8``: the encoder's big layer in int8 (:mod:`models.control.quantize`); ``backend``: the
+    networks' runtime (:class:`NetworkController`). The baselines ignore both.
     """
     if name in ("straight", "random"):
         return BaselineController(name, seed)
     if name in NETWORK_POLICIES:
-        return NetworkController(name, checkpoint, int8)
+        return NetworkController(name, checkpoint, int8, backend)
     raise PluginError(f"unknown policy {name!r}; choose one of {', '.join(POLICIES)}")

@@ -68,6 +68,9 @@ class FlyConfig:
     ~99 % of steps; :mod:`models.control.quantize`). Off by default: control is ~1 ms of a ~20 ms frame."""
     depth_checkpoint: Path | None = None
     """Depth-network weights (default: the shipped ones)."""
+    backend: str = "onnxruntime"
+    """Runtime of both networks: ``onnxruntime`` (depth ~3x, the controller's step ~1.4x torch at batch 1
+    on 2 cores, the same float32 arithmetic) or ``torch``; ``int8`` keeps the controller in torch."""
     duration_s: float = 60.0
     """Avoidance time before landing."""
     camera: CameraModel = field(default_factory=CameraModel)
@@ -220,9 +223,13 @@ def make_depth_fn(config: FlyConfig) -> DepthFn | None:
         raise PluginError(f"depth source must be 'predicted' or 'true', got {config.depth_source!r}")
     try:
         from models.depth.estimator import DepthEstimator
+        from models.onnx_runtime import OnnxRuntimeError
     except ImportError as err:
         raise PluginError(f"predicted depth needs the depth network (models.depth): {err}") from err
-    estimator = DepthEstimator.load(config.depth_checkpoint, camera=config.camera)
+    try:
+        estimator = DepthEstimator.load(config.depth_checkpoint, camera=config.camera, backend=config.backend)
+    except (OnnxRuntimeError, ValueError) as err:
+        raise PluginError(f"depth network: {err}") from err
     fn: DepthFn = estimator.predict
     return fn
 
@@ -276,7 +283,7 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
             hk.on_status(msg)
         feed.push()
 
-    controller: Controller = make_controller(config.policy, config.checkpoint, config.seed, config.int8)
+    controller: Controller = make_controller(config.policy, config.checkpoint, config.seed, config.int8, config.backend)
     depth_fn = make_depth_fn(config)
     source_url = config.depth_url if config.depth_source == "true" else config.video_url
     source = FrameSource(source_url, open_timeout_s=config.video_open_timeout_s).start()

@@ -192,12 +192,15 @@ def test_attention_parameter_shapes_are_checked() -> None:
 
 
 # ---- incremental inference -----------------------------------------------------------------------
+@pytest.mark.parametrize("backend", ["torch", "onnxruntime"])
 @pytest.mark.parametrize("name", NAMES)
-def test_incremental_equals_full_window_forward(name: str) -> None:
-    """Two episodes (the second after reset), longer than L so the window slides: 1e-5 throughout."""
+def test_incremental_equals_full_window_forward(name: str, backend: str) -> None:
+    """Two episodes (the second after reset), longer than L so the window slides: 1e-5 throughout,
+    with the encoder in torch or traced into ONNX Runtime (what the plugin flies)."""
     torch.manual_seed(0)
     net = make_network(name).eval()
-    policy = IncrementalPolicy(net)
+    policy = IncrementalPolicy(net, backend=backend)
+    assert policy.backend == backend
     rng = np.random.default_rng(0)
     history = History(10)
     for episode_len in (23, 6):
@@ -225,6 +228,10 @@ def test_incremental_policy_acts_and_checks_its_input() -> None:
     assert policy.steps == 1
     with pytest.raises(ValueError, match=r"\(84, 84\)"):
         policy.step(np.zeros((10, 84, 84), dtype=np.float32))
+    with pytest.raises(ValueError, match="unknown inference backend 'gpu'"):
+        IncrementalPolicy(make_network("dqn"), backend="gpu")
+    with pytest.raises(ValueError, match="float32 networks on the CPU"):
+        IncrementalPolicy(make_network("dqn").double(), backend="onnxruntime")
 
 
 def test_incremental_policy_follows_training_updates() -> None:

@@ -136,3 +136,20 @@ def test_predicted_depth_wrapper_and_control_eval(ckpt: Path) -> None:
     r = steps_until_collision(StraightPolicy(), est, worlds=("Env-6",), episodes=1, rgb_size=(64, 48))
     row = r["steps_until_collision"]["Env-6"]
     assert row["true"]["mean"] == row["predicted"]["mean"] >= 1 and row["ratio"] == 1.0
+
+
+def test_onnxruntime_backend_matches_torch(ckpt: Path) -> None:
+    """The default backend (ONNX Runtime, traced at load) gives torch's depth to float rounding."""
+    ort_est = DepthEstimator.load(ckpt)
+    torch_est = DepthEstimator.load(ckpt, backend="torch")
+    assert (ort_est.backend, torch_est.backend) == ("onnxruntime", "torch")
+    frames = np.random.default_rng(1).integers(0, 256, (3, 240, 320, 3), dtype=np.uint8)
+    for frame in frames:
+        a, b = ort_est.predict(frame), torch_est.predict(frame)
+        np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-4)
+    assert not np.allclose(ort_est.predict(frames[0]), ort_est.predict(frames[1]))  # it reads the frame
+
+
+def test_unknown_backend_is_a_clear_error(ckpt: Path) -> None:
+    with pytest.raises(ValueError, match=r"unknown inference backend 'tensorrt'.*onnxruntime, torch"):
+        DepthEstimator.load(ckpt, backend="tensorrt")

@@ -132,6 +132,9 @@ def test_bench_control_json_contract(capsys: pytest.CaptureFixture[str]) -> None
     assert main(["bench", "control", "--steps", "3", "--rounds", "1", "--updates", "1", "--json"]) == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     nets = {"dqn", "d3qn", "drqn", "darqn"}
-    for key in ("inference_hz", "updates_per_s", "inference_hz_int8"):
+    for key in ("inference_hz", "updates_per_s", "inference_hz_int8", "inference_hz_torch"):
         assert set(out[key]) == nets and all(v > 0 for v in out[key].values()), key
+    assert out["backend"] == "onnxruntime"
     assert out["baseline"]["darqn_int8_speedup"] > 0
+    assert out["baseline"]["darqn_onnxruntime_speedup"] == pytest.approx(
+        out["inference_hz"]["darqn"] / out["inference_hz_torch"]["darqn"], rel=0.02)

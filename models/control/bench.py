@@ -3,11 +3,14 @@
 Measured in one run, with baselines from the same run so the speed-ups are ratios:
 
 * ``inference_hz[name]``: :meth:`IncrementalPolicy.step` calls per second (one new 84x84 frame each,
-  batch 1), fp32 as trained and evaluated; ``inference_hz_int8[name]``: the same with the encoder's big
-  layer in int8 (:mod:`models.control.quantize`, CPU only), timed in alternation with the fp32 rounds so
-  both see the same machine; ``baseline.darqn_int8_speedup`` is their ratio. ``baseline.darqn_full_window_hz``:
-  the naive alternative, DARQN's full forward over the L = 10 frame window at every step (10 encoder
-  passes).
+  batch 1, float32) the way the plugin and ``uav-oa eval`` run it: on a CPU with the encoder pass in ONNX
+  Runtime (``backend`` says which; torch on a GPU). ``inference_hz_torch[name]``: the same step all in
+  PyTorch eager, as the trainer's rollouts run it; ``baseline.darqn_onnxruntime_speedup`` is the ratio.
+  ``inference_hz_int8[name]``: torch with the encoder's big layer in int8 (:mod:`models.control.quantize`,
+  CPU only); ``baseline.darqn_int8_speedup`` is its ratio to ``inference_hz_torch``. All three are timed
+  in alternating rounds so they see the same machine. ``baseline.darqn_full_window_hz``: the naive
+  alternative, DARQN's full forward over the L = 10 frame window at every step (10 encoder passes, torch);
+  ``darqn_incremental_speedup`` is ``inference_hz_torch`` over it.
 * ``updates_per_s[name]``: :meth:`Learner.update` calls per second with the default TrainConfig
   (32 TD targets; recurrent nets as 8 sequences of 4 targets, 14 frames each), replay sampling included;
   ``baseline.darqn_naive_updates_per_s``: 32 independent windows of L + 1 frames (352 frames) per update.
@@ -93,14 +96,19 @@ def _bench(
     frames = torch.rand(64, 84, 84, device=dev) * 0.97 + 0.03
     inference: dict[str, float] = {}
     inference_median: dict[str, float] = {}
+    eager: dict[str, float] = {}
+    eager_median: dict[str, float] = {}
     int8: dict[str, float] = {}
     int8_median: dict[str, float] = {}
     with_int8 = dev.type == "cpu" and int8_supported()
+    backend = "onnxruntime" if dev.type == "cpu" else "torch"
     params: dict[str, int] = {}
     for name in NETWORKS:
         net = make_network(name).to(dev).eval()
         params[name] = count_parameters(net)
         policies = {"fp32": IncrementalPolicy(net)}
+        if backend == "onnxruntime":
+            policies["onnxruntime"] = IncrementalPolicy(net, backend="onnxruntime")
         if with_int8:
             policies["int8"] = IncrementalPolicy(quantize_for_inference(net))
         rates: dict[str, list[float]] = {k: [] for k in policies}
@@ -113,7 +121,8 @@ def _bench(
                     return p.step(frames[i % 64])
 
                 rates[kind].append(_rates(step, steps, 1, sync)[0])  # one round: its rate
-        inference[name], inference_median[name] = max(rates["fp32"]), statistics.median(rates["fp32"])
+        eager[name], eager_median[name] = max(rates["fp32"]), statistics.median(rates["fp32"])
+        inference[name], inference_median[name] = max(rates[backend]), statistics.median(rates[backend])
         if with_int8:
             int8[name], int8_median[name] = max(rates["int8"]), statistics.median(rates["int8"])
 
@@ -147,14 +156,18 @@ def _bench(
         "inference_hz": {k: round(v, 1) for k, v in inference.items()},
         "updates_per_s": {k: round(v, 2) for k, v in upd.items()},
         "inference_hz_median": {k: round(v, 1) for k, v in inference_median.items()},
+        "backend": backend,
+        "inference_hz_torch": {k: round(v, 1) for k, v in eager.items()},
+        "inference_hz_torch_median": {k: round(v, 1) for k, v in eager_median.items()},
         "inference_hz_int8": {k: round(v, 1) for k, v in int8.items()},
         "inference_hz_int8_median": {k: round(v, 1) for k, v in int8_median.items()},
         "updates_per_s_median": {k: round(v, 2) for k, v in upd_median.items()},
         "baseline": {
             "darqn_full_window_hz": round(full_hz, 1),
             "darqn_full_window_hz_median": round(full_median, 1),
-            "darqn_incremental_speedup": round(inference["darqn"] / full_hz, 2),
-            "darqn_int8_speedup": round(int8["darqn"] / inference["darqn"], 2) if with_int8 else None,
+            "darqn_incremental_speedup": round(eager["darqn"] / full_hz, 2),
+            "darqn_onnxruntime_speedup": round(inference["darqn"] / eager["darqn"], 2),
+            "darqn_int8_speedup": round(int8["darqn"] / eager["darqn"], 2) if with_int8 else None,
             "darqn_naive_updates_per_s": round(naive, 2),
             "darqn_naive_updates_per_s_median": round(naive_median, 2),
             "darqn_amortised_update_speedup": round(upd["darqn"] / naive, 2),

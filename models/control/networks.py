@@ -43,6 +43,7 @@ from flight.observation import HISTORY_LENGTH, OBS_SIZE
 from models.control.attention import TemporalAttention, attend
 from models.control.serde import from_dict, to_dict
 from models.control.targets import dueling_aggregate
+from models.onnx_runtime import OnnxModule, check_backend
 
 N_ACTIONS = len(Action)
 """3: STRAIGHT, LEFT, RIGHT (the index contract of :mod:`flight.actions`)."""
@@ -388,13 +389,18 @@ class IncrementalPolicy:
     check 1e-5) at a cost of one encoder pass, one (L, 4r) LSTM step and, for DARQN, the attention over
     cached per-frame keys ``U_a v_i + b_a``. Satisfies :class:`flight.policy.Policy` (``reset``/``act``).
 
-    It reads the network's parameters on every call, so it stays valid while the network trains.
+    With ``backend="torch"`` (the default) it reads the network's parameters on every call, so it stays
+    valid while the network trains. ``backend="onnxruntime"`` runs the encoder pass (about half of a DARQN
+    step in torch) as an ONNX Runtime session traced from the network at construction, ~2.5x faster at
+    batch 1 (:mod:`models.onnx_runtime`): a frozen snapshot, for flying and evaluating, CPU float32 only,
+    on one thread (a batch-1 step gains little from a second one and loses much when the cores are busy).
     """
 
-    def __init__(self, network: QNetwork) -> None:
+    def __init__(self, network: QNetwork, backend: str = "torch") -> None:
         self.network = network
         p = next(network.parameters())
         self.device, self.dtype = p.device, p.dtype
+        self.backend = check_backend(backend)
         self.L = network.window
         enc = network.config.encoder
         self.obs_size = int(enc.obs_size)
@@ -402,6 +408,14 @@ class IncrementalPolicy:
         self._r = int(getattr(network.config, "lstm_hidden", 0))
         self._a = int(getattr(network.config, "attention_dim", 0))
         self._rows = self.L if isinstance(network, DRQN) else max(self.L - 1, 0)
+        self._onnx_encoder: OnnxModule | None = None
+        if backend == "onnxruntime":
+            if self.device.type != "cpu" or self.dtype != torch.float32:
+                raise ValueError(f"the onnxruntime backend runs float32 networks on the CPU, got {self.dtype} "
+                                 f"on {self.device}; use backend='torch'")
+            n = self.obs_size
+            self._onnx_encoder = OnnxModule(network.encoder, [torch.zeros(1, 1, n, n)], threads=1,
+                                            what=f"{network.name} encoder")
         self.reset()
 
     def reset(self) -> None:
@@ -445,11 +459,17 @@ class IncrementalPolicy:
         self._c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
         self._h = torch.sigmoid(o) * torch.tanh(self._c)
 
+    def _encode(self, frame: Tensor) -> Tensor:
+        """(1, 1, H, W) -> (1, m): the one encoder pass of a step."""
+        if self._onnx_encoder is not None:
+            return torch.from_numpy(self._onnx_encoder(np.ascontiguousarray(frame.numpy()))[0])[:, 0]
+        return self.network.encode(frame)[:, 0]
+
     def step(self, observation: npt.ArrayLike | Tensor) -> QOutput:
         """Push the newest observation (H, W) and return the Q-values (1, A) for the window."""
         net = self.network
         with torch.inference_mode():
-            v = net.encode(self._as_frame(observation))[:, 0]  # (1, m)
+            v = self._encode(self._as_frame(observation))  # (1, m)
             t = self._t
             self._t += 1
             if not net.recurrent:

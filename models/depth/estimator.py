@@ -3,8 +3,10 @@
 The frame (``uint8 (H, W, 3)``, RGB order, the camera model's size) is area-resized to the
 generator's square input -- the squash that keeps both fields of view, exactly how the training
 pairs were made -- run through the generator in eval mode (BatchNorm running statistics, no
-dropout: a deterministic estimate rather than pix2pix's sampled one) under ``torch.inference_mode``,
-and the depth is resized back to the camera's size (bilinear). Output: float32 metres, every pixel
+dropout: a deterministic estimate rather than pix2pix's sampled one), by ONNX Runtime by default
+(about 3x PyTorch eager at batch 1 on 2 cores, the same float32 result: :mod:`models.onnx_runtime`)
+or by torch under ``torch.inference_mode``, and the depth is resized back to the camera's size
+(bilinear). Output: float32 metres, every pixel
 in the valid range 0.3-10 m (far/unknown reads as 10 m, as in the controller's observation).
 """
 
@@ -24,6 +26,7 @@ from flight.camera import CameraModel
 from models.depth.checkpoint import generator_from_checkpoint, load_checkpoint
 from models.depth.errors import DepthCheckpointError, DepthInputError
 from models.depth.networks import UNetGenerator, denormalize_depth
+from models.onnx_runtime import OnnxModule, check_backend
 
 F32 = npt.NDArray[np.float32]
 
@@ -42,12 +45,16 @@ class DepthEstimator:
         camera: CameraModel | None = None,
         threads: int | None = None,
         meta: dict[str, Any] | None = None,
+        backend: str = "onnxruntime",
     ) -> None:
-        """``threads`` sets torch's (process-wide) intra-op threads; None leaves them as they are."""
+        """``threads`` sets torch's (process-wide) intra-op threads and the ONNX Runtime session's;
+        None leaves torch's as they are and gives the session as many. ``backend``: ``onnxruntime``
+        (default) or ``torch``."""
         if threads is not None:
             if threads < 1:
                 raise ValueError(f"threads must be >= 1, got {threads}")
             torch.set_num_threads(threads)
+        self.backend = check_backend(backend)
         self.generator = generator.eval()
         for p in self.generator.parameters():
             p.requires_grad_(False)
@@ -55,10 +62,18 @@ class DepthEstimator:
         self.meta = dict(meta or {})
         s = generator.config.input_size
         self._x = torch.empty((1, 3, s, s), dtype=torch.float32)  # the batch-1 input, reused
+        self._onnx: OnnxModule | None = None
+        if backend == "onnxruntime":
+            self._onnx = OnnxModule(self.generator, [self._x.uniform_(-1.0, 1.0)],
+                                    threads or torch.get_num_threads(), what="depth generator")
 
     @classmethod
     def load(
-        cls, path: str | os.PathLike[str] | None = None, camera: CameraModel | None = None, threads: int | None = None
+        cls,
+        path: str | os.PathLike[str] | None = None,
+        camera: CameraModel | None = None,
+        threads: int | None = None,
+        backend: str = "onnxruntime",
     ) -> DepthEstimator:
         """From a depth checkpoint (default: the shipped weights), loaded with ``weights_only=True``.
 
@@ -70,7 +85,8 @@ class DepthEstimator:
             raise DepthCheckpointError(f"no shipped depth weights at {p}; train with `uav-oa train depth` "
                                        "or pass a checkpoint")
         ckpt = load_checkpoint(p)
-        return cls(generator_from_checkpoint(ckpt, str(p)), camera, threads, ckpt.get("meta", {}))
+        check_backend(backend)
+        return cls(generator_from_checkpoint(ckpt, str(p)), camera, threads, ckpt.get("meta", {}), backend)
 
     @property
     def input_size(self) -> int:
@@ -99,7 +115,8 @@ class DepthEstimator:
             x = self._x
             x[0].copy_(torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1))  # (3, S, S)
             x.mul_(1.0 / 127.5).sub_(1.0)
-            depth = denormalize_depth(self.generator(x)[0, 0], self.generator.config)  # (S, S)
+            y = torch.from_numpy(self._onnx(x.numpy())[0]) if self._onnx is not None else self.generator(x)
+            depth = denormalize_depth(y[0, 0], self.generator.config)  # (S, S)
             return np.asarray(depth.numpy(), dtype=np.float32).copy()
 
     def _run(self, rgb: np.ndarray, out_wh: tuple[int, int]) -> F32:

@@ -102,7 +102,7 @@ def find_moment(checkpoint: Path | None = None, world: str = "Env-6", seed: int 
     path = checkpoint or shipped_weights("darqn")
     if not path.exists():
         raise FileNotFoundError(f"attention figure: no DARQN weights at {path}; pass --checkpoint darqn=PATH")
-    policy = IncrementalPolicy(load_policy(path, algo="darqn"))
+    policy = IncrementalPolicy(load_policy(path, algo="darqn"), backend="onnxruntime")
     base = UavOAEnv(world, EnvConfig(max_episode_steps=max_episode_steps))
     env: Any = DepthNoise(base) if noise else base
     if len(base.crowd) == 0:

@@ -96,7 +96,7 @@ class _Agent:
             path = checkpoint or shipped_weights(name)
             if not path.exists():
                 raise FileNotFoundError(f"eval: no weights for {name!r} at {path}; pass --checkpoint {name}=PATH")
-            self._net = IncrementalPolicy(load_policy(path, algo=name))
+            self._net = IncrementalPolicy(load_policy(path, algo=name), backend="onnxruntime")  # as the plugin flies it
             self._baseline = None
         self.last_attention: np.ndarray | None = None
 

@@ -1,0 +1,110 @@
+"""A frozen torch module run by ONNX Runtime: the inference backend of the shipped networks.
+
+Why: at batch 1 on this project's 2-core CPU, ONNX Runtime runs our depth generator about 3x and the
+controller's conv encoder about 2.5x faster than PyTorch eager, with the same float32 arithmetic
+(outputs agree to ~1e-6; ``uav-oa bench depth`` / ``bench control`` measure both in one run). The
+module is exported to ONNX in memory when it is loaded (``torch.onnx.export``, the TorchScript
+tracer), so the checkpoint stays the only file and is still read with ``weights_only=True``; the
+graph ONNX Runtime executes is the one we just traced from our own code, never a file's.
+
+A traced graph is a snapshot: it does not follow later changes to the module's parameters, so it is
+for frozen inference (the plugin, evaluation, benchmarks), never for a network that trains.
+"""
+
+from __future__ import annotations
+
+import io
+import warnings
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import torch
+from torch import nn
+
+BACKENDS = ("onnxruntime", "torch")
+"""Inference backends: ``onnxruntime`` (the default where a network is frozen) or ``torch`` (eager)."""
+
+OPSET = 17
+
+
+class OnnxRuntimeError(RuntimeError):
+    """ONNX Runtime (or the ``onnx`` package the exporter needs) is missing, or the export failed."""
+
+
+def check_backend(backend: str) -> str:
+    """Return ``backend`` if it is one of :data:`BACKENDS`, else raise ``ValueError`` naming them."""
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown inference backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+    return backend
+
+
+def _session_options(threads: int, spinning: bool) -> Any:
+    import onnxruntime as ort
+
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = threads
+    so.inter_op_num_threads = 1
+    so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+    so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    # Busy-waiting worker threads shave a little latency in a tight loop but burn the cores the
+    # SITL renderer, the video decoder and the plugin share; off by default.
+    so.add_session_config_entry("session.intra_op.allow_spinning", "1" if spinning else "0")
+    so.log_severity_level = 3  # errors only
+    return so
+
+
+class OnnxModule:
+    """``module`` traced at the example inputs' shapes and run by an ONNX Runtime CPU session.
+
+    Call it with float32 numpy arrays of exactly those shapes; it returns the outputs as numpy arrays.
+    """
+
+    def __init__(
+        self,
+        module: nn.Module,
+        example_inputs: Sequence[torch.Tensor],
+        threads: int = 1,
+        spinning: bool = False,
+        what: str = "network",
+    ) -> None:
+        if threads < 1:
+            raise ValueError(f"threads must be >= 1, got {threads}")
+        try:
+            import onnxruntime as ort
+        except ImportError as err:  # pragma: no cover - a dependency of the package
+            raise OnnxRuntimeError(f"{what}: the onnxruntime backend needs `pip install onnxruntime` ({err}); "
+                                   "or choose the torch backend") from err
+        self.what = what
+        self.input_names = [f"input{i}" for i in range(len(example_inputs))]
+        self.input_shapes = [tuple(x.shape) for x in example_inputs]
+        was_training = module.training
+        module.eval()
+        buf = io.BytesIO()
+        try:
+            with warnings.catch_warnings(), torch.no_grad():
+                # the legacy exporter warns that it is deprecated, and that its trace fixes the shapes
+                # (our input shape checks become constants): both are what we want here
+                warnings.simplefilter("ignore")
+                torch.onnx.export(module, tuple(example_inputs), buf,  # type: ignore[arg-type]  # file-like works
+                                  input_names=self.input_names,
+                                  opset_version=OPSET, dynamo=False)
+        except Exception as err:
+            raise OnnxRuntimeError(f"{what}: exporting to ONNX failed ({type(err).__name__}: {err}); "
+                                   "is the `onnx` package installed? or choose the torch backend") from err
+        finally:
+            module.train(was_training)
+        self.session = ort.InferenceSession(buf.getvalue(), _session_options(threads, spinning),
+                                            providers=["CPUExecutionProvider"])
+        self.threads = threads
+
+    def __call__(self, *inputs: npt.NDArray[np.float32]) -> list[npt.NDArray[np.float32]]:
+        if len(inputs) != len(self.input_names):
+            raise ValueError(f"{self.what}: expected {len(self.input_names)} inputs, got {len(inputs)}")
+        feed: dict[str, npt.NDArray[np.float32]] = {}
+        for name, shape, x in zip(self.input_names, self.input_shapes, inputs, strict=True):
+            if x.shape != shape or x.dtype != np.float32:
+                raise ValueError(f"{self.what}: expected a float32 input of shape {shape}, got {x.dtype} {x.shape}")
+            feed[name] = x
+        return [np.asarray(y) for y in self.session.run(None, feed)]
