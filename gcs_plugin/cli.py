@@ -110,8 +110,7 @@ def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--int8", action="store_true",
                    help="the controller's encoder layer in int8 weights (faster step; off: fp32)")
     p.add_argument("--depth-checkpoint", type=Path, default=None, help="depth weights (default: shipped)")
-    p.add_argument("--backend", choices=("onnxruntime", "torch"), default="onnxruntime",
-                   help="runtime of the depth and control networks (default onnxruntime: faster on a CPU)")
+    _add_backend_option(p)
     p.add_argument("--duration", type=float, default=60.0, help="seconds of avoidance before landing")
     p.add_argument("--altitude", type=float, default=1.2, help="avoidance altitude (m)")
     p.add_argument("--stop-file", type=Path, default=None, help="land when this file appears")
@@ -122,6 +121,11 @@ def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--no-bag", action="store_true", help="record no bag")
     p.add_argument("--json", action="store_true", help="print the flight summary as one JSON line")
     _add_console_options(p)
+
+
+def _add_backend_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--backend", choices=("onnxruntime", "torch"), default="onnxruntime",
+                   help="runtime of the depth and control networks (default onnxruntime: faster on a CPU)")
 
 
 def _add_console_options(p: argparse.ArgumentParser) -> None:
@@ -151,6 +155,7 @@ def _add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the SITL's start pose and people, and of random")
     p.add_argument("--api-port", type=int, default=DEMO_API_PORT, help="UDP port of the MAVSDK link")
     p.add_argument("--video-port", type=int, default=DEMO_VIDEO_PORT, help="UDP port of the JPEG camera stream")
+    _add_backend_option(p)
     p.add_argument("--json", action="store_true", help="print the summary as one JSON line")
     _add_console_options(p)
 
@@ -285,7 +290,7 @@ def _dispatch(args: argparse.Namespace) -> int:
 
         dcfg = DemoConfig(world=args.world, policy=args.policy, checkpoint=args.checkpoint, duration_s=args.duration,
                           out=args.out, seed=args.seed, view=args.view, status=not args.quiet,
-                          api_port=args.api_port, video_port=args.video_port)
+                          api_port=args.api_port, video_port=args.video_port, backend=args.backend)
         return demo_main(dcfg, as_json=args.json)
     if args.command == "analyze":
         from gcs_plugin.analysis.cli import main_analyze

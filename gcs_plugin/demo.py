@@ -70,6 +70,8 @@ class DemoConfig:
     """UDP port on 127.0.0.1 where MAVSDK listens and the SITL sends its offboard-API link."""
     video_port: int = DEMO_VIDEO_PORT
     """UDP port on 127.0.0.1 of the SITL's JPEG camera stream."""
+    backend: str = "onnxruntime"
+    """Runtime of the depth and control networks (:attr:`gcs_plugin.fly.FlyConfig.backend`)."""
     sitl_ready_timeout_s: float = 120.0
     """Longest wait for the SITL child to say it is up."""
 
@@ -128,7 +130,7 @@ def preflight(cfg: DemoConfig) -> World:
     from sim.worlds.catalog import resolve_world
 
     world = resolve_world(cfg.world)
-    make_controller(cfg.policy, cfg.checkpoint, cfg.seed)  # a file that does not load fails here, not mid-air
+    make_controller(cfg.policy, cfg.checkpoint, cfg.seed, backend=cfg.backend)  # a bad file fails here, not mid-air
     if cfg.api_port == cfg.video_port:
         raise ValueError(f"--api-port and --video-port must differ, both are {cfg.api_port}")
     check_port_free(cfg.api_port, "--api-port")
@@ -145,7 +147,7 @@ def fly_config(cfg: DemoConfig, bag: Path) -> FlyConfig:
         link=LinkConfig(url=f"udpin://127.0.0.1:{cfg.api_port}", connect_timeout_s=30.0),
         video_url=f"jpeg+udp://127.0.0.1:{cfg.video_port}",
         depth_source="predicted", policy=cfg.policy, checkpoint=cfg.checkpoint, duration_s=cfg.duration_s,
-        seed=cfg.seed, bag=bag, video_open_timeout_s=30.0,
+        seed=cfg.seed, bag=bag, video_open_timeout_s=30.0, backend=cfg.backend,
     )
 
 
