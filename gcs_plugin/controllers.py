@@ -63,9 +63,9 @@ class NetworkController:
 
     def __init__(self, name: str, checkpoint: Path | None = None, int8: bool = False,
                  backend: str = "onnxruntime") -> None:
-        """``backend``: ``onnxruntime`` (the encoder pass traced into ONNX Runtime) or ``torch``; with
+        """``backend``: ``onnxruntime`` (the whole step traced into one ONNX Runtime call) or ``torch``; with
         ``int8`` the network stays in torch (its quantised layer does not trace)."""
-        from models.control.networks import IncrementalPolicy
+        from models.control.incremental import IncrementalPolicy
         from models.control.quantize import quantize_for_inference
         from models.control.trainer import load_policy
         from models.onnx_runtime import OnnxRuntimeError

@@ -69,7 +69,7 @@ class FlyConfig:
     depth_checkpoint: Path | None = None
     """Depth-network weights (default: the shipped ones)."""
     backend: str = "onnxruntime"
-    """Runtime of both networks: ``onnxruntime`` (depth ~3x, the controller's step ~1.4x torch at batch 1
+    """Runtime of both networks: ``onnxruntime`` (depth ~1.5-3x, the controller's step ~2x torch at batch 1
     on 2 cores, the same float32 arithmetic) or ``torch``; ``int8`` keeps the controller in torch."""
     duration_s: float = 60.0
     """Avoidance time before landing."""

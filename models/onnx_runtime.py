@@ -1,8 +1,9 @@
 """A frozen torch module run by ONNX Runtime: the inference backend of the shipped networks.
 
-Why: at batch 1 on this project's 2-core CPU, ONNX Runtime runs our depth generator about 3x and the
-controller's conv encoder about 2.5x faster than PyTorch eager, with the same float32 arithmetic
-(outputs agree to ~1e-6; ``uav-oa bench depth`` / ``bench control`` measure both in one run). The
+Why: at batch 1 on this project's 2-core CPU, ONNX Runtime runs our depth generator 1.5-2x faster
+than PyTorch eager (3-5x when other processes load the cores) and the controller's incremental step
+about 2x, with the same float32 arithmetic (outputs agree to ~1e-6; ``uav-oa bench depth`` /
+``bench control`` measure both in one run). The
 module is exported to ONNX in memory when it is loaded (``torch.onnx.export``, the TorchScript
 tracer), so the checkpoint stays the only file and is still read with ``weights_only=True``; the
 graph ONNX Runtime executes is the one we just traced from our own code, never a file's.
@@ -58,7 +59,8 @@ def _session_options(threads: int, spinning: bool) -> Any:
 class OnnxModule:
     """``module`` traced at the example inputs' shapes and run by an ONNX Runtime CPU session.
 
-    Call it with float32 numpy arrays of exactly those shapes; it returns the outputs as numpy arrays.
+    Call it with numpy arrays of exactly those shapes and dtypes; it returns the outputs as numpy
+    arrays. (Inputs the traced graph does not read are checked, then left out of the feed.)
     """
 
     def __init__(
@@ -79,6 +81,7 @@ class OnnxModule:
         self.what = what
         self.input_names = [f"input{i}" for i in range(len(example_inputs))]
         self.input_shapes = [tuple(x.shape) for x in example_inputs]
+        self.input_dtypes = [torch.empty(0, dtype=x.dtype).numpy().dtype for x in example_inputs]
         was_training = module.training
         module.eval()
         buf = io.BytesIO()
@@ -97,14 +100,16 @@ class OnnxModule:
             module.train(was_training)
         self.session = ort.InferenceSession(buf.getvalue(), _session_options(threads, spinning),
                                             providers=["CPUExecutionProvider"])
+        self._read = {i.name for i in self.session.get_inputs()}
         self.threads = threads
 
-    def __call__(self, *inputs: npt.NDArray[np.float32]) -> list[npt.NDArray[np.float32]]:
+    def __call__(self, *inputs: npt.NDArray[Any]) -> list[npt.NDArray[Any]]:
         if len(inputs) != len(self.input_names):
             raise ValueError(f"{self.what}: expected {len(self.input_names)} inputs, got {len(inputs)}")
-        feed: dict[str, npt.NDArray[np.float32]] = {}
-        for name, shape, x in zip(self.input_names, self.input_shapes, inputs, strict=True):
-            if x.shape != shape or x.dtype != np.float32:
-                raise ValueError(f"{self.what}: expected a float32 input of shape {shape}, got {x.dtype} {x.shape}")
-            feed[name] = x
+        feed: dict[str, npt.NDArray[Any]] = {}
+        for name, shape, dtype, x in zip(self.input_names, self.input_shapes, self.input_dtypes, inputs, strict=True):
+            if x.shape != shape or x.dtype != dtype:
+                raise ValueError(f"{self.what}: expected a {dtype} input of shape {shape}, got {x.dtype} {x.shape}")
+            if name in self._read:
+                feed[name] = x
         return [np.asarray(y) for y in self.session.run(None, feed)]

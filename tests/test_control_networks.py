@@ -10,13 +10,13 @@ import torch
 
 from flight.observation import History
 from models.control.attention import TemporalAttention, masked_softmax, temporal_attention
+from models.control.incremental import IncrementalPolicy
 from models.control.networks import (
     NETWORKS,
     DARQNConfig,
     DQNConfig,
     DRQNConfig,
     EncoderConfig,
-    IncrementalPolicy,
     QOutput,
     count_parameters,
     default_config,

@@ -14,8 +14,9 @@ import pytest
 import torch
 
 from models.control.errors import CheckpointError
+from models.control.incremental import IncrementalPolicy
 from models.control.memory_task import CueMemoryTask, MemoryTaskConfig, train_memory_task
-from models.control.networks import DRQNConfig, EncoderConfig, IncrementalPolicy, make_network
+from models.control.networks import DRQNConfig, EncoderConfig, make_network
 from models.control.replay import ReplayBuffer, ReplayConfig
 from models.control.schedule import EpsilonSchedule, linear_schedule
 from models.control.targets import double_q_target, dqn_target, dueling_aggregate, td_loss, td_target

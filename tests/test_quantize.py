@@ -11,7 +11,8 @@ from torch import nn
 
 from gcs_plugin.cli import main
 from gcs_plugin.controllers import make_controller, shipped_weights
-from models.control.networks import IncrementalPolicy, make_network
+from models.control.incremental import IncrementalPolicy
+from models.control.networks import make_network
 from models.control.quantize import (
     Int8Linear,
     action_agreement,

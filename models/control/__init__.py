@@ -15,6 +15,7 @@ package costs only torch.
 
 from models.control.attention import TemporalAttention, masked_softmax, temporal_attention
 from models.control.errors import CheckpointError, ControlError
+from models.control.incremental import IncrementalPolicy
 from models.control.networks import (
     D3QN,
     DARQN,
@@ -26,7 +27,6 @@ from models.control.networks import (
     DQNConfig,
     DRQNConfig,
     EncoderConfig,
-    IncrementalPolicy,
     QNetwork,
     QOutput,
     default_config,

@@ -3,8 +3,8 @@
 Measured in one run, with baselines from the same run so the speed-ups are ratios:
 
 * ``inference_hz[name]``: :meth:`IncrementalPolicy.step` calls per second (one new 84x84 frame each,
-  batch 1, float32) the way the plugin and ``uav-oa eval`` run it: on a CPU with the encoder pass in ONNX
-  Runtime (``backend`` says which; torch on a GPU). ``inference_hz_torch[name]``: the same step all in
+  batch 1, float32) the way the plugin and ``uav-oa eval`` run it: on a CPU with the whole step as one ONNX
+  Runtime call (``backend`` says which; torch on a GPU). ``inference_hz_torch[name]``: the same step all in
   PyTorch eager, as the trainer's rollouts run it; ``baseline.darqn_onnxruntime_speedup`` is the ratio.
   ``inference_hz_int8[name]``: torch with the encoder's big layer in int8 (:mod:`models.control.quantize`,
   CPU only); ``baseline.darqn_int8_speedup`` is its ratio to ``inference_hz_torch``. All three are timed
@@ -36,7 +36,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from models.control.networks import NETWORKS, IncrementalPolicy, count_parameters, make_network
+from models.control.incremental import IncrementalPolicy
+from models.control.networks import NETWORKS, count_parameters, make_network
 from models.control.quantize import int8_supported, quantize_for_inference
 from models.control.replay import ReplayBuffer, ReplayConfig
 from models.control.trainer import Learner, TrainConfig, resolve_device

@@ -35,9 +35,9 @@ import numpy.typing as npt
 import torch
 
 from flight.actions import Action
+from models.control.incremental import IncrementalPolicy
 from models.control.networks import (
     EncoderConfig,
-    IncrementalPolicy,
     NetworkConfig,
     default_config,
     make_network,

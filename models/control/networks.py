@@ -20,8 +20,9 @@ Memory semantics (the same in training and in flight): a recurrent network is a 
 window of the last L observations. Its LSTM starts from a zero state at the first valid observation
 of the window (zero start on every window, as the "bootstrapped random updates" of DRQN); it does not
 carry a state from beyond the window. That makes a stored sequence and the flying policy see exactly
-the same thing, so no burn-in is needed, and :class:`IncrementalPolicy` can reproduce the full-window
-forward exactly while paying one encoder pass and one batched LSTM step per new frame.
+the same thing, so no burn-in is needed, and :class:`models.control.incremental.IncrementalPolicy` can
+reproduce the full-window forward exactly while paying one encoder pass and one batched LSTM step per
+new frame.
 
 The paper gives the conv layers and the 84x84 input; the LSTM size r, attention size a and the FC
 size of the DARQN head are ours (config fields below). No I/O in this module.
@@ -33,17 +34,14 @@ import abc
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, NamedTuple
 
-import numpy as np
-import numpy.typing as npt
 import torch
 from torch import Tensor, nn
 
 from flight.actions import Action
 from flight.observation import HISTORY_LENGTH, OBS_SIZE
-from models.control.attention import TemporalAttention, attend
+from models.control.attention import TemporalAttention
 from models.control.serde import from_dict, to_dict
 from models.control.targets import dueling_aggregate
-from models.onnx_runtime import OnnxModule, check_backend
 
 N_ACTIONS = len(Action)
 """3: STRAIGHT, LEFT, RIGHT (the index contract of :mod:`flight.actions`)."""
@@ -377,122 +375,3 @@ def count_parameters(module: nn.Module) -> int:
 
 
 # ---- incremental inference ----------------------------------------------------------------------
-class IncrementalPolicy:
-    """One network flying one episode at a time: one new observation per :meth:`step`.
-
-    Keeps, across calls, the encoder features of the last L frames and the validity mask (as
-    :class:`flight.observation.History` would), so each step costs one encoder pass. For the recurrent
-    networks it also keeps a *bank* of LSTM states, row ``i`` started (from zero) at a different frame
-    of the window, all advanced together by one batched LSTM step per new frame: the row that started
-    at the window's first valid frame is exactly the zero-start state of the full-window forward, so
-    :meth:`step` equals ``network(frames, mask)`` on the same history (to float rounding; the tests
-    check 1e-5) at a cost of one encoder pass, one (L, 4r) LSTM step and, for DARQN, the attention over
-    cached per-frame keys ``U_a v_i + b_a``. Satisfies :class:`flight.policy.Policy` (``reset``/``act``).
-
-    With ``backend="torch"`` (the default) it reads the network's parameters on every call, so it stays
-    valid while the network trains. ``backend="onnxruntime"`` runs the encoder pass (about half of a DARQN
-    step in torch) as an ONNX Runtime session traced from the network at construction, ~2.5x faster at
-    batch 1 (:mod:`models.onnx_runtime`): a frozen snapshot, for flying and evaluating, CPU float32 only,
-    on one thread (a batch-1 step gains little from a second one and loses much when the cores are busy).
-    """
-
-    def __init__(self, network: QNetwork, backend: str = "torch") -> None:
-        self.network = network
-        p = next(network.parameters())
-        self.device, self.dtype = p.device, p.dtype
-        self.backend = check_backend(backend)
-        self.L = network.window
-        enc = network.config.encoder
-        self.obs_size = int(enc.obs_size)
-        self._m = int(enc.feature_dim)
-        self._r = int(getattr(network.config, "lstm_hidden", 0))
-        self._a = int(getattr(network.config, "attention_dim", 0))
-        self._rows = self.L if isinstance(network, DRQN) else max(self.L - 1, 0)
-        self._onnx_encoder: OnnxModule | None = None
-        if backend == "onnxruntime":
-            if self.device.type != "cpu" or self.dtype != torch.float32:
-                raise ValueError(f"the onnxruntime backend runs float32 networks on the CPU, got {self.dtype} "
-                                 f"on {self.device}; use backend='torch'")
-            n = self.obs_size
-            self._onnx_encoder = OnnxModule(network.encoder, [torch.zeros(1, 1, n, n)], threads=1,
-                                            what=f"{network.name} encoder")
-        self.reset()
-
-    def reset(self) -> None:
-        """Start an episode: empty window, zero LSTM states."""
-        kw: dict[str, Any] = {"device": self.device, "dtype": self.dtype}
-        self._t = 0
-        self._features = torch.zeros(self.L, self._m, **kw)  # (L, m), oldest first
-        self._keys = torch.zeros(self.L, self._a, **kw)  # (L, a), DARQN only
-        self._mask = torch.zeros(self.L, dtype=torch.bool, device=self.device)  # (L,)
-        self._h = torch.zeros(self._rows, self._r, **kw)  # (R, r): the last row started at the newest frame
-        self._c = torch.zeros(self._rows, self._r, **kw)
-        self._zero = torch.zeros(1, self._r, **kw)
-        self._valid = torch.ones(1, 1, dtype=torch.bool, device=self.device)
-
-    @property
-    def steps(self) -> int:
-        """Observations seen since :meth:`reset`."""
-        return self._t
-
-    def _as_frame(self, observation: npt.ArrayLike | Tensor) -> Tensor:
-        if isinstance(observation, Tensor):
-            x = observation.to(device=self.device, dtype=self.dtype)
-        else:
-            x = torch.from_numpy(np.ascontiguousarray(observation, dtype=np.float32)).to(self.device, self.dtype)
-        n = self.obs_size
-        if x.shape != (n, n):
-            raise ValueError(f"IncrementalPolicy expects one ({n}, {n}) observation, got {tuple(x.shape)}")
-        return x.reshape(1, 1, n, n)  # (B=1, T=1, H, W)
-
-    def _advance_bank(self, v: Tensor) -> None:
-        """Drop the oldest start, add a zero state starting now, advance every row by ``v`` (1, m)."""
-        if self._rows == 0:
-            return
-        cell = self.network.lstm
-        assert isinstance(cell, nn.LSTMCell)
-        h = torch.cat([self._h[1:], self._zero])  # (R, r)
-        c = torch.cat([self._c[1:], self._zero])
-        x_gates = torch.addmm(cell.bias_ih + cell.bias_hh, v, cell.weight_ih.T)  # (1, 4r): same input for all rows
-        gates = torch.addmm(x_gates, h, cell.weight_hh.T)  # (R, 4r), PyTorch's gate order i, f, g, o
-        i, f, g, o = gates.chunk(4, dim=1)
-        self._c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
-        self._h = torch.sigmoid(o) * torch.tanh(self._c)
-
-    def _encode(self, frame: Tensor) -> Tensor:
-        """(1, 1, H, W) -> (1, m): the one encoder pass of a step."""
-        if self._onnx_encoder is not None:
-            return torch.from_numpy(self._onnx_encoder(np.ascontiguousarray(frame.numpy()))[0])[:, 0]
-        return self.network.encode(frame)[:, 0]
-
-    def step(self, observation: npt.ArrayLike | Tensor) -> QOutput:
-        """Push the newest observation (H, W) and return the Q-values (1, A) for the window."""
-        net = self.network
-        with torch.inference_mode():
-            v = self._encode(self._as_frame(observation))  # (1, m)
-            t = self._t
-            self._t += 1
-            if not net.recurrent:
-                return net.head(v.unsqueeze(1), self._valid)
-            self._features = torch.cat([self._features[1:], v])  # (L, m)
-            self._mask = torch.cat([self._mask[1:], self._valid[0]])  # (L,)
-            if isinstance(net, DARQN):
-                self._keys = torch.cat([self._keys[1:], net.attention.keys(v)])  # (L, a)
-                # h_{t-1}: the row started at the window's first valid frame, advanced up to frame t-1
-                h_prev = self._zero if t == 0 else self._h[max(self.L - 1 - t, 0)].unsqueeze(0)  # (1, r)
-                phi, weights = attend(
-                    net.attention.query(h_prev),
-                    self._keys.unsqueeze(0),
-                    self._features.unsqueeze(0),
-                    self._mask.unsqueeze(0),
-                    net.attention.w,
-                )
-                self._advance_bank(v)
-                return QOutput(net.q_from_context(phi), weights, h_prev)
-            self._advance_bank(v)
-            h_t = self._h[max(self.L - 1 - t, 0)].unsqueeze(0)  # (1, r): h_t of the row started at the window
-            return QOutput(net.q(h_t), None, h_t)  # type: ignore[operator]
-
-    def act(self, observation: npt.ArrayLike | Tensor) -> Action:
-        """Greedy action for the newest observation (advances the state like :meth:`step`)."""
-        return Action(int(self.step(observation).q.argmax(dim=-1).item()))

@@ -89,8 +89,8 @@ from torch import Tensor
 
 from flight.reward import MAX_EPISODE_STEPS
 from models.control.errors import CheckpointError
+from models.control.incremental import IncrementalPolicy
 from models.control.networks import (
-    IncrementalPolicy,
     NetworkConfig,
     QNetwork,
     default_config,

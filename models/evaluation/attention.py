@@ -93,7 +93,7 @@ def find_moment(checkpoint: Path | None = None, world: str = "Env-6", seed: int 
     import torch
 
     from gcs_plugin.controllers import shipped_weights
-    from models.control.networks import IncrementalPolicy
+    from models.control.incremental import IncrementalPolicy
     from models.control.trainer import load_policy
     from sim.env import EnvConfig, UavOAEnv
     from sim.wrappers import DepthNoise

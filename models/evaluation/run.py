@@ -90,7 +90,7 @@ class _Agent:
             self._net: Any = None
         else:
             from gcs_plugin.controllers import shipped_weights
-            from models.control.networks import IncrementalPolicy
+            from models.control.incremental import IncrementalPolicy
             from models.control.trainer import load_policy
 
             path = checkpoint or shipped_weights(name)
