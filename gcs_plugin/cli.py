@@ -124,7 +124,9 @@ def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def _add_backend_option(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--backend", choices=("onnxruntime", "torch"), default="onnxruntime",
+    from models.onnx_runtime import BACKENDS, DEFAULT_BACKEND
+
+    p.add_argument("--backend", choices=BACKENDS, default=DEFAULT_BACKEND,
                    help="runtime of the depth and control networks (default onnxruntime: faster on a CPU)")
 
 

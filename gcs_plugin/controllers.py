@@ -15,6 +15,7 @@ import numpy.typing as npt
 from flight.actions import Action
 from flight.policy import make_baseline
 from gcs_plugin.errors import PluginError
+from models.onnx_runtime import DEFAULT_BACKEND
 
 POLICIES = ("darqn", "drqn", "d3qn", "dqn", "straight", "random")
 """Values of ``--policy``."""
@@ -62,7 +63,7 @@ class NetworkController:
     """A Q-network flown incrementally: one encoder pass per decision (``models.control``)."""
 
     def __init__(self, name: str, checkpoint: Path | None = None, int8: bool = False,
-                 backend: str = "onnxruntime") -> None:
+                 backend: str = DEFAULT_BACKEND) -> None:
         """``backend``: ``onnxruntime`` (the whole step traced into one ONNX Runtime call) or ``torch``; with
         ``int8`` the network stays in torch (its quantised layer does not trace)."""
         from models.control.incremental import IncrementalPolicy
@@ -102,7 +103,7 @@ class NetworkController:
 
 def make_controller(
     name: str, checkpoint: Path | None = None, seed: int | None = None, int8: bool = False,
-    backend: str = "onnxruntime",
+    backend: str = DEFAULT_BACKEND,
 ) -> Controller:
     """A controller by ``--policy`` name; networks load ``checkpoint`` (or the shipped weights).
 

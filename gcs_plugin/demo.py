@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any
 from gcs_plugin.controllers import NETWORK_POLICIES, POLICIES, make_controller, shipped_weights
 from gcs_plugin.errors import PluginError
 from gcs_plugin.sitl_child import SitlChild, sitl_command
+from models.onnx_runtime import DEFAULT_BACKEND
 
 if TYPE_CHECKING:  # the flight's modules load with the command, not with the parser (which reads the constants)
     from gcs_plugin.fly import FlightSummary, FlyConfig
@@ -70,7 +71,7 @@ class DemoConfig:
     """UDP port on 127.0.0.1 where MAVSDK listens and the SITL sends its offboard-API link."""
     video_port: int = DEMO_VIDEO_PORT
     """UDP port on 127.0.0.1 of the SITL's JPEG camera stream."""
-    backend: str = "onnxruntime"
+    backend: str = DEFAULT_BACKEND
     """Runtime of the depth and control networks (:attr:`gcs_plugin.fly.FlyConfig.backend`)."""
     sitl_ready_timeout_s: float = 120.0
     """Longest wait for the SITL child to say it is up."""

@@ -36,6 +36,7 @@ from gcs_plugin.pipeline import CommandGate, DecisionLoop, DecisionRecord, Depth
 from gcs_plugin.status_line import FpsMeter, StatusFields
 from gcs_plugin.supervision import SupervisorThread
 from gcs_plugin.video import FrameSource, check_frame
+from models.onnx_runtime import DEFAULT_BACKEND
 
 log = logging.getLogger(__name__)
 
@@ -68,7 +69,7 @@ class FlyConfig:
     ~99 % of steps; :mod:`models.control.quantize`). Off by default: control is ~1 ms of a ~20 ms frame."""
     depth_checkpoint: Path | None = None
     """Depth-network weights (default: the shipped ones)."""
-    backend: str = "onnxruntime"
+    backend: str = DEFAULT_BACKEND
     """Runtime of both networks: ``onnxruntime`` (depth ~1.5-3x, the controller's step ~2x torch at batch 1
     on 2 cores, the same float32 arithmetic) or ``torch``; ``int8`` keeps the controller in torch."""
     duration_s: float = 60.0

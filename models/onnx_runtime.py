@@ -17,15 +17,19 @@ from __future__ import annotations
 import io
 import warnings
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
-import torch
-from torch import nn
+
+if TYPE_CHECKING:  # torch is imported where a module is traced, so reading BACKENDS stays cheap (the CLI)
+    import torch
+    from torch import nn
 
 BACKENDS = ("onnxruntime", "torch")
 """Inference backends: ``onnxruntime`` (the default where a network is frozen) or ``torch`` (eager)."""
+DEFAULT_BACKEND = "onnxruntime"
+"""What the plugin, ``uav-oa eval`` and the benchmarks run the shipped networks on."""
 
 OPSET = 17
 
@@ -71,6 +75,8 @@ class OnnxModule:
         spinning: bool = False,
         what: str = "network",
     ) -> None:
+        import torch
+
         if threads < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
         try:

@@ -63,11 +63,9 @@ class StepGraph(nn.Module):
     ) -> tuple[Tensor, ...]:
         net = self.network
         v = net.encode(frame)[:, 0]  # (1, m)
-        L = self.window
-        no_attention = v.new_zeros(1, L)
         if not net.recurrent:
             out = net.head(v.unsqueeze(1), torch.ones((1, 1), dtype=torch.bool))  # the newest frame only
-            return out.q, no_attention, v.new_zeros(1, self.hidden_size), features, keys, mask, h, c
+            return out.q, v.new_zeros(1, self.window), v.new_zeros(1, self.hidden_size), features, keys, mask, h, c
         features = torch.cat([features[1:], v])  # (L, m)
         mask = torch.cat([mask[1:], torch.ones_like(mask[:1])])  # (L,)
         if isinstance(net, DARQN):
@@ -80,7 +78,7 @@ class StepGraph(nn.Module):
             return net.q_from_context(phi), weights, h_prev, features, keys, mask, h, c
         h, c = self._advance_bank(v, h, c)
         h_t = h.index_select(0, row)  # (1, r): h_t of the row started at the window's first valid frame
-        return net.q(h_t), no_attention, h_t, features, keys, mask, h, c  # type: ignore[operator]
+        return net.q(h_t), v.new_zeros(1, self.window), h_t, features, keys, mask, h, c  # type: ignore[operator]
 
 
 class IncrementalPolicy:
@@ -109,15 +107,16 @@ class IncrementalPolicy:
         self._a = int(getattr(network.config, "attention_dim", 0))
         self._rows = self.L if isinstance(network, DRQN) else max(self.L - 1, 0) if network.recurrent else 0
         self._graph = StepGraph(network)
+        # the bank row StepGraph reads at step t, for t = 0..L (it stays put from there on)
+        self._rows_by_step = [self._row(t) for t in range(self.L + 1)]
+        self.reset()
         self._onnx: OnnxModule | None = None
         if backend == "onnxruntime":
             if self.device.type != "cpu" or self.dtype != torch.float32:
                 raise ValueError(f"the onnxruntime backend runs float32 networks on the CPU, got {self.dtype} "
                                  f"on {self.device}; use backend='torch'")
-            self.reset()
-            example = [torch.zeros(1, 1, self.obs_size, self.obs_size), *self._state, self._row(1)]
+            example = [torch.zeros(1, 1, self.obs_size, self.obs_size), *self._state, self._rows_by_step[1]]
             self._onnx = OnnxModule(self._graph, example, threads=1, what=f"{network.name} step")
-        self.reset()
 
     def reset(self) -> None:
         """Start an episode: empty window, zero LSTM states."""
@@ -158,7 +157,7 @@ class IncrementalPolicy:
         """Push the newest observation (H, W) and return the Q-values (1, A) for the window."""
         net = self.network
         with torch.inference_mode():
-            inputs = [self._as_frame(observation), *self._state, self._row(self._t)]
+            inputs = [self._as_frame(observation), *self._state, self._rows_by_step[min(self._t, self.L)]]
             if self._onnx is not None:
                 arrays = self._onnx(*(np.ascontiguousarray(x.numpy()) for x in inputs))
                 out = [torch.from_numpy(a) for a in arrays]

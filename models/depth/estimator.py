@@ -4,7 +4,7 @@ The frame (``uint8 (H, W, 3)``, RGB order, the camera model's size) is area-resi
 generator's square input -- the squash that keeps both fields of view, exactly how the training
 pairs were made -- run through the generator in eval mode (BatchNorm running statistics, no
 dropout: a deterministic estimate rather than pix2pix's sampled one), by ONNX Runtime by default
-(about 3x PyTorch eager at batch 1 on 2 cores, the same float32 result: :mod:`models.onnx_runtime`)
+(2-3x PyTorch eager at batch 1 on 2 cores, the same float32 result: :mod:`models.onnx_runtime`)
 or by torch under ``torch.inference_mode``, and the depth is resized back to the camera's size
 (bilinear). Output: float32 metres, every pixel
 in the valid range 0.3-10 m (far/unknown reads as 10 m, as in the controller's observation).
@@ -26,7 +26,7 @@ from flight.camera import CameraModel
 from models.depth.checkpoint import generator_from_checkpoint, load_checkpoint
 from models.depth.errors import DepthCheckpointError, DepthInputError
 from models.depth.networks import UNetGenerator, denormalize_depth
-from models.onnx_runtime import OnnxModule, check_backend
+from models.onnx_runtime import DEFAULT_BACKEND, OnnxModule, check_backend
 
 F32 = npt.NDArray[np.float32]
 
@@ -45,7 +45,7 @@ class DepthEstimator:
         camera: CameraModel | None = None,
         threads: int | None = None,
         meta: dict[str, Any] | None = None,
-        backend: str = "onnxruntime",
+        backend: str = DEFAULT_BACKEND,
     ) -> None:
         """``threads`` sets torch's (process-wide) intra-op threads and the ONNX Runtime session's;
         None leaves torch's as they are and gives the session as many. ``backend``: ``onnxruntime``
@@ -73,7 +73,7 @@ class DepthEstimator:
         path: str | os.PathLike[str] | None = None,
         camera: CameraModel | None = None,
         threads: int | None = None,
-        backend: str = "onnxruntime",
+        backend: str = DEFAULT_BACKEND,
     ) -> DepthEstimator:
         """From a depth checkpoint (default: the shipped weights), loaded with ``weights_only=True``.
 
@@ -85,7 +85,6 @@ class DepthEstimator:
             raise DepthCheckpointError(f"no shipped depth weights at {p}; train with `uav-oa train depth` "
                                        "or pass a checkpoint")
         ckpt = load_checkpoint(p)
-        check_backend(backend)
         return cls(generator_from_checkpoint(ckpt, str(p)), camera, threads, ckpt.get("meta", {}), backend)
 
     @property

@@ -95,6 +95,7 @@ def find_moment(checkpoint: Path | None = None, world: str = "Env-6", seed: int 
     from gcs_plugin.controllers import shipped_weights
     from models.control.incremental import IncrementalPolicy
     from models.control.trainer import load_policy
+    from models.onnx_runtime import DEFAULT_BACKEND
     from sim.env import EnvConfig, UavOAEnv
     from sim.wrappers import DepthNoise
 
@@ -102,7 +103,7 @@ def find_moment(checkpoint: Path | None = None, world: str = "Env-6", seed: int 
     path = checkpoint or shipped_weights("darqn")
     if not path.exists():
         raise FileNotFoundError(f"attention figure: no DARQN weights at {path}; pass --checkpoint darqn=PATH")
-    policy = IncrementalPolicy(load_policy(path, algo="darqn"), backend="onnxruntime")
+    policy = IncrementalPolicy(load_policy(path, algo="darqn"), backend=DEFAULT_BACKEND)
     base = UavOAEnv(world, EnvConfig(max_episode_steps=max_episode_steps))
     env: Any = DepthNoise(base) if noise else base
     if len(base.crowd) == 0:

@@ -92,11 +92,12 @@ class _Agent:
             from gcs_plugin.controllers import shipped_weights
             from models.control.incremental import IncrementalPolicy
             from models.control.trainer import load_policy
+            from models.onnx_runtime import DEFAULT_BACKEND
 
             path = checkpoint or shipped_weights(name)
             if not path.exists():
                 raise FileNotFoundError(f"eval: no weights for {name!r} at {path}; pass --checkpoint {name}=PATH")
-            self._net = IncrementalPolicy(load_policy(path, algo=name), backend="onnxruntime")  # as the plugin flies it
+            self._net = IncrementalPolicy(load_policy(path, algo=name), backend=DEFAULT_BACKEND)  # as it flies
             self._baseline = None
         self.last_attention: np.ndarray | None = None
 
