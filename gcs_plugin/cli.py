@@ -245,6 +245,12 @@ def _positive(name: str, value: int) -> int:
     return value
 
 
+def _non_negative(name: str, value: int) -> int:
+    if value < 0:
+        raise ValueError(f"--{name} must be >= 0, got {value}")
+    return value
+
+
 def _dispatch(args: argparse.Namespace) -> int:
     depth_main = getattr(args, "depth_main", None)
     if depth_main is not None:  # uav-oa train/dataset/bench depth, uav-oa depth ...
@@ -323,7 +329,8 @@ def _dispatch(args: argparse.Namespace) -> int:
         if args.depth_checkpoint is not None and not args.predicted_depth:
             raise ValueError("--depth-checkpoint needs --predicted-depth (only then does a depth network fly)")
         ecfg = EvalConfig(policies=tuple(args.policy), worlds=tuple(args.world),
-                          episodes=_positive("episodes", args.episodes), seed=args.seed, noise=not args.clean,
+                          episodes=_positive("episodes", args.episodes), seed=_non_negative("seed", args.seed),
+                          noise=not args.clean,
                           predicted_depth=args.predicted_depth, depth_checkpoint=args.depth_checkpoint,
                           checkpoints=checkpoints, energy=not args.no_energy, progress=not args.no_progress,
                           energy_episodes=_positive("energy-episodes", args.energy_episodes),

@@ -32,7 +32,8 @@ class CalibrateConfig:
     episodes: int = 50
     """Episodes per (policy, world)."""
     seed: int = 0
-    """Base seed: episode i of a world is reset with ``seed + i``; the random policy uses ``seed``."""
+    """Base seed: episode i of a world is reset with :func:`sim.episodes.evaluation_episode_seed` ``(seed, i)``;
+    the random policy uses ``seed``."""
     worlds: tuple[str, ...] = TEST_WORLDS
     policies: tuple[str, ...] = ("straight", "random")
     tolerance: float = 0.5

@@ -1,6 +1,9 @@
 """Fly whole episodes with a policy: the one loop behind calibration, evaluation and depth checks.
 
-Episode ``i`` resets with seed ``seed + i``, so every policy meets the same start poses.
+Episode ``i`` of base seed ``s`` resets with :func:`evaluation_episode_seed` ``(s, i) = s * 1_000_000 + i``,
+so every policy meets the same start poses, and two base seeds never share one: with ``s + i``, seed 1's
+20 episodes were 20 of seed 0's 200, and a "reproduction with another seed" re-flew the same starts.
+Seed 0 flies episodes 0, 1, 2, ... as it always did, so results flown with seed 0 stay valid.
 """
 
 from __future__ import annotations
@@ -8,6 +11,22 @@ from __future__ import annotations
 import math
 import sys
 from typing import Any, NamedTuple, Protocol
+
+EPISODE_SEED_STRIDE = 1_000_000
+"""Room for this many episodes per base seed before two base seeds' episode seeds would meet."""
+
+
+def evaluation_episode_seed(seed: int, index: int) -> int:
+    """The env reset seed of episode ``index`` under base seed ``seed`` (pure).
+
+    Raises:
+        ValueError: a negative seed, or an index outside ``[0, EPISODE_SEED_STRIDE)``.
+    """
+    if seed < 0:
+        raise ValueError(f"evaluation seed must be >= 0, got {seed}")
+    if not 0 <= index < EPISODE_SEED_STRIDE:
+        raise ValueError(f"episode index must be in [0, {EPISODE_SEED_STRIDE}), got {index}")
+    return seed * EPISODE_SEED_STRIDE + index
 
 
 class EpisodePolicy(Protocol):
@@ -44,7 +63,7 @@ def fly_episodes(
 
     results = []
     for i in tqdm(range(episodes), desc=label, file=sys.stderr, leave=False, disable=not progress):
-        obs, info = env.reset(seed=seed + i)
+        obs, info = env.reset(seed=evaluation_episode_seed(seed, i))
         policy.reset()
         start = info.get("position")
         steps = straight = 0

@@ -166,3 +166,48 @@ def test_bad_world_or_checkpoint_fails_before_any_shard_is_flown(
     assert ("Env-9" if bad == "world" else "nope.pt") in err
     assert "eval: straight in" not in err
     assert not (tmp_path / "out").exists()
+
+
+def test_each_base_seed_flies_its_own_start_poses() -> None:
+    """Episode seeds of two base seeds never meet (with ``seed + i``, seed 1's 20 episodes were 20 of seed 0's
+    200, so a "reproduction with another seed" re-flew the table's own starts); seed 0 keeps 0, 1, 2, ..."""
+    from sim.episodes import EPISODE_SEED_STRIDE, evaluation_episode_seed
+
+    assert [evaluation_episode_seed(0, i) for i in range(5)] == [0, 1, 2, 3, 4]  # the shipped table's episodes
+    table = {evaluation_episode_seed(0, i) for i in range(200)}
+    for s in (1, 2, 7):
+        assert table.isdisjoint(evaluation_episode_seed(s, i) for i in range(200))
+    seed1 = {evaluation_episode_seed(1, i) for i in range(20)}
+    assert seed1.isdisjoint(evaluation_episode_seed(2, i) for i in range(20))
+    for seed, index in ((-1, 0), (0, -1), (0, EPISODE_SEED_STRIDE)):
+        with pytest.raises(ValueError):
+            evaluation_episode_seed(seed, index)
+
+
+@pytest.mark.parametrize("seed", [0, 4])
+def test_shards_flown_under_the_old_episode_seeds_are_flown_again(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], seed: int
+) -> None:
+    """A shard without ``first_episode_seed`` was flown from ``seed + i``: still right for seed 0, stale for others."""
+    argv = ["eval", "--policy", "straight", "--world", "Env-5", "--episodes", "2", "--seed", str(seed), "--no-energy",
+            "--out", str(tmp_path), "--no-progress", "--max-steps", "20"]
+    assert main(argv) == 0
+    (shard_path,) = (tmp_path / "shards").rglob("straight__Env-5.json")
+    shard = json.loads(shard_path.read_text())
+    assert shard["first_episode_seed"] == seed * 1_000_000
+    del shard["first_episode_seed"]  # as written before the key existed
+    shard_path.write_text(json.dumps(shard))
+    capsys.readouterr()
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    flown_again = "first_episode_seed" in json.loads(shard_path.read_text())
+    assert flown_again == (seed != 0)
+    assert ("other start poses" in err) == (seed != 0)
+
+
+def test_a_negative_seed_is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rc = main(["eval", "--policy", "straight", "--world", "Env-5", "--episodes", "1", "--seed", "-1", "--no-energy",
+               "--out", str(tmp_path / "out")])
+    assert rc == 2
+    assert "--seed" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()

@@ -89,7 +89,8 @@ class AttentionMoment:
 def find_moment(checkpoint: Path | None = None, world: str = "Env-6", seed: int = 0, max_episodes: int = 30,
                 noise: bool = True, rule: CrossingRule | None = None,
                 max_episode_steps: int = 1000) -> AttentionMoment:
-    """Fly DARQN episodes (seeds ``seed``, ``seed + 1``, ...) until a person crosses in front."""
+    """Fly DARQN episodes (:func:`sim.episodes.evaluation_episode_seed` ``(seed, 0)``, ``(seed, 1)``, ...) until a
+    person crosses in front."""
     import torch
 
     from gcs_plugin.controllers import shipped_weights
@@ -97,6 +98,7 @@ def find_moment(checkpoint: Path | None = None, world: str = "Env-6", seed: int 
     from models.control.trainer import load_policy
     from models.onnx_runtime import DEFAULT_BACKEND
     from sim.env import EnvConfig, UavOAEnv
+    from sim.episodes import evaluation_episode_seed
     from sim.wrappers import DepthNoise
 
     rule = rule or CrossingRule()
@@ -112,7 +114,7 @@ def find_moment(checkpoint: Path | None = None, world: str = "Env-6", seed: int 
     best_dist = math.inf
     try:
         for ep in range(max_episodes):
-            obs, _ = env.reset(seed=seed + ep)
+            obs, _ = env.reset(seed=evaluation_episode_seed(seed, ep))
             policy.reset()
             window: list[np.ndarray] = []
             for step in range(max_episode_steps):
@@ -134,7 +136,7 @@ def find_moment(checkpoint: Path | None = None, world: str = "Env-6", seed: int 
                         nearer = fwd > 0 and abs(left) < rule.lateral_m and dist < best_dist
                         if score is None and not nearer:
                             continue
-                        moment = AttentionMoment(world, seed + ep, step, np.stack(window),
+                        moment = AttentionMoment(world, evaluation_episode_seed(seed, ep), step, np.stack(window),
                                                  att[0].detach().cpu().numpy().astype(np.float64), q, action,
                                                  score is not None, fwd, left)
                         if score is not None:

@@ -2,7 +2,8 @@
 
 * Steps until collision: each policy (straight, random, dqn, d3qn, drqn, darqn) in each test world
   Env-1..Env-6, ``episodes`` episodes each (default 200); episode ``i`` resets with seed
-  ``seed + i`` so every policy meets the same start poses. The controller sees the paper's noisy
+  ``seed * 1_000_000 + i`` (:func:`sim.episodes.evaluation_episode_seed`) so every policy meets the same
+  start poses and another ``seed`` flies other ones. The controller sees the paper's noisy
   depth (``noise=True``, default), clean depth, or the shipped depth network's depth from the rendered
   camera (``predicted_depth``: what ``uav-oa fly`` flies on). Episodes that reach the 1000-step truncation count
   as 1000 and are reported as ``truncated``.
@@ -36,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from flight.metrics import flight_metrics
+from sim.episodes import evaluation_episode_seed
 
 BASELINES = ("straight", "random")
 """Policies without weights."""
@@ -168,8 +170,13 @@ def fingerprint(policy: str, cfg: EvalConfig) -> dict[str, str | None]:
     return {"weights": weights, "depth_weights": depth}
 
 
-def _load_shard(path: Path, expected: dict[str, str | None]) -> dict[str, Any] | None:
-    """A finished shard that still matches ``expected``, else None (missing, unreadable or stale)."""
+def _load_shard(path: Path, expected: dict[str, str | None], seed: int) -> dict[str, Any] | None:
+    """A finished shard that still matches ``expected`` and was flown from base ``seed``'s episode seeds,
+    else None (missing, unreadable or stale).
+
+    A shard records its first episode's reset seed (``first_episode_seed``). Shards older than that key
+    were flown with ``seed + i``: the same episodes for seed 0, other ones for any other seed, which are
+    therefore flown again."""
     if not path.exists():
         return None
     try:
@@ -180,6 +187,11 @@ def _load_shard(path: Path, expected: dict[str, str | None]) -> dict[str, Any] |
     if shard.get("fingerprint") != expected:
         print(f"eval: {path.name} was flown with other weights ({shard.get('fingerprint')} vs {expected}); "
               "flying it again", file=sys.stderr)
+        return None
+    first = shard.get("first_episode_seed", seed)  # older shards: seed + 0
+    if first != evaluation_episode_seed(seed, 0):
+        print(f"eval: {path.name} was flown from other start poses (episode seeds from {first}); flying it again",
+              file=sys.stderr)
         return None
     return shard
 
@@ -199,7 +211,7 @@ def steps_shard(policy: str, world: str, cfg: EvalConfig, weights: dict[str, str
             "collided": [r.collided for r in results], "distance_m": [round(r.distance_m, 3) for r in results],
             "reach_m": [round(r.reach_m, 3) for r in results],
             "straight_fraction": [round(r.straight_fraction, 4) for r in results], "seed": cfg.seed,
-            "noise": cfg.noise, "fingerprint": weights}
+            "first_episode_seed": evaluation_episode_seed(cfg.seed, 0), "noise": cfg.noise, "fingerprint": weights}
 
 
 def energy_shard(policy: str, cfg: EvalConfig, weights: dict[str, str | None]) -> dict[str, Any]:
@@ -209,7 +221,7 @@ def energy_shard(policy: str, cfg: EvalConfig, weights: dict[str, str | None]) -
     runs = []
     try:
         for i in range(cfg.energy_episodes):
-            obs, info = env.reset(seed=cfg.seed + i)
+            obs, info = env.reset(seed=evaluation_episode_seed(cfg.seed, i))
             agent.reset()
             positions, actions = [info["position"]], []
             while True:
@@ -226,7 +238,8 @@ def energy_shard(policy: str, cfg: EvalConfig, weights: dict[str, str | None]) -
                          "path": np.asarray(positions)[:, :2].round(3).tolist()})
     finally:
         env.close()
-    return {"policy": policy, "runs": runs, "fingerprint": weights}
+    return {"policy": policy, "runs": runs, "first_episode_seed": evaluation_episode_seed(cfg.seed, 0),
+            "fingerprint": weights}
 
 
 CIRCLE_REACH_M = 3.0
@@ -374,7 +387,7 @@ def run(cfg: EvalConfig, out: Path) -> dict[str, Any]:
         expected = prints[policy]
         for world in cfg.worlds:
             path = shard_dir / f"{policy}__{world}.json"
-            done = _load_shard(path, expected)
+            done = _load_shard(path, expected, cfg.seed)
             if done is not None:
                 shards.append(done)
                 continue
@@ -386,7 +399,7 @@ def run(cfg: EvalConfig, out: Path) -> dict[str, Any]:
     if cfg.energy:
         for policy in cfg.policies:
             path = shard_dir / f"{policy}__Hallway-energy.json"
-            done = _load_shard(path, prints[policy])
+            done = _load_shard(path, prints[policy], cfg.seed)
             if done is not None:
                 energy.append(done)
                 continue
