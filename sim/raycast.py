@@ -1027,6 +1027,27 @@ def render_rgbd(
     return rgb, depth
 
 
+def render_rgbd_hits(
+    grid: SceneGrid,
+    dynamic_prims: np.ndarray,
+    planes: np.ndarray,
+    light: np.ndarray,
+    origin: np.ndarray,
+    rotation: np.ndarray,
+    rays: np.ndarray,
+    max_range_m: float,
+) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.float32], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """:func:`render_rgbd` plus what each pixel's ray hit: ``source`` (``SRC_*``) and ``row`` (into the
+    planes, ``grid.prims`` or ``dynamic_prims``; -1 on a miss), both (H, W). The image and depth are
+    the same as :func:`render_rgbd`'s (labels for :mod:`sim.surfaces`)."""
+    h, w = np.asarray(rays).shape[:2]
+    ids = np.zeros((h, w, 3), dtype=np.int64)
+    geo = np.zeros((h, w, 4), dtype=np.float64)
+    rgb, depth = _render(grid, True, dynamic_prims, planes, light, origin, rotation, rays, max_range_m, (ids, geo))
+    assert rgb is not None
+    return rgb, depth, np.ascontiguousarray(ids[..., 0]), np.ascontiguousarray(ids[..., 1])
+
+
 def cast_ray(
     grid: SceneGrid,
     dynamic_prims: np.ndarray,

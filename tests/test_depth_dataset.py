@@ -135,3 +135,40 @@ def test_split_writer_and_clear_errors(tmp_path: Path) -> None:
     (tmp_path / "s" / "shard-00000.npz").unlink()
     with pytest.raises(DepthDatasetError, match="missing"):
         load_split(tmp_path / "s")
+
+
+def test_exported_views_carry_their_surface_labels(exported: Path) -> None:
+    """Every pixel's label (sim.surfaces) rides along with its depth, through the augmentation's crop and flip."""
+    from sim.surfaces import FLOOR, NONE, SURFACES, WALL
+
+    full = load_split(exported / "aug")
+    assert full.surface is not None and full.surface.shape == full.depth_mm.shape and full.surface.dtype == np.uint8
+    assert int(full.surface.max()) < len(SURFACES)
+    valid = full.depth_mm >= 300
+    assert np.all(full.surface[valid] != NONE)  # a return within range hit something
+    assert (full.surface == FLOOR).any() and (full.surface == WALL).any()
+    spread = load_split(exported / "aug", limit=3, spread=True)
+    assert spread.surface is not None and np.array_equal(spread.surface, full.surface[[0, 4, 7]])
+
+
+def test_splits_without_labels_still_load(tmp_path: Path) -> None:
+    with SplitWriter(tmp_path / "s", "mine", worlds=("office",)) as w:
+        w.add(np.zeros((8, 8, 3), np.uint8), np.full((8, 8), 2.0))
+    assert load_split(tmp_path / "s").surface is None
+    w = SplitWriter(tmp_path / "t", "t", ("x",))
+    w.add(np.zeros((8, 8, 3), np.uint8), np.full((8, 8), 2.0), surface=np.ones((8, 8), np.uint8))
+    with pytest.raises(DepthDatasetError, match="every pair of a split or for none"):
+        w.add(np.zeros((8, 8, 3), np.uint8), np.full((8, 8), 2.0))
+    with pytest.raises(DepthDatasetError, match="uint8"):
+        w.add(np.zeros((8, 8, 3), np.uint8), np.full((8, 8), 2.0), surface=np.ones((8, 8)))
+
+
+def test_labels_follow_the_depth_through_zoom_crop_and_flip() -> None:
+    from models.depth.augment import geometric, geometric_labels
+
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 255, (24, 32, 3), dtype=np.uint8)
+    labels = rng.integers(0, 6, (24, 32)).astype(np.uint8)
+    for p in (IDENTITY, AugmentParams(True, 1.25, 0.3, 0.8, 1.0, 1.0, 1.0, 1.0, (0, 1, 2, 3))):
+        _, as_depth = geometric(rgb, labels.astype(np.float32), 16, p)  # depth is resized nearest-neighbour too
+        assert np.array_equal(geometric_labels(labels, 16, p), as_depth.astype(np.uint8))

@@ -66,3 +66,46 @@ def test_no_valid_pixel_gives_nan() -> None:
 def test_shape_mismatch_is_an_error() -> None:
     with pytest.raises(ValueError, match="shape"):
         depth_metrics(np.ones(3), np.ones(4))
+
+
+def test_delta1_by_surface_and_the_wall_filled_views() -> None:
+    """Two views: one all wall (the first row read 2x too far), one floor + ceiling; counts by hand."""
+    from sim.surfaces import CEILING, FLOOR, SURFACES, WALL
+
+    true = np.full((2, 2, 4), 2.0)
+    pred = true.copy()
+    pred[0, 0, :] = 4.0  # 4 of the wall view's 8 pixels wrong
+    pred[1, 1, 3] = 3.0  # 1 of the floor pixels wrong
+    labels = np.zeros((2, 2, 4), dtype=np.uint8)
+    labels[0] = WALL
+    labels[1, 0], labels[1, 1] = CEILING, FLOOR
+    true[1, 0, 0] = np.inf  # an invalid ceiling pixel: counted nowhere
+    m = depth_metrics(pred, true, surface=labels)
+    assert m.n_valid == 15 and m.delta1 == pytest.approx(10 / 15)
+    s = m.delta1_by_surface
+    assert list(s) == list(SURFACES[1:])
+    assert s["wall"] == {"share": pytest.approx(8 / 15), "delta1": 0.5}
+    assert s["floor"]["delta1"] == pytest.approx(3 / 4)
+    assert s["ceiling"] == {"share": pytest.approx(3 / 15), "delta1": 1.0}
+    assert math.isnan(s["person"]["delta1"]) and s["person"]["share"] == 0.0
+    assert m.wall_filled == {"views": 1.0, "share": pytest.approx(8 / 15), "delta1": 0.5,
+                             "delta1_rest": pytest.approx(6 / 7)}
+    unlabelled = depth_metrics(pred, true)
+    assert unlabelled.delta1_by_surface == {} and unlabelled.wall_filled is None
+
+
+def test_surface_labels_must_match_and_be_given_throughout() -> None:
+    acc = MetricAccumulator()
+    t = np.full((4, 4), 2.0)
+    with pytest.raises(ValueError, match="surface labels"):
+        acc.add(t, t, np.zeros((4, 3), dtype=np.uint8))
+    acc.add(t, t, np.zeros((4, 4), dtype=np.uint8))
+    with pytest.raises(ValueError, match="some images and not for others"):
+        acc.add(t, t)
+
+
+def test_metrics_name_the_surfaces_as_the_simulator_does() -> None:
+    from models.depth import metrics
+    from sim.surfaces import SURFACES, WALL
+
+    assert metrics._SURFACE_NAMES == SURFACES and metrics._WALL == WALL

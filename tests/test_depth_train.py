@@ -28,8 +28,10 @@ GCFG = GeneratorConfig(input_size=32, base_filters=8)
 DCFG = DiscriminatorConfig(base_filters=4)
 
 
-def _synthetic(split_dir: Path, n: int, seed: int, worlds: tuple[str, ...] = ("Synthetic",)) -> Path:
-    """Smooth random images whose brightness encodes (log) depth: a mapping a tiny U-Net learns fast."""
+def _synthetic(split_dir: Path, n: int, seed: int, worlds: tuple[str, ...] = ("Synthetic",),
+               labels: bool = False) -> Path:
+    """Smooth random images whose brightness encodes (log) depth: a mapping a tiny U-Net learns fast;
+    ``labels``: the far half of each view labelled wall, the rest floor (sim.surfaces)."""
     rng = np.random.default_rng(seed)
     with SplitWriter(split_dir, split_dir.name, worlds) as w:
         for _ in range(n):
@@ -38,7 +40,8 @@ def _synthetic(split_dir: Path, n: int, seed: int, worlds: tuple[str, ...] = ("S
             depth = 0.3 * (10.0 / 0.3) ** g
             tint = rng.uniform(0.6, 1.0, 3)
             rgb = np.clip(g[..., None] * tint * 255.0, 0, 255).astype(np.uint8)
-            w.add(rgb, depth.astype(np.float32))
+            surface = np.where(g > 0.5, 3, 1).astype(np.uint8) if labels else None
+            w.add(rgb, depth.astype(np.float32), surface=surface)
     return split_dir
 
 
@@ -176,7 +179,7 @@ def test_evaluate_writes_the_papers_table(data: Path, tmp_path: Path) -> None:
     for name in ("train", "val"):
         (root / name).symlink_to(data / name)
     _synthetic(root / "shift_test", 8, 3)
-    _synthetic(root / "test", 8, 4, worlds=("Env-1", "Env-2"))
+    _synthetic(root / "test", 8, 4, worlds=("Env-1", "Env-2"), labels=True)
     src = train(_cfg(root, tmp_path / "run", 3), GCFG, DCFG, progress=False).last
     result = evaluate(EvalConfig(checkpoint=str(src), finetuned=None, data_dir=str(root), threads=1), progress=False)
     rows = result["table"]
@@ -188,6 +191,10 @@ def test_evaluate_writes_the_papers_table(data: Path, tmp_path: Path) -> None:
     md, js = write_report(result, tmp_path / "eval")
     assert "| Training set | Testing set |" in md.read_text() and "n/a" in markdown(result)
     assert json.loads(js.read_text())["table"][1]["training_set"] == "Depth-* (same training)"
+    env = result["test_worlds"]["depth"]["all"]  # the labelled test split: where the error lies, by surface
+    assert 0 < env["delta1_by_surface"]["wall"]["share"] < 1 and env["wall_filled"]["views"] >= 0
+    assert "wall-filled views" in md.read_text()
+    assert result["table"][0]["test"]["wall_filled"] is None  # the unlabelled held-out split
     # the sample grid: one row (RGB | predicted | true) per test world present, read back as an image
     import cv2
 

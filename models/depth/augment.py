@@ -20,6 +20,7 @@ Photometry (RGB only; PIL ``ImageEnhance`` semantics, in random order, factors ~
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -90,18 +91,32 @@ def resize_pair(rgb: U8, depth: F32, width: int, height: int) -> tuple[U8, F32]:
     return np.ascontiguousarray(r, dtype=np.uint8), np.ascontiguousarray(d, dtype=np.float32)
 
 
-def geometric(rgb: U8, depth: F32, size: int, p: AugmentParams) -> tuple[U8, F32]:
-    """Native frame -> (size, size) pair after the zoom, crop and flip of ``p``."""
-    big = max(size, round(size * p.scale))
-    r, d = resize_pair(rgb, depth, big, big)
-    margin = big - size
+def _zoomed_side(size: int, p: AugmentParams) -> int:
+    return max(size, round(size * p.scale))
+
+
+def _crop_flip(x: npt.NDArray[Any], size: int, p: AugmentParams) -> npt.NDArray[Any]:
+    """The crop and flip of ``p`` on a frame already zoomed to :func:`_zoomed_side`."""
+    margin = x.shape[0] - size
     x0 = min(margin, int(p.crop_x * (margin + 1)))
     y0 = min(margin, int(p.crop_y * (margin + 1)))
-    r = r[y0 : y0 + size, x0 : x0 + size]
-    d = d[y0 : y0 + size, x0 : x0 + size]
-    if p.flip:
-        r, d = r[:, ::-1], d[:, ::-1]
-    return np.ascontiguousarray(r), np.ascontiguousarray(d)
+    x = x[y0 : y0 + size, x0 : x0 + size]
+    return np.ascontiguousarray(x[:, ::-1] if p.flip else x)
+
+
+def geometric(rgb: U8, depth: F32, size: int, p: AugmentParams) -> tuple[U8, F32]:
+    """Native frame -> (size, size) pair after the zoom, crop and flip of ``p``."""
+    big = _zoomed_side(size, p)
+    r, d = resize_pair(rgb, depth, big, big)
+    return _crop_flip(r, size, p), _crop_flip(d, size, p)
+
+
+def geometric_labels(labels: U8, size: int, p: AugmentParams) -> U8:
+    """A native per-pixel label map (:mod:`sim.surfaces`) through the same zoom, crop and flip as
+    :func:`geometric`'s depth (nearest-neighbour), so each label stays on its depth pixel."""
+    big = _zoomed_side(size, p)
+    resized = cv2.resize(np.ascontiguousarray(labels, dtype=np.uint8), (big, big), interpolation=cv2.INTER_NEAREST)
+    return _crop_flip(resized, size, p)
 
 
 def adjust_brightness(x: F32, f: float) -> F32:

@@ -29,7 +29,10 @@ On disk (``<root>/<split>/``):
   sensor's minimum (both invalid for metrics); ``world`` int16 (N,) index into ``worlds``; ``pose``
   float32 (N, 6) drone ``x, y, z, roll, pitch, yaw`` (m, rad, ENU); ``kind`` uint8 (N,) 0 free,
   1 near, 2 look; ``aug`` float32 (N, 8) ``flip, scale, crop_x, crop_y, brightness, contrast,
-  saturation, sharpness``.
+  saturation, sharpness``; ``surface`` uint8 (N, H, W), what each pixel sees
+  (:data:`sim.surfaces.SURFACES`: 0 none, 1 floor, 2 ceiling, 3 wall, 4 obstacle, 5 person; through
+  the same resize, crop and flip as the depth). ``surface`` is optional (exports before session 9 lack
+  it; :func:`load_split` then gives ``None``) and outside the sha256, so older shards still verify.
 
 Deterministic: view ``k`` of world ``w`` in a split depends only on ``(seed, split name, w, k)`` (and
 the configs), not on how many views are exported, so a smaller export is a prefix of a larger one.
@@ -60,7 +63,7 @@ import numpy.typing as npt
 from tqdm import tqdm
 
 from flight.camera import CameraModel
-from models.depth.augment import IDENTITY, AugmentConfig, AugmentParams, augment_pair, draw_params
+from models.depth.augment import IDENTITY, AugmentConfig, AugmentParams, augment_pair, draw_params, geometric_labels
 from models.depth.errors import DepthDatasetError
 
 FORMAT = "uav-oa-depth-rgbd"
@@ -155,6 +158,8 @@ class View(NamedTuple):
     """Drone x, y, z, roll, pitch, yaw."""
     kind: int
     aug: AugmentParams
+    surface: U8
+    """(S, S) uint8 labels (:mod:`sim.surfaces`), aligned with ``depth_m``."""
 
 
 class DepthSplit(NamedTuple):
@@ -167,6 +172,8 @@ class DepthSplit(NamedTuple):
     world: npt.NDArray[np.int16]
     """(N,) index into ``manifest["worlds"]``."""
     manifest: dict[str, Any]
+    surface: U8 | None = None
+    """(N, S, S) uint8 per-pixel labels (:mod:`sim.surfaces`), or None for a split exported without them."""
 
 
 # ---- depth encoding ---------------------------------------------------------------------------
@@ -271,8 +278,9 @@ def world_views(
     camera: CameraModel | None = None,
 ) -> Iterator[View]:
     """``n`` views of one world (augmented when ``augment`` is given), drawn from ``rng``."""
-    from sim.raycast import render_rgbd
+    from sim.raycast import render_rgbd_hits
     from sim.simworld import SimulatedWorld
+    from sim.surfaces import static_surfaces, surface_labels
     from sim.world_io import load_world
     from sim.worlds.catalog import world_path
 
@@ -282,16 +290,18 @@ def world_views(
         cam = sw.camera
         rays = sw.rays(cam.width, cam.height)
         targets = _look_targets(world)
+        static = static_surfaces(world)
         sw.reset_people(rng)
         for _ in range(n):
             sw.crowd.step(float(rng.uniform(*vcfg.walk_s)), rng)
             pose, kind = _sample_pose(sw, targets, rng, vcfg)
             origin, rot = cam.pose_in_world(pose[:3], pose[3], pose[4], pose[5])
-            rgb, depth = render_rgbd(sw.grid, sw.crowd.primitives, sw.planes, sw.light, origin, rot, rays,
-                                     cam.max_depth_m)
+            rgb, depth, source, row = render_rgbd_hits(sw.grid, sw.crowd.primitives, sw.planes, sw.light, origin,
+                                                       rot, rays, cam.max_depth_m)
             params = draw_params(rng, augment) if augment is not None else IDENTITY
             r, d = augment_pair(rgb, depth, size, params)
-            yield View(r, d, pose, kind, params)
+            labels = geometric_labels(surface_labels(source, row, static), size, params)
+            yield View(r, d, pose, kind, params, labels)
 
 
 # ---- export -----------------------------------------------------------------------------------
@@ -341,7 +351,9 @@ class SplitWriter:
         self.count = 0
         self.size: tuple[int, int] | None = None
         self._t0 = time.perf_counter()
-        self._buf: dict[str, list[Any]] = {k: [] for k in ("rgb", "depth_mm", "world", "pose", "kind", "aug")}
+        self._no_surface = True
+        keys = ("rgb", "depth_mm", "world", "pose", "kind", "aug", "surface")
+        self._buf: dict[str, list[Any]] = {k: [] for k in keys}
 
     def __enter__(self) -> SplitWriter:
         return self
@@ -353,8 +365,10 @@ class SplitWriter:
     def add(
         self, rgb: U8, depth_m: npt.ArrayLike, world: int = 0,
         pose: Sequence[float] = (0.0,) * 6, kind: int = 0, aug: AugmentParams = IDENTITY,
+        surface: npt.ArrayLike | None = None,
     ) -> None:
-        """One pair: RGB uint8 (H, W, 3) and depth in metres (H, W), ``inf`` = no return."""
+        """One pair: RGB uint8 (H, W, 3) and depth in metres (H, W), ``inf`` = no return; optionally its
+        (H, W) surface labels (every pair of a split, or none)."""
         d = np.asarray(depth_m, dtype=np.float32)
         if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3 or d.shape != rgb.shape[:2]:
             raise DepthDatasetError(f"a pair needs uint8 RGB (H, W, 3) and depth (H, W), got {rgb.shape} "
@@ -364,6 +378,12 @@ class SplitWriter:
             self.size = hw
         elif hw != self.size:
             raise DepthDatasetError(f"every pair of a split has one size; got {hw} after {self.size}")
+        labels = None if surface is None else np.asarray(surface)
+        if labels is not None and (labels.shape != hw or labels.dtype != np.uint8):
+            raise DepthDatasetError(f"surface labels must be uint8 {hw}, got {labels.dtype} {labels.shape}")
+        if self.count and (labels is None) != self._no_surface:
+            raise DepthDatasetError("surface labels are given for every pair of a split or for none")
+        self._no_surface = labels is None
         b = self._buf
         b["rgb"].append(rgb)
         b["depth_mm"].append(depth_m_to_mm(d))
@@ -371,6 +391,8 @@ class SplitWriter:
         b["pose"].append(tuple(pose))
         b["kind"].append(kind)
         b["aug"].append(_aug_row(aug))
+        if labels is not None:
+            b["surface"].append(labels)
         self.count += 1
         if len(b["rgb"]) >= self.shard_size:
             self._flush()
@@ -387,6 +409,8 @@ class SplitWriter:
             "kind": np.asarray(b["kind"], dtype=np.uint8),
             "aug": np.asarray(b["aug"], dtype=np.float32),
         }
+        if b["surface"]:
+            arrays["surface"] = np.stack(b["surface"]).astype(np.uint8)
         name = f"shard-{len(self.shards):05d}.npz"
         tmp = self.dir / f".{name}.tmp.npz"
         if self.compress:
@@ -442,7 +466,7 @@ def export_split(cfg: ExportConfig, spec: SplitSpec, progress: bool = True) -> P
         rng = view_rng(cfg.seed, spec.name, wi)
         aug = cfg.augment if spec.augment else None
         for view in world_views(name, spec.per_world, rng, cfg.size, aug, cfg.viewpoints, camera):
-            writer.add(view.rgb, view.depth_m, wi, view.pose, view.kind, view.aug)
+            writer.add(view.rgb, view.depth_m, wi, view.pose, view.kind, view.aug, view.surface)
             bar.update(1)
     bar.close()
     return writer.close()
@@ -498,6 +522,7 @@ def load_split(
     d = Path(split_dir)
     manifest = read_manifest(d)
     rgbs, depths, worlds = [], [], []
+    surfaces: list[U8 | None] = []
     n = 0
     for shard in manifest["shards"]:
         if limit is not None and n >= limit and not spread:
@@ -505,6 +530,7 @@ def load_split(
         try:
             with np.load(d / shard["file"]) as z:
                 rgb, depth, world = z["rgb"], z["depth_mm"], z["world"]
+                surfaces.append(z["surface"] if "surface" in z.files else None)
         except (OSError, KeyError, ValueError) as err:
             raise DepthDatasetError(f"{d / shard['file']}: unreadable shard: {err}") from err
         if verify and _shard_hash(rgb, depth) != shard["sha256"]:
@@ -516,7 +542,10 @@ def load_split(
     if not rgbs:
         raise DepthDatasetError(f"{d}: the split holds no pairs")
     rgb_all, depth_all, world_all = np.concatenate(rgbs), np.concatenate(depths), np.concatenate(worlds)
+    labelled = [x for x in surfaces if x is not None]
+    surface_all: U8 | None = np.concatenate(labelled) if len(labelled) == len(surfaces) else None
     if limit is not None and limit < len(rgb_all):
         keep = spread_indices(len(rgb_all), limit) if spread else slice(0, limit)
         rgb_all, depth_all, world_all = rgb_all[keep], depth_all[keep], world_all[keep]
-    return DepthSplit(rgb_all, depth_all, world_all.astype(np.int16), manifest)
+        surface_all = None if surface_all is None else surface_all[keep]
+    return DepthSplit(rgb_all, depth_all, world_all.astype(np.int16), manifest, surface_all)

@@ -79,7 +79,8 @@ def evaluate_generator(
         l1_sum += float(l1_loss(fake, y)) * k
         if disc is not None:
             cgan_sum += float(discriminator_loss(disc(x, y), disc(x, fake)).total) * k
-        acc.add(denormalize_depth(fake[:, 0], gcfg).numpy(), true_m)
+        labels = None if split.surface is None else split.surface[sel]
+        acc.add(denormalize_depth(fake[:, 0], gcfg).numpy(), true_m, labels)
         n += k
     m = acc.result().as_dict()
     return {"l1": l1_sum / max(1, n), "cgan": (cgan_sum / max(1, n)) if disc is not None else None, **m,
@@ -226,6 +227,10 @@ def markdown(result: dict[str, Any]) -> str:
         lines.append("")
         lines += _band_table(f"delta1 by true depth ({model} model; share of the valid pixels in brackets):",
                              {w: m for w, m in table.items() if "delta1_by_depth" in m})
+        lines += _surface_table(f"delta1 by surface ({model} model; share of the valid pixels in brackets), and "
+                                "the wall-filled views (walls >= 80 % of the valid pixels: no floor line, no "
+                                "edge, the wall's distance ambiguous from one image):",
+                                {w: m for w, m in table.items() if m.get("wall_filled")})
     if "baselines" in result:
         lines += ["Trivial baselines (no image; fitted on the training split):", "",
                   "| predictor | scored on | L1 (m) | AbsRel | RMSE (m) | δ<1.25 |", "|---|---|---|---|---|---|"]
@@ -246,6 +251,21 @@ def _band_table(title: str, rows: dict[str, dict[str, Any]]) -> list[str]:
     lines = [title, "", "| world | " + " | ".join(f"{b} m" for b in bands) + " |", "|---" * (len(bands) + 1) + "|"]
     for world, m in rows.items():
         cells = [f"{_f(v['delta1'], 2)} ({_f(v['share'], 2)})" for v in m["delta1_by_depth"].values()]
+        lines.append(f"| {world} | " + " | ".join(cells) + " |")
+    return [*lines, ""]
+
+
+def _surface_table(title: str, rows: dict[str, dict[str, Any]]) -> list[str]:
+    """Markdown rows of delta1 per surface and of the wall-filled views (empty for unlabelled splits)."""
+    if not rows:
+        return []
+    names = list(next(iter(rows.values()))["delta1_by_surface"])
+    lines = [title, "", "| world | " + " | ".join(names) + " | wall-filled views | the other views |",
+             "|---" * (len(names) + 3) + "|"]
+    for world, m in rows.items():
+        cells = [f"{_f(v['delta1'], 2)} ({_f(v['share'], 2)})" for v in m["delta1_by_surface"].values()]
+        wf = m["wall_filled"]
+        cells += [f"{_f(wf['delta1'], 2)} ({_f(wf['share'], 2)}, {int(wf['views'])} views)", _f(wf["delta1_rest"], 2)]
         lines.append(f"| {world} | " + " | ".join(cells) + " |")
     return [*lines, ""]
 

@@ -14,13 +14,18 @@ not per-image means.
 ``delta1_by_depth`` splits delta1 by the true depth of the pixel (bands :data:`DEPTH_BANDS_M`), with
 each band's share of the valid pixels: where the error lies matters more to a controller than the
 mean (an obstacle at 0.5 m read as 0.7 m is a crash; a wall at 8 m read as 9 m is not).
+
+With per-pixel surface labels (:mod:`sim.surfaces`), ``delta1_by_surface`` splits it by what the pixel
+sees (floor, ceiling, wall, obstacle, person), and ``wall_filled`` pools the views where walls are at
+least :data:`WALL_FILLED_SHARE` of the valid pixels: a wall that fills the frame shows no floor line or
+edge, and its plain or randomly scaled texture no scale, so its distance is ambiguous from one image.
 """
 
 from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -30,6 +35,12 @@ DELTA_BASE = 1.25
 DEPTH_BANDS_M = (0.3, 1.0, 2.0, 4.0, 7.0, 10.0)
 """Edges of the true-depth bands of ``delta1_by_depth`` (m); a band holds ``lo <= d < hi``, the last
 one ``d <= hi`` as well."""
+
+
+WALL_FILLED_SHARE = 0.8
+"""A view is wall-filled when walls are at least this share of its valid pixels."""
+_SURFACE_NAMES = ("none", "floor", "ceiling", "wall", "obstacle", "person")  # sim.surfaces.SURFACES (kept pure)
+_WALL = _SURFACE_NAMES.index("wall")
 
 
 def band_name(lo: float, hi: float) -> str:
@@ -52,6 +63,12 @@ class DepthMetrics:
     delta1_by_depth: dict[str, dict[str, float]]
     """Per true-depth band (:func:`band_name`): ``{"share": fraction of the valid pixels, "delta1": ..}``
     (delta1 NaN for an empty band)."""
+    delta1_by_surface: dict[str, dict[str, float]] = field(default_factory=dict)
+    """Per surface label (floor, ceiling, wall, obstacle, person): ``{"share", "delta1"}`` as the bands;
+    empty without labels."""
+    wall_filled: dict[str, float] | None = None
+    """``{"views", "share", "delta1", "delta1_rest"}``: the wall-filled views (:data:`WALL_FILLED_SHARE`),
+    their share of the valid pixels, their delta1 and the other views'; None without labels."""
 
     def as_dict(self) -> dict[str, Any]:
         """Plain dict (for JSON)."""
@@ -76,14 +93,23 @@ class MetricAccumulator:
         self.hits = [0, 0, 0]
         self.band_n = [0] * (len(DEPTH_BANDS_M) - 1)
         self.band_hits = [0] * (len(DEPTH_BANDS_M) - 1)
+        self.labelled = False
+        self.surface_n = [0] * len(_SURFACE_NAMES)
+        self.surface_hits = [0] * len(_SURFACE_NAMES)
+        self.filled = [0, 0, 0]  # views, valid pixels, delta1 hits of the wall-filled views
 
-    def add(self, pred_m: npt.ArrayLike, true_m: npt.ArrayLike) -> None:
-        """Add a prediction and its ground truth (same shape, any number of images)."""
+    def add(self, pred_m: npt.ArrayLike, true_m: npt.ArrayLike, surface: npt.ArrayLike | None = None) -> None:
+        """Add a prediction and its ground truth (same shape: one (H, W) image or a stack (N, H, W)), and
+        optionally the surface labels of the same pixels (every call, or none)."""
         p = np.asarray(pred_m, dtype=np.float64)
         t = np.asarray(true_m, dtype=np.float64)
         if p.shape != t.shape:
             raise ValueError(f"prediction {p.shape} and ground truth {t.shape} differ in shape")
         m = valid_mask(t, self.min_m, self.max_m)
+        if surface is None and self.labelled:
+            raise ValueError("surface labels were given for some images and not for others")
+        if surface is not None:
+            self._add_surfaces(p, t, m, np.asarray(surface))
         tv = t[m]
         pv = np.clip(np.nan_to_num(p[m], nan=self.max_m, posinf=self.max_m), self.min_m, self.max_m)
         err = pv - tv
@@ -101,6 +127,47 @@ class MetricAccumulator:
             self.band_n[b] += int(in_band.sum())
             self.band_hits[b] += int((hit1 & in_band).sum())
 
+    def _add_surfaces(self, p: npt.NDArray[np.float64], t: npt.NDArray[np.float64], m: npt.NDArray[np.bool_],
+                      labels: npt.NDArray[Any]) -> None:
+        if labels.shape != t.shape:
+            raise ValueError(f"surface labels {labels.shape} and ground truth {t.shape} differ in shape")
+        if self.n and not self.labelled:
+            raise ValueError("surface labels were given for some images and not for others")
+        self.labelled = True
+        pc = np.clip(np.nan_to_num(p, nan=self.max_m, posinf=self.max_m), self.min_m, self.max_m)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            hit = m & (np.maximum(pc / t, t / pc) < DELTA_BASE)
+        for k in range(1, len(_SURFACE_NAMES)):
+            on = labels == k
+            self.surface_n[k] += int((m & on).sum())
+            self.surface_hits[k] += int((hit & on).sum())
+        views_m = m.reshape(-1, *m.shape[-2:])
+        views_hit = hit.reshape(views_m.shape)
+        views_wall = (labels == _WALL).reshape(views_m.shape) & views_m
+        n_valid = views_m.sum(axis=(1, 2))
+        filled = (n_valid > 0) & (views_wall.sum(axis=(1, 2)) >= WALL_FILLED_SHARE * n_valid)
+        self.filled[0] += int(filled.sum())
+        self.filled[1] += int(n_valid[filled].sum())
+        self.filled[2] += int(views_hit[filled].sum())
+
+    def _surface_result(self) -> tuple[dict[str, dict[str, float]], dict[str, float] | None]:
+        if not self.labelled:
+            return {}, None
+        by_surface = {
+            name: {"share": (self.surface_n[k] / self.n) if self.n else math.nan,
+                   "delta1": (self.surface_hits[k] / self.surface_n[k]) if self.surface_n[k] else math.nan}
+            for k, name in enumerate(_SURFACE_NAMES) if k > 0
+        }
+        views, n_filled, hits_filled = self.filled
+        rest = self.n - n_filled
+        wall_filled = {
+            "views": float(views),
+            "share": (n_filled / self.n) if self.n else math.nan,
+            "delta1": (hits_filled / n_filled) if n_filled else math.nan,
+            "delta1_rest": ((self.hits[0] - hits_filled) / rest) if rest else math.nan,
+        }
+        return by_surface, wall_filled
+
     def result(self) -> DepthMetrics:
         """The metrics so far (NaN, with ``n_valid = 0``, when no valid pixel was seen)."""
         bands = {
@@ -108,9 +175,10 @@ class MetricAccumulator:
                                 "delta1": (self.band_hits[b] / self.band_n[b]) if self.band_n[b] else math.nan}
             for b, (lo, hi) in enumerate(itertools.pairwise(DEPTH_BANDS_M))
         }
+        by_surface, wall_filled = self._surface_result()
         if self.n == 0:
             nan = math.nan
-            return DepthMetrics(nan, nan, nan, nan, nan, nan, 0, bands)
+            return DepthMetrics(nan, nan, nan, nan, nan, nan, 0, bands, by_surface, wall_filled)
         n = self.n
         return DepthMetrics(
             l1_m=self.sum_abs / n,
@@ -121,13 +189,16 @@ class MetricAccumulator:
             delta3=self.hits[2] / n,
             n_valid=n,
             delta1_by_depth=bands,
+            delta1_by_surface=by_surface,
+            wall_filled=wall_filled,
         )
 
 
 def depth_metrics(
-    pred_m: npt.ArrayLike, true_m: npt.ArrayLike, min_m: float = 0.3, max_m: float = 10.0
+    pred_m: npt.ArrayLike, true_m: npt.ArrayLike, min_m: float = 0.3, max_m: float = 10.0,
+    surface: npt.ArrayLike | None = None,
 ) -> DepthMetrics:
-    """The metrics of one prediction (or a stack of them) against the true depth."""
+    """The metrics of one prediction (or a stack of them) against the true depth (and its surface labels)."""
     acc = MetricAccumulator(min_m, max_m)
-    acc.add(pred_m, true_m)
+    acc.add(pred_m, true_m, surface)
     return acc.result()

@@ -62,7 +62,7 @@ from models.depth.checkpoint import (
     load_checkpoint,
     save_atomic,
 )
-from models.depth.dataset import TEST_WORLDS, DepthSplit, depth_mm_to_m, load_split
+from models.depth.dataset import TEST_WORLDS, DepthSplit, depth_mm_to_m, load_split, spread_indices
 from models.depth.errors import DepthCheckpointError, DepthDatasetError
 from models.depth.losses import discriminator_loss, generator_loss, near_pixel_weights
 from models.depth.networks import (
@@ -294,7 +294,7 @@ def train(
     bs = min(cfg.batch_size, n)
     steps_per_epoch = max(1, n // bs)
     near_t = float(normalize_depth(torch.tensor(cfg.near_depth_m), gcfg))  # threshold in the output space
-    grid_idx = np.linspace(0, len(val_set.rgb) - 1, num=min(6, len(val_set.rgb))).astype(int)
+    grid_idx = spread_indices(len(val_set.rgb), min(6, len(val_set.rgb)))  # first and last view included
 
     def checkpoint(elapsed: float) -> dict[str, Any]:
         val = evaluate_generator(gen, val_set, disc, threads=cfg.threads)
