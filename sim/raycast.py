@@ -1014,6 +1014,7 @@ def render_rgbd(
     rotation: np.ndarray,
     rays: np.ndarray,
     max_range_m: float,
+    hits: tuple[npt.NDArray[np.int64], FloatArray] | None = None,
 ) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.float32]]:
     """(H, W, 3) uint8 sRGB image and the (H, W) float32 depth of :func:`render_depth`.
 
@@ -1021,31 +1022,20 @@ def render_rgbd(
     colour, with a gentle fade to the sky colour beyond :data:`FOG_START_M`; ``light`` is
     :func:`sim.scene.light_array`. Colour shows surfaces beyond ``max_range_m`` (a camera sees
     them) while their depth is ``np.inf``; rays that hit nothing are the dark :data:`SKY_RGB`.
+
+    ``hits`` (:func:`hit_buffers`) is filled with what each pixel's ray hit, as :class:`RayHit`:
+    ``[..., 0]`` source, ``[..., 1]`` row, ``[..., 2]`` face; ``[..., 0]`` t and ``[..., 1:]`` the
+    normal (the labels of :mod:`sim.surfaces`). Image and depth are the same with or without it.
     """
-    rgb, depth = _render(grid, True, dynamic_prims, planes, light, origin, rotation, rays, max_range_m)
+    rgb, depth = _render(grid, True, dynamic_prims, planes, light, origin, rotation, rays, max_range_m, hits)
     assert rgb is not None
     return rgb, depth
 
 
-def render_rgbd_hits(
-    grid: SceneGrid,
-    dynamic_prims: np.ndarray,
-    planes: np.ndarray,
-    light: np.ndarray,
-    origin: np.ndarray,
-    rotation: np.ndarray,
-    rays: np.ndarray,
-    max_range_m: float,
-) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.float32], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
-    """:func:`render_rgbd` plus what each pixel's ray hit: ``source`` (``SRC_*``) and ``row`` (into the
-    planes, ``grid.prims`` or ``dynamic_prims``; -1 on a miss), both (H, W). The image and depth are
-    the same as :func:`render_rgbd`'s (labels for :mod:`sim.surfaces`)."""
-    h, w = np.asarray(rays).shape[:2]
-    ids = np.zeros((h, w, 3), dtype=np.int64)
-    geo = np.zeros((h, w, 4), dtype=np.float64)
-    rgb, depth = _render(grid, True, dynamic_prims, planes, light, origin, rotation, rays, max_range_m, (ids, geo))
-    assert rgb is not None
-    return rgb, depth, np.ascontiguousarray(ids[..., 0]), np.ascontiguousarray(ids[..., 1])
+def hit_buffers(height: int, width: int) -> tuple[npt.NDArray[np.int64], FloatArray]:
+    """Zeroed (H, W, 3) int64 ids and (H, W, 4) float64 geometry for :func:`render_rgbd`'s ``hits``
+    (a pixel that hits nothing keeps source ``SRC_NONE``)."""
+    return np.zeros((height, width, 3), dtype=np.int64), np.zeros((height, width, 4), dtype=np.float64)
 
 
 def cast_ray(

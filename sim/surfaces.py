@@ -4,7 +4,7 @@ The depth network's error is not spread evenly over a view: a wall that fills th
 close to it) shows no floor line and no edge, and a plain or randomly scaled texture gives no cue to
 its distance. Labelling the pixels lets the depth evaluation say where its error lies
 (``delta1_by_surface`` in :mod:`models.depth.metrics`). Pure: the labels come from the ray caster's
-hit ids (:func:`sim.raycast.render_rgbd_hits`) and the world's primitive kinds.
+hit ids (:func:`sim.raycast.render_rgbd`'s ``hits``) and the world's primitive kinds.
 """
 
 from __future__ import annotations

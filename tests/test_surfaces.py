@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.raycast import SRC_DYNAMIC, SRC_NONE, SRC_PLANE, SRC_STATIC, render_rgbd, render_rgbd_hits
+from sim.raycast import SRC_DYNAMIC, SRC_NONE, SRC_PLANE, SRC_STATIC, hit_buffers, render_rgbd
 from sim.surfaces import CEILING, FLOOR, NONE, OBSTACLE, PERSON, WALL, static_surfaces, surface_labels
 
 
@@ -37,10 +37,11 @@ def test_a_real_view_of_a_hallway() -> None:
         x0, y0 = (sum(world.spawn.x) / 2, sum(world.spawn.y) / 2)
         origin, rot = cam.pose_in_world((x0, y0, 1.2), 0.0, 0.0, float(sum(world.spawn.yaw) / 2))
         args = (sw.grid, sw.crowd.primitives, sw.planes, sw.light, origin, rot, rays, cam.max_depth_m)
-        rgb, depth, source, row = render_rgbd_hits(*args)
+        ids, geo = hit_buffers(cam.height, cam.width)
+        rgb, depth = render_rgbd(*args, (ids, geo))
         rgb0, depth0 = render_rgbd(*args)
     assert np.array_equal(rgb, rgb0) and np.array_equal(depth, depth0)
-    labels = surface_labels(source, row, table)
+    labels = surface_labels(ids[..., 0], ids[..., 1], table)
     h = labels.shape[0]
     assert (labels[-h // 8 :] == FLOOR).mean() > 0.5 and (labels[: h // 8] == CEILING).mean() > 0.5
     assert (labels == WALL).mean() > 0.05

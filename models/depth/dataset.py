@@ -278,7 +278,7 @@ def world_views(
     camera: CameraModel | None = None,
 ) -> Iterator[View]:
     """``n`` views of one world (augmented when ``augment`` is given), drawn from ``rng``."""
-    from sim.raycast import render_rgbd_hits
+    from sim.raycast import hit_buffers, render_rgbd
     from sim.simworld import SimulatedWorld
     from sim.surfaces import static_surfaces, surface_labels
     from sim.world_io import load_world
@@ -296,11 +296,12 @@ def world_views(
             sw.crowd.step(float(rng.uniform(*vcfg.walk_s)), rng)
             pose, kind = _sample_pose(sw, targets, rng, vcfg)
             origin, rot = cam.pose_in_world(pose[:3], pose[3], pose[4], pose[5])
-            rgb, depth, source, row = render_rgbd_hits(sw.grid, sw.crowd.primitives, sw.planes, sw.light, origin,
-                                                       rot, rays, cam.max_depth_m)
+            ids, geo = hit_buffers(cam.height, cam.width)
+            rgb, depth = render_rgbd(sw.grid, sw.crowd.primitives, sw.planes, sw.light, origin, rot, rays,
+                                     cam.max_depth_m, (ids, geo))
             params = draw_params(rng, augment) if augment is not None else IDENTITY
             r, d = augment_pair(rgb, depth, size, params)
-            labels = geometric_labels(surface_labels(source, row, static), size, params)
+            labels = geometric_labels(surface_labels(ids[..., 0], ids[..., 1], static), size, params)
             yield View(r, d, pose, kind, params, labels)
 
 
