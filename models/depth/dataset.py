@@ -291,12 +291,12 @@ def world_views(
         rays = sw.rays(cam.width, cam.height)
         targets = _look_targets(world)
         static = static_surfaces(world)
+        ids, geo = hit_buffers(cam.height, cam.width)  # every pixel is rewritten by each render
         sw.reset_people(rng)
         for _ in range(n):
             sw.crowd.step(float(rng.uniform(*vcfg.walk_s)), rng)
             pose, kind = _sample_pose(sw, targets, rng, vcfg)
             origin, rot = cam.pose_in_world(pose[:3], pose[3], pose[4], pose[5])
-            ids, geo = hit_buffers(cam.height, cam.width)
             rgb, depth = render_rgbd(sw.grid, sw.crowd.primitives, sw.planes, sw.light, origin, rot, rays,
                                      cam.max_depth_m, (ids, geo))
             params = draw_params(rng, augment) if augment is not None else IDENTITY

@@ -106,10 +106,11 @@ class MetricAccumulator:
         if p.shape != t.shape:
             raise ValueError(f"prediction {p.shape} and ground truth {t.shape} differ in shape")
         m = valid_mask(t, self.min_m, self.max_m)
-        if surface is None and self.labelled:
+        labels = None if surface is None else np.asarray(surface)
+        if labels is not None and labels.shape != t.shape:
+            raise ValueError(f"surface labels {labels.shape} and ground truth {t.shape} differ in shape")
+        if (labels is not None) != self.labelled and (self.labelled or self.n):
             raise ValueError("surface labels were given for some images and not for others")
-        if surface is not None:
-            self._add_surfaces(p, t, m, np.asarray(surface))
         tv = t[m]
         pv = np.clip(np.nan_to_num(p[m], nan=self.max_m, posinf=self.max_m), self.min_m, self.max_m)
         err = pv - tv
@@ -121,22 +122,19 @@ class MetricAccumulator:
         for k in range(3):
             self.hits[k] += int((ratio < DELTA_BASE ** (k + 1)).sum())
         hit1 = ratio < DELTA_BASE
+        if labels is not None:
+            self._add_surfaces(m, hit1, labels)
         last = len(DEPTH_BANDS_M) - 2
         for b, (lo, hi) in enumerate(itertools.pairwise(DEPTH_BANDS_M)):
             in_band = (tv >= lo) & ((tv <= hi) if b == last else (tv < hi))
             self.band_n[b] += int(in_band.sum())
             self.band_hits[b] += int((hit1 & in_band).sum())
 
-    def _add_surfaces(self, p: npt.NDArray[np.float64], t: npt.NDArray[np.float64], m: npt.NDArray[np.bool_],
-                      labels: npt.NDArray[Any]) -> None:
-        if labels.shape != t.shape:
-            raise ValueError(f"surface labels {labels.shape} and ground truth {t.shape} differ in shape")
-        if self.n and not self.labelled:
-            raise ValueError("surface labels were given for some images and not for others")
+    def _add_surfaces(self, m: npt.NDArray[np.bool_], hit1: npt.NDArray[np.bool_], labels: npt.NDArray[Any]) -> None:
+        """Pool by surface and by wall-filled view: ``m`` the valid mask, ``hit1`` delta1 of its valid pixels."""
         self.labelled = True
-        pc = np.clip(np.nan_to_num(p, nan=self.max_m, posinf=self.max_m), self.min_m, self.max_m)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            hit = m & (np.maximum(pc / t, t / pc) < DELTA_BASE)
+        hit = np.zeros_like(m)
+        hit[m] = hit1
         for k in range(1, len(_SURFACE_NAMES)):
             on = labels == k
             self.surface_n[k] += int((m & on).sum())
