@@ -89,6 +89,11 @@ LIGHTINGS = ("auto", "default", "random", "shift")
 
 _NORMAL_TEXTURES = tuple(t for t in Texture if t not in SHIFT_TEXTURES)
 _SHIFT_TEXTURES = tuple(t for t in Texture if t in SHIFT_TEXTURES)
+WALL_TEXTURES = (Texture.PLAIN, Texture.BRICK, Texture.NOISE, Texture.STRIPES, Texture.TILES)
+"""What a wall's material draws its texture from, each equally likely (the default texture set)."""
+WALL_PERIOD_RANGE_M = (0.3, 1.2)
+"""A wall texture's period (m), drawn uniformly: a wall that fills the frame cannot show its distance
+apart from this period (the depth evaluation's scale-ambiguity ceiling uses both)."""
 _WALL_T = 0.2
 """Enclosure wall thickness (m)."""
 _OVERLAP = 0.004
@@ -278,11 +283,7 @@ class _Look:
         return Material(color, self.texture(textures), round(self.rng.uniform(*scale), 2))
 
     def wall(self) -> Material:
-        return self.material(
-            _WALL_COLORS,
-            (Texture.PLAIN, Texture.BRICK, Texture.NOISE, Texture.STRIPES, Texture.TILES),
-            (0.3, 1.2),
-        )
+        return self.material(_WALL_COLORS, WALL_TEXTURES, WALL_PERIOD_RANGE_M)
 
     def plane(self, table: Sequence[tuple[tuple[float, float, float], Texture, float]]) -> Material:
         color, texture, scale = self.rng.choice(table)

@@ -193,7 +193,9 @@ def test_evaluate_writes_the_papers_table(data: Path, tmp_path: Path) -> None:
     assert json.loads(js.read_text())["table"][1]["training_set"] == "Depth-* (same training)"
     env = result["test_worlds"]["depth"]["all"]  # the labelled test split: where the error lies, by surface
     assert 0 < env["delta1_by_surface"]["wall"]["share"] < 1 and env["wall_filled"]["views"] >= 0
-    assert "wall-filled views" in md.read_text()
+    assert "wall-filled views" in md.read_text() and "their ceiling" in md.read_text()
+    assert "ceiling" in env["all_wall"]  # over all views only: one world's few walls can beat it by luck
+    assert "ceiling" not in result["test_worlds"]["depth"]["Env-1"]["all_wall"]
     assert result["table"][0]["test"]["wall_filled"] is None  # the unlabelled held-out split
     # the sample grid: one row (RGB | predicted | true) per test world present, read back as an image
     import cv2

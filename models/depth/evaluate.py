@@ -31,6 +31,7 @@ import numpy as np
 import numpy.typing as npt
 import torch
 
+from models.depth.ambiguity import generator_wall_ceiling
 from models.depth.checkpoint import config_from_dict, generator_from_checkpoint, load_checkpoint
 from models.depth.dataset import DepthSplit, depth_mm_to_m, load_split
 from models.depth.errors import DepthCheckpointError
@@ -54,11 +55,16 @@ def evaluate_generator(
     batch: int = 32,
     threads: int | None = None,
     idx: npt.NDArray[np.int64] | None = None,
+    wall_ceiling: bool = False,
 ) -> dict[str, Any]:
     """Metrics of ``gen`` (eval mode) on a split, or on its pairs ``idx``.
 
     Keys: ``l1`` (normalised space), ``cgan`` (D loss; None without ``disc``), the
-    :class:`~models.depth.metrics.DepthMetrics` fields, ``n_images``. Leaves both nets in eval mode.
+    :class:`~models.depth.metrics.DepthMetrics` fields, ``n_images``. ``wall_ceiling`` adds
+    ``all_wall["ceiling"]`` on a labelled split of the generator's default walls (Depth-*, Env-*): the
+    delta1 that no single-image estimator beats on its all-wall views, in expectation over the walls the
+    generator draws (:mod:`models.depth.ambiguity`).
+    Leaves both nets in eval mode.
     """
     if threads is not None:
         torch.set_num_threads(threads)
@@ -83,19 +89,23 @@ def evaluate_generator(
         acc.add(denormalize_depth(fake[:, 0], gcfg).numpy(), true_m, labels)
         n += k
     m = acc.result().as_dict()
+    if wall_ceiling and m["all_wall"] is not None:
+        m["all_wall"]["ceiling"] = generator_wall_ceiling(acc.all_wall_depths_m)
     return {"l1": l1_sum / max(1, n), "cgan": (cgan_sum / max(1, n)) if disc is not None else None, **m,
             "n_images": n}
 
 
 def per_world(gen: UNetGenerator, split: DepthSplit, batch: int = 32) -> dict[str, dict[str, Any]]:
-    """:func:`evaluate_generator` per world of the split, plus ``"all"``."""
+    """:func:`evaluate_generator` per world of the split (the test worlds), plus ``"all"``, which alone has the
+    all-wall ceiling: it is an expectation over the generator's walls, and one world's few walls can beat
+    it by luck (a period near the one the network assumes)."""
     out: dict[str, dict[str, Any]] = {}
     names = split.manifest["worlds"]
     for wi, name in enumerate(names):
         idx = np.flatnonzero(split.world == wi)
         if len(idx):
             out[name] = evaluate_generator(gen, split, batch=batch, idx=idx)
-    out["all"] = evaluate_generator(gen, split, batch=batch)
+    out["all"] = evaluate_generator(gen, split, batch=batch, wall_ceiling=True)
     return out
 
 
@@ -229,7 +239,10 @@ def markdown(result: dict[str, Any]) -> str:
                              {w: m for w, m in table.items() if "delta1_by_depth" in m})
         lines += _surface_table(f"delta1 by surface ({model} model; share of the valid pixels in brackets), and "
                                 "the wall-filled views (walls >= 80 % of the valid pixels: no floor line, no "
-                                "edge, the wall's distance ambiguous from one image):",
+                                "edge, the wall's distance ambiguous from one image), the all-wall views "
+                                "(walls >= 99.5 %) and the delta1 that no single-image estimator beats on them, "
+                                "expected over the generator's walls (models/depth/ambiguity.py; over all "
+                                "views only):",
                                 {w: m for w, m in table.items() if m.get("wall_filled")})
     if "baselines" in result:
         lines += ["Trivial baselines (no image; fitted on the training split):", "",
@@ -260,12 +273,13 @@ def _surface_table(title: str, rows: dict[str, dict[str, Any]]) -> list[str]:
     if not rows:
         return []
     names = list(next(iter(rows.values()))["delta1_by_surface"])
-    lines = [title, "", "| world | " + " | ".join(names) + " | wall-filled views | the other views |",
-             "|---" * (len(names) + 3) + "|"]
+    lines = [title, "", "| world | " + " | ".join(names) + " | wall-filled views | the other views "
+             "| all-wall views | their ceiling |", "|---" * (len(names) + 5) + "|"]
     for world, m in rows.items():
         cells = [f"{_f(v['delta1'], 2)} ({_f(v['share'], 2)})" for v in m["delta1_by_surface"].values()]
-        wf = m["wall_filled"]
-        cells += [f"{_f(wf['delta1'], 2)} ({_f(wf['share'], 2)}, {int(wf['views'])} views)", _f(wf["delta1_rest"], 2)]
+        wf, aw = m["wall_filled"], m.get("all_wall") or {}
+        cells += [f"{_f(wf['delta1'], 2)} ({_f(wf['share'], 2)}, {int(wf['views'])} views)", _f(wf["delta1_rest"], 2),
+                  f"{_f(aw.get('delta1'), 2)} ({int(aw.get('views', 0))} views)", _f(aw.get("ceiling"), 2)]
         lines.append(f"| {world} | " + " | ".join(cells) + " |")
     return [*lines, ""]
 

@@ -19,6 +19,9 @@ With per-pixel surface labels (:mod:`sim.surfaces`), ``delta1_by_surface`` split
 sees (floor, ceiling, wall, obstacle, person), and ``wall_filled`` pools the views where walls are at
 least :data:`WALL_FILLED_SHARE` of the valid pixels: a wall that fills the frame shows no floor line or
 edge, and its plain or randomly scaled texture no scale, so its distance is ambiguous from one image.
+``all_wall`` pools the views that are nothing but wall (:data:`ALL_WALL_SHARE`), the ones where no
+single-image estimator can know the distance (:mod:`models.depth.ambiguity` says how well one can
+guess it); the accumulator keeps their median true depths for that ceiling.
 """
 
 from __future__ import annotations
@@ -39,6 +42,9 @@ one ``d <= hi`` as well."""
 
 WALL_FILLED_SHARE = 0.8
 """A view is wall-filled when walls are at least this share of its valid pixels."""
+ALL_WALL_SHARE = 0.995
+"""A view is all wall when walls are at least this share of its valid pixels (no floor or ceiling strip
+that would show the camera's height)."""
 _SURFACE_NAMES = ("none", "floor", "ceiling", "wall", "obstacle", "person")  # sim.surfaces.SURFACES (kept pure)
 _WALL = _SURFACE_NAMES.index("wall")
 
@@ -69,6 +75,8 @@ class DepthMetrics:
     wall_filled: dict[str, float] | None = None
     """``{"views", "share", "delta1", "delta1_rest"}``: the wall-filled views (:data:`WALL_FILLED_SHARE`),
     their share of the valid pixels, their delta1 and the other views'; None without labels."""
+    all_wall: dict[str, float] | None = None
+    """``{"views", "share", "delta1"}``: the all-wall views (:data:`ALL_WALL_SHARE`); None without labels."""
 
     def as_dict(self) -> dict[str, Any]:
         """Plain dict (for JSON)."""
@@ -97,6 +105,9 @@ class MetricAccumulator:
         self.surface_n = [0] * len(_SURFACE_NAMES)
         self.surface_hits = [0] * len(_SURFACE_NAMES)
         self.filled = [0, 0, 0]  # views, valid pixels, delta1 hits of the wall-filled views
+        self.all_wall = [0, 0, 0]  # the same of the all-wall views
+        self.all_wall_depths_m: list[float] = []
+        """Median valid true depth of each all-wall view, in the order added."""
 
     def add(self, pred_m: npt.ArrayLike, true_m: npt.ArrayLike, surface: npt.ArrayLike | None = None) -> None:
         """Add a prediction and its ground truth (same shape: one (H, W) image or a stack (N, H, W)), and
@@ -123,15 +134,18 @@ class MetricAccumulator:
             self.hits[k] += int((ratio < DELTA_BASE ** (k + 1)).sum())
         hit1 = ratio < DELTA_BASE
         if labels is not None:
-            self._add_surfaces(m, hit1, labels)
+            self._add_surfaces(m, hit1, labels, t)
         last = len(DEPTH_BANDS_M) - 2
         for b, (lo, hi) in enumerate(itertools.pairwise(DEPTH_BANDS_M)):
             in_band = (tv >= lo) & ((tv <= hi) if b == last else (tv < hi))
             self.band_n[b] += int(in_band.sum())
             self.band_hits[b] += int((hit1 & in_band).sum())
 
-    def _add_surfaces(self, m: npt.NDArray[np.bool_], hit1: npt.NDArray[np.bool_], labels: npt.NDArray[Any]) -> None:
-        """Pool by surface and by wall-filled view: ``m`` the valid mask, ``hit1`` delta1 of its valid pixels."""
+    def _add_surfaces(
+        self, m: npt.NDArray[np.bool_], hit1: npt.NDArray[np.bool_], labels: npt.NDArray[Any], t: npt.NDArray[Any]
+    ) -> None:
+        """Pool by surface and by wall-filled and all-wall view: ``m`` the valid mask, ``hit1`` delta1 of its
+        valid pixels, ``t`` the true depth."""
         self.labelled = True
         hit = np.zeros_like(m)
         hit[m] = hit1
@@ -143,14 +157,21 @@ class MetricAccumulator:
         views_hit = hit.reshape(views_m.shape)
         views_wall = (labels == _WALL).reshape(views_m.shape) & views_m
         n_valid = views_m.sum(axis=(1, 2))
-        filled = (n_valid > 0) & (views_wall.sum(axis=(1, 2)) >= WALL_FILLED_SHARE * n_valid)
-        self.filled[0] += int(filled.sum())
-        self.filled[1] += int(n_valid[filled].sum())
-        self.filled[2] += int(views_hit[filled].sum())
+        n_wall = views_wall.sum(axis=(1, 2))
+        filled = (n_valid > 0) & (n_wall >= WALL_FILLED_SHARE * n_valid)
+        all_wall = (n_valid > 0) & (n_wall >= ALL_WALL_SHARE * n_valid)
+        for sums, views in ((self.filled, filled), (self.all_wall, all_wall)):
+            sums[0] += int(views.sum())
+            sums[1] += int(n_valid[views].sum())
+            sums[2] += int(views_hit[views].sum())
+        views_t = t.reshape(views_m.shape)
+        self.all_wall_depths_m += [float(np.median(views_t[i][views_m[i]])) for i in np.flatnonzero(all_wall)]
 
-    def _surface_result(self) -> tuple[dict[str, dict[str, float]], dict[str, float] | None]:
+    def _surface_result(
+        self,
+    ) -> tuple[dict[str, dict[str, float]], dict[str, float] | None, dict[str, float] | None]:
         if not self.labelled:
-            return {}, None
+            return {}, None, None
         by_surface = {
             name: {"share": (self.surface_n[k] / self.n) if self.n else math.nan,
                    "delta1": (self.surface_hits[k] / self.surface_n[k]) if self.surface_n[k] else math.nan}
@@ -164,7 +185,10 @@ class MetricAccumulator:
             "delta1": (hits_filled / n_filled) if n_filled else math.nan,
             "delta1_rest": ((self.hits[0] - hits_filled) / rest) if rest else math.nan,
         }
-        return by_surface, wall_filled
+        views, n_all, hits_all = self.all_wall
+        all_wall = {"views": float(views), "share": (n_all / self.n) if self.n else math.nan,
+                    "delta1": (hits_all / n_all) if n_all else math.nan}
+        return by_surface, wall_filled, all_wall
 
     def result(self) -> DepthMetrics:
         """The metrics so far (NaN, with ``n_valid = 0``, when no valid pixel was seen)."""
@@ -173,10 +197,10 @@ class MetricAccumulator:
                                 "delta1": (self.band_hits[b] / self.band_n[b]) if self.band_n[b] else math.nan}
             for b, (lo, hi) in enumerate(itertools.pairwise(DEPTH_BANDS_M))
         }
-        by_surface, wall_filled = self._surface_result()
+        by_surface, wall_filled, all_wall = self._surface_result()
         if self.n == 0:
             nan = math.nan
-            return DepthMetrics(nan, nan, nan, nan, nan, nan, 0, bands, by_surface, wall_filled)
+            return DepthMetrics(nan, nan, nan, nan, nan, nan, 0, bands, by_surface, wall_filled, all_wall)
         n = self.n
         return DepthMetrics(
             l1_m=self.sum_abs / n,
@@ -189,6 +213,7 @@ class MetricAccumulator:
             delta1_by_depth=bands,
             delta1_by_surface=by_surface,
             wall_filled=wall_filled,
+            all_wall=all_wall,
         )
 
 
