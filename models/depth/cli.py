@@ -1,9 +1,9 @@
 """Command-line parsers of the depth network, for ``uav-oa`` to mount (and ``python -m models.depth.cli``).
 
 :func:`add_depth_commands` adds ``depth`` to the ``train``, ``dataset`` and ``bench`` groups and
-``predict``, ``evaluate``, ``ship`` to the ``depth`` group; every parser it adds sets
+``predict``, ``evaluate``, ``walls``, ``ship`` to the ``depth`` group; every parser it adds sets
 ``depth_main`` (call ``args.depth_main(args)``; it returns the exit code). Stand-alone:
-``python -m models.depth.cli {dataset,train,predict,evaluate,ship,bench} ...``. Errors of the
+``python -m models.depth.cli {dataset,train,predict,evaluate,walls,ship,bench} ...``. Errors of the
 depth package (all ``ValueError`` subclasses) print one ``error:`` line and exit with 2.
 """
 
@@ -103,6 +103,14 @@ def main_evaluate(args: argparse.Namespace) -> int:
     return eval_main(cfg, as_json=args.json)
 
 
+def main_walls(args: argparse.Namespace) -> int:
+    """``depth walls``: on wall-filled views, the error beside the wall's texture and period."""
+    from models.depth.walls import main as walls_main
+
+    return walls_main(str(args.checkpoint) if args.checkpoint else None, str(args.data), args.split, str(args.out),
+                      args.threads, as_json=args.json)
+
+
 def main_ship(args: argparse.Namespace) -> int:
     """``depth ship``: a training checkpoint's generator -> ``models/weights/depth_g.pt`` (fp16)."""
     from models.depth.train import ship_generator
@@ -184,7 +192,7 @@ def add_train_parser(sub: _Sub) -> argparse.ArgumentParser:
 
 
 def add_depth_group(sub: _Sub) -> None:
-    """``predict``, ``evaluate`` and ``ship`` under the ``depth`` group."""
+    """``predict``, ``evaluate``, ``walls`` and ``ship`` under the ``depth`` group."""
     pr = sub.add_parser("predict", help="depth PNGs of image files (coloured; --metric adds 16-bit mm)")
     pr.add_argument("images", nargs="+", type=Path, help="image files")
     pr.add_argument("--out", type=Path, required=True, help="output folder")
@@ -202,6 +210,14 @@ def add_depth_group(sub: _Sub) -> None:
     ev.add_argument("--threads", type=int, default=1)
     ev.add_argument("--json", action="store_true")
     ev.set_defaults(depth_main=main_evaluate)
+    wa = sub.add_parser("walls", help="wall-filled views: the error against the wall's texture period (md, json, png)")
+    wa.add_argument("--checkpoint", type=Path, default=None, help="default: models/weights/depth_g.pt")
+    wa.add_argument("--data", type=Path, default=Path("runs/depth-data"), help="dataset root (labelled splits)")
+    wa.add_argument("--split", default="test", help="split folder under --data (default test: Env-1..6)")
+    wa.add_argument("--out", type=Path, default=Path("runs/depth/walls"))
+    wa.add_argument("--threads", type=int, default=1)
+    wa.add_argument("--json", action="store_true")
+    wa.set_defaults(depth_main=main_walls)
     sh = sub.add_parser("ship", help="a training checkpoint's generator -> models/weights/depth_g.pt")
     sh.add_argument("checkpoint", type=Path)
     sh.add_argument("--out", type=Path, default=Path("models/weights/depth_g.pt"))

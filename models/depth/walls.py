@@ -1,0 +1,223 @@
+"""``uav-oa depth walls``: on the views a wall fills, does the error follow the wall's texture period?
+
+A textured wall shows ``distance / period``, not the distance (:mod:`models.depth.ambiguity`). If the
+network reads distance from the texture's apparent size with some period in mind, its error on a
+wall-filled view should grow as the wall's true period departs from that one: too far for a fine
+texture, too near for a coarse one. This study finds, for every wall-filled view of a labelled split,
+the wall it mostly shows (by re-rendering the ray caster's hit ids at the stored pose) and that wall's
+texture and period, and sets them beside the network's error there. Written as ``walls.json``,
+``walls.md`` and ``walls.png`` (error against period, by texture).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import sys
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from tqdm import tqdm
+
+from models.depth.dataset import DepthSplit, depth_mm_to_m, load_split
+from models.depth.errors import DepthDatasetError
+from models.depth.metrics import DELTA_BASE, WALL_FILLED_SHARE, valid_mask
+
+PERIOD_BANDS_M = (0.3, 0.5, 0.7, 0.9, 1.21)
+"""Edges of the period bands of the summary (m); the generator draws wall periods in 0.3-1.2 m."""
+SEVERAL_WALLS_SHARE = 0.95
+"""A view shows one wall when that wall is at least this share of its wall pixels."""
+
+
+@dataclass(frozen=True)
+class WallView:
+    """One wall-filled view, the wall it mostly shows, and the network's error there."""
+
+    index: int
+    world: str
+    texture: str
+    period_m: float
+    wall_share: float
+    """Share of the wall pixels on that one wall (1: a single wall)."""
+    median_depth_m: float
+    delta1: float
+    log_error: float
+    """Median of ``log(pred / true)`` over the valid pixels: > 0 reads the wall too far."""
+
+
+def view_error(pred_m: npt.ArrayLike, true_m: npt.ArrayLike) -> tuple[float, float, float]:
+    """``(delta1, median log(pred / true), median true depth)`` over the valid pixels of one view
+    (predictions clipped to the valid range, as the metrics do)."""
+    t = np.asarray(true_m, dtype=np.float64)
+    m = valid_mask(t)
+    if not m.any():
+        raise ValueError("the view has no valid pixel")
+    tv = t[m]
+    pv = np.clip(np.asarray(pred_m, dtype=np.float64)[m], 0.3, 10.0)
+    ratio = pv / tv
+    return float((np.maximum(ratio, 1.0 / ratio) < DELTA_BASE).mean()), float(np.median(np.log(ratio))), float(
+        np.median(tv)
+    )
+
+
+def summarise(views: list[WallView]) -> dict[str, Any]:
+    """By texture, by period band and by one wall against several, plus the least-squares fit
+    ``log_error = a log(period) + b log(depth) + c`` over the textured walls (``a`` near -1: the
+    network reads distance from the texture alone; near 0: not at all)."""
+    def group(sel: list[WallView]) -> dict[str, float]:
+        return {"views": len(sel),
+                "delta1": float(np.mean([v.delta1 for v in sel])) if sel else math.nan,
+                "median_log_error": float(np.median([v.log_error for v in sel])) if sel else math.nan}
+
+    out: dict[str, Any] = {"all": group(views)}
+    out["by_texture"] = {t: group([v for v in views if v.texture == t]) for t in sorted({v.texture for v in views})}
+    textured = [v for v in views if v.texture != "PLAIN"]
+    out["by_period"] = {
+        f"{lo:g}-{hi:g}": group([v for v in textured if lo <= v.period_m < hi])
+        for lo, hi in itertools.pairwise(PERIOD_BANDS_M)
+    }
+    out["one_wall"] = group([v for v in views if v.wall_share >= SEVERAL_WALLS_SHARE])
+    out["several_walls"] = group([v for v in views if v.wall_share < SEVERAL_WALLS_SHARE])
+    fit: dict[str, float] | None = None
+    if len(textured) >= 4:
+        a = np.array([[math.log(v.period_m), math.log(v.median_depth_m), 1.0] for v in textured])
+        y = np.array([v.log_error for v in textured])
+        coef = np.linalg.lstsq(a, y, rcond=None)[0]
+        fit = {"log_period": float(coef[0]), "log_depth": float(coef[1]), "intercept": float(coef[2]),
+               "corr_log_period": float(np.corrcoef(a[:, 0], y)[0, 1])}
+    out["fit"] = fit
+    return out
+
+
+def wall_views(split: DepthSplit, split_dir: Path, predict: Any, progress: bool = True) -> list[WallView]:
+    """Every wall-filled view of a labelled split, with its dominant wall's material; ``predict`` maps an
+    (S, S, 3) uint8 image to (S, S) metres.
+
+    Raises:
+        DepthDatasetError: a split without surface labels or without stored poses.
+    """
+    from sim.raycast import SRC_STATIC, hit_buffers, render_rgbd
+    from sim.simworld import SimulatedWorld
+    from sim.surfaces import WALL, static_surfaces
+    from sim.world_io import load_world
+    from sim.worlds.catalog import world_path
+
+    if split.surface is None:
+        raise DepthDatasetError(f"{split_dir}: the split has no surface labels (export it again)")
+    poses = []
+    for shard in split.manifest["shards"]:
+        with np.load(split_dir / shard["file"]) as z:
+            if "pose" not in z.files:
+                raise DepthDatasetError(f"{split_dir / shard['file']}: no stored poses")
+            poses.append(z["pose"])
+    pose = np.concatenate(poses)
+    true = depth_mm_to_m(split.depth_mm)
+    names = split.manifest["worlds"]
+    valid = valid_mask(true)
+    n_valid = valid.sum(axis=(1, 2))
+    n_wall = (valid & (split.surface == WALL)).sum(axis=(1, 2))
+    filled = np.flatnonzero((n_valid > 0) & (n_wall >= WALL_FILLED_SHARE * n_valid))
+    out: list[WallView] = []
+    opened: dict[str, tuple[Any, list[Any], npt.NDArray[np.uint8]]] = {}
+    try:
+        for i in tqdm(filled, desc="wall-filled views", unit="view", disable=not progress, dynamic_ncols=True):
+            name = names[int(split.world[i])]
+            if name not in opened:
+                w = load_world(world_path(name))
+                mats = [*(b.material for b in w.boxes), *(c.material for c in w.cylinders),
+                        *(s.material for s in w.spheres)]  # the order of static_surfaces' rows
+                opened[name] = (SimulatedWorld(w), mats, static_surfaces(w))
+            sw, mats, static = opened[name]
+            cam = sw.camera
+            origin, rot = cam.pose_in_world(tuple(pose[i, :3]), *(float(a) for a in pose[i, 3:]))
+            ids, geo = hit_buffers(cam.height, cam.width)
+            no_people = np.zeros((0, sw.crowd.primitives.shape[1]))  # a person in front hides no wall's material
+            render_rgbd(sw.grid, no_people, sw.planes, sw.light, origin, rot, sw.rays(cam.width, cam.height),
+                        cam.max_depth_m, (ids, geo))
+            rows = ids[..., 1][ids[..., 0] == SRC_STATIC]
+            rows = rows[static[rows] == WALL]
+            if rows.size == 0:
+                continue
+            counts = np.bincount(rows)
+            mat = mats[int(counts.argmax())]
+            d1, log_err, med = view_error(predict(split.rgb[i]), true[i])
+            out.append(WallView(int(i), name, mat.texture.name, float(mat.scale_m), float(counts.max() / rows.size),
+                                med, d1, log_err))
+    finally:
+        for sw, _, _ in opened.values():
+            sw.close()
+    return out
+
+
+def plot(views: list[WallView], path: Path) -> None:
+    """Median log error against the wall's period, one colour per texture."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5), dpi=110)
+    for t in sorted({v.texture for v in views}):
+        sel = [v for v in views if v.texture == t]
+        ax.scatter([v.period_m for v in sel], [v.log_error for v in sel], s=14, alpha=0.7, label=f"{t} ({len(sel)})")
+    ax.axhline(0.0, color="k", lw=0.8)
+    for y in (math.log(DELTA_BASE), -math.log(DELTA_BASE)):
+        ax.axhline(y, color="k", lw=0.6, ls="--")
+    ax.set_xlabel("texture period of the wall (m)")
+    ax.set_ylabel("median log(predicted / true)")
+    ax.set_title("Wall-filled views: error against the wall's texture period (dashed: delta1 band)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def markdown(summary: dict[str, Any]) -> str:
+    """The summary as Markdown tables."""
+    def rows(title: str, groups: dict[str, dict[str, float]]) -> list[str]:
+        lines = [f"| {title} | views | delta1 | median log(pred/true) |", "|---|---|---|---|"]
+        for k, g in groups.items():
+            lines.append(f"| {k} | {g['views']} | {g['delta1']:.3f} | {g['median_log_error']:+.2f} |")
+        return [*lines, ""]
+
+    lines = ["Wall-filled views (walls >= 80 % of the valid pixels), by the wall they mostly show:", ""]
+    lines += rows("texture", summary["by_texture"])
+    lines += rows("period (m), textured walls", summary["by_period"])
+    lines += rows("walls in view", {"one": summary["one_wall"], "several": summary["several_walls"]})
+    fit = summary["fit"]
+    if fit:
+        lines.append(f"Fit over the textured walls: log(pred/true) = {fit['log_period']:+.2f} log(period) "
+                     f"{fit['log_depth']:+.2f} log(depth) {fit['intercept']:+.2f} (correlation with log period "
+                     f"{fit['corr_log_period']:+.2f}).")
+    return "\n".join(lines) + "\n"
+
+
+def main(checkpoint: str | None, data_dir: str, split_name: str, out_dir: str, threads: int = 1,
+         as_json: bool = False) -> int:
+    """Entry point of ``uav-oa depth walls``."""
+    from models.depth.estimator import DepthEstimator
+
+    split_dir = Path(data_dir) / split_name
+    split = load_split(split_dir)
+    est = DepthEstimator.load(checkpoint, threads=threads)
+    views = wall_views(split, split_dir, est.predict_net)
+    if not views:
+        raise DepthDatasetError(f"{split_dir}: no wall-filled view")
+    summary = summarise(views)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    result = {"checkpoint": checkpoint, "split": str(split_dir), "summary": summary,
+              "views": [asdict(v) for v in views]}
+    (out / "walls.json").write_text(json.dumps(result, indent=1) + "\n")
+    md = markdown(summary)
+    (out / "walls.md").write_text(md)
+    plot(views, out / "walls.png")
+    print(md, file=sys.stderr if as_json else sys.stdout)
+    print(f"wrote {out / 'walls.json'}, {out / 'walls.md'} and {out / 'walls.png'}", file=sys.stderr)
+    if as_json:
+        print(json.dumps(summary))
+    return 0
