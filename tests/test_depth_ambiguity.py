@@ -66,6 +66,20 @@ def test_ceiling_hand_cases() -> None:
     assert scale_ambiguity_ceiling(flat, rng, 0.0) == pytest.approx((1.2 - 1.2 / 1.25**2) / 0.9, abs=0.012)
 
 
+def test_ceiling_window_is_strict_and_weighted() -> None:
+    rng = (0.3, 1.2)
+    # a plain wall: two depths share a band only when their ratio is under 1.25^2 = 1.5625
+    assert scale_ambiguity_ceiling([1.0, 1.56], rng, 1.0) == pytest.approx(1.0)
+    assert scale_ambiguity_ceiling([1.0, 1.5626], rng, 1.0) == pytest.approx(0.5)
+    # weights (pixels) move both the prior and the score: the heavier depth is the guess
+    assert scale_ambiguity_ceiling([1.0, 4.0], rng, 1.0, weights=[3, 1]) == pytest.approx(0.75)
+    assert scale_ambiguity_ceiling([4.0, 1.0], rng, 1.0, weights=[1, 3]) == pytest.approx(0.75)  # any order
+    with pytest.raises(ValueError, match="weights"):
+        scale_ambiguity_ceiling([1.0, 4.0], rng, 1.0, weights=[1.0])
+    with pytest.raises(ValueError, match="weights"):
+        scale_ambiguity_ceiling([1.0, 4.0], rng, 1.0, weights=[0.0, 0.0])
+
+
 def test_ceiling_rejects_bad_input() -> None:
     with pytest.raises(ValueError, match="at least one"):
         scale_ambiguity_ceiling([], (0.3, 1.2), 0.2)
@@ -80,7 +94,10 @@ def test_ceiling_rejects_bad_input() -> None:
 def test_generator_wall_ceiling_uses_the_generators_walls() -> None:
     d = [0.5, 0.7, 1.0, 1.4, 2.0]
     plain = 1 / 5  # PLAIN is one of the five wall textures
-    assert generator_wall_ceiling(d) == pytest.approx(scale_ambiguity_ceiling(d, WALL_PERIOD_RANGE_M, plain))
+    assert WALL_PERIOD_RANGE_M == (0.3, 1.2)  # what the generator draws walls with (sim.generators.wall)
+    assert generator_wall_ceiling(d) == pytest.approx(scale_ambiguity_ceiling(d, (0.3, 1.2), plain))
+    px = [100, 200, 300, 400, 500]
+    assert generator_wall_ceiling(d, px) == pytest.approx(scale_ambiguity_ceiling(d, (0.3, 1.2), plain, weights=px))
     assert np.isnan(generator_wall_ceiling([]))
 
 
@@ -97,6 +114,8 @@ def test_metrics_pool_the_all_wall_views() -> None:
     assert m.all_wall == {"views": 1.0, "share": pytest.approx(1 / 3), "delta1": pytest.approx(0.8)}
     acc = MetricAccumulator()
     acc.add(pred, true, labels)
-    acc.add(pred[:1], true[:1], labels[:1])
-    assert acc.all_wall_depths_m == [1.5, 1.5]
+    acc.add(pred[0], true[0], labels[0])  # one (H, W) view
+    true[0, 0, :3] = np.inf  # 3 invalid pixels: the median is over the 97 valid ones
+    acc.add(pred[0], true[0], labels[0])
+    assert acc.all_wall_depths_m == [1.5, 1.5, 2.0] and acc.all_wall_pixels == [100, 100, 97]
     assert depth_metrics(pred, true).all_wall is None

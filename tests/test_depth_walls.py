@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -14,7 +15,7 @@ import pytest
 from models.depth.augment import IDENTITY, augment_pair, geometric_labels
 from models.depth.dataset import SplitWriter, depth_mm_to_m, load_split
 from models.depth.errors import DepthDatasetError
-from models.depth.walls import WallView, main, summarise, view_error, wall_views
+from models.depth.walls import WallView, main, scaled_walls, summarise, view_error, wall_views
 
 
 def test_view_error_of_known_arrays() -> None:
@@ -33,7 +34,10 @@ def test_summary_groups_and_recovers_a_known_fit() -> None:
         err = -1.0 * math.log(period) + 0.2 * math.log(depth) + 0.1  # reads the texture alone: slope -1
         views.append(WallView(k, "Env-1", "BRICK", period, 1.0 if k else 0.5, depth, 0.5, err))
     views.append(WallView(9, "Env-2", "PLAIN", 0.7, 1.0, 1.0, 1.0, 0.0))
-    s = summarise(views)
+    views = [replace(v, response=(math.log(2.0) * 0.2, -math.log(2.0) * 0.2)) for v in views]  # slope -0.2
+    s = summarise(views, (0.5, 2.0))
+    assert s["response"]["0.5"]["slope"] == pytest.approx(-0.2) and s["response"]["2"]["slope"] == pytest.approx(-0.2)
+    assert s["response"]["2"]["textured_views"] == 5 and s["response"]["2"]["plain_views"] == 1
     assert s["fit"]["log_period"] == pytest.approx(-1.0) and s["fit"]["log_depth"] == pytest.approx(0.2)
     assert s["fit"]["intercept"] == pytest.approx(0.1)
     assert s["by_texture"]["PLAIN"] == {"views": 1, "delta1": 1.0, "median_log_error": 0.0}
@@ -42,7 +46,7 @@ def test_summary_groups_and_recovers_a_known_fit() -> None:
 
 
 def _facing_a_wall(split_dir: Path) -> tuple[float, str, float]:
-    """One real view of Depth-01 from 0.5 m before an enclosure wall, written as a labelled split; returns
+    """One real view of Depth-01 from 0.6 m before an enclosure wall, written as a labelled split; returns
     the view's true median depth and the material (texture name, period) of the wall it faces."""
     from sim.raycast import SRC_STATIC, cast_ray, hit_buffers, render_rgbd
     from sim.simworld import SimulatedWorld
@@ -87,18 +91,49 @@ def test_the_wall_a_view_shows_is_found_at_its_pose(tmp_path: Path) -> None:
     assert (v.world, v.texture, v.period_m) == ("Depth-01", texture, period)
     assert v.median_depth_m == pytest.approx(med, abs=2e-3) and 0.4 < v.median_depth_m < 1.2
     assert v.delta1 == 0.0 and v.log_error == pytest.approx(math.log(1.5), abs=1e-3)
-    assert v.wall_share > 0.5
+    assert v.wall_share > 0.9  # 0.6 m before one long enclosure wall
+    # rendered again with other periods: a predictor that ignores the image does not move
+    still = wall_views(split, tmp_path / "data" / "test", lambda rgb: np.full((128, 128), 2.0), progress=False,
+                       period_factors=(0.5, 2.0))
+    assert still[0].response == (0.0, 0.0)
+    with pytest.raises(ValueError, match="period factors"):
+        wall_views(split, tmp_path / "data" / "test", lambda rgb: true, progress=False, period_factors=(0.0,))
     # with the shipped network: the files, and a plot one can open
     assert main(None, str(tmp_path / "data"), "test", str(tmp_path / "out")) == 0
     result = json.loads((tmp_path / "out" / "walls.json").read_text())
     assert len(result["views"]) == 1 and result["views"][0]["texture"] == texture
+    assert len(result["views"][0]["response"]) == 2 and all(math.isfinite(r) for r in result["views"][0]["response"])
     assert "| texture |" in (tmp_path / "out" / "walls.md").read_text()
     png = cv2.imread(str(tmp_path / "out" / "walls.png"))
     assert png is not None and png.shape[0] > 100
 
 
-def test_a_split_without_labels_is_refused(tmp_path: Path) -> None:
+def test_scaled_walls_changes_only_the_walls_periods() -> None:
+    from sim.world_io import load_world
+    from sim.worlds.catalog import world_path
+
+    world = load_world(world_path("Env-1"))
+    twice = scaled_walls(world, 2.0)
+    assert any(b.kind == "wall" for b in world.boxes) and any(b.kind != "wall" for b in world.boxes)
+    for a, b in zip(world.boxes, twice.boxes, strict=True):
+        factor = 2.0 if a.kind == "wall" else 1.0
+        assert b.material.scale_m == pytest.approx(a.material.scale_m * factor)
+        assert (b.center, b.size, b.material.color, b.material.texture) == (a.center, a.size, a.material.color,
+                                                                            a.material.texture)
+    assert twice.cylinders == world.cylinders and twice.floor == world.floor
+
+
+def test_splits_it_cannot_read_are_refused(tmp_path: Path) -> None:
     with SplitWriter(tmp_path / "s", "test", worlds=("Env-1",)) as w:
         w.add(np.zeros((8, 8, 3), np.uint8), np.ones((8, 8)))
     with pytest.raises(DepthDatasetError, match="no surface labels"):
         wall_views(load_split(tmp_path / "s"), tmp_path / "s", lambda rgb: rgb, progress=False)
+    labels = np.full((8, 8), 3, np.uint8)
+    with SplitWriter(tmp_path / "a", "train", worlds=("Env-1",), augmented=True) as w:
+        w.add(np.zeros((8, 8, 3), np.uint8), np.ones((8, 8)), surface=labels)
+    with pytest.raises(DepthDatasetError, match="augmented"):
+        wall_views(load_split(tmp_path / "a"), tmp_path / "a", lambda rgb: rgb, progress=False)
+    with SplitWriter(tmp_path / "c", "test", worlds=("Env-1",), camera={"lens": 3}) as w:
+        w.add(np.zeros((8, 8, 3), np.uint8), np.ones((8, 8)), surface=labels)
+    with pytest.raises(DepthDatasetError, match="not a camera model"):
+        wall_views(load_split(tmp_path / "c"), tmp_path / "c", lambda rgb: rgb, progress=False)

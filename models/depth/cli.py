@@ -108,7 +108,7 @@ def main_walls(args: argparse.Namespace) -> int:
     from models.depth.walls import main as walls_main
 
     return walls_main(str(args.checkpoint) if args.checkpoint else None, str(args.data), args.split, str(args.out),
-                      args.threads, as_json=args.json)
+                      args.threads, as_json=args.json, period_factors=tuple(args.period_factors))
 
 
 def main_ship(args: argparse.Namespace) -> int:
@@ -215,6 +215,8 @@ def add_depth_group(sub: _Sub) -> None:
     wa.add_argument("--data", type=Path, default=Path("runs/depth-data"), help="dataset root (labelled splits)")
     wa.add_argument("--split", default="test", help="split folder under --data (default test: Env-1..6)")
     wa.add_argument("--out", type=Path, default=Path("runs/depth/walls"))
+    wa.add_argument("--period-factors", type=float, nargs="*", default=[0.5, 2.0],
+                    help="render each view again with every wall's period times each factor (none: skip)")
     wa.add_argument("--threads", type=int, default=1)
     wa.add_argument("--json", action="store_true")
     wa.set_defaults(depth_main=main_walls)

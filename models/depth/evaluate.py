@@ -61,9 +61,9 @@ def evaluate_generator(
 
     Keys: ``l1`` (normalised space), ``cgan`` (D loss; None without ``disc``), the
     :class:`~models.depth.metrics.DepthMetrics` fields, ``n_images``. ``wall_ceiling`` adds
-    ``all_wall["ceiling"]`` on a labelled split of the generator's default walls (Depth-*, Env-*): the
-    delta1 that no single-image estimator beats on its all-wall views, in expectation over the walls the
-    generator draws (:mod:`models.depth.ambiguity`).
+    ``all_wall["ceiling"]`` on a labelled split of the generator's default walls (the test worlds): the
+    Bayes-optimal delta1 on its all-wall views under a one-wall, random-period model, pixel-weighted as
+    the metrics are (:mod:`models.depth.ambiguity`).
     Leaves both nets in eval mode.
     """
     if threads is not None:
@@ -90,7 +90,7 @@ def evaluate_generator(
         n += k
     m = acc.result().as_dict()
     if wall_ceiling and m["all_wall"] is not None:
-        m["all_wall"]["ceiling"] = generator_wall_ceiling(acc.all_wall_depths_m)
+        m["all_wall"]["ceiling"] = generator_wall_ceiling(acc.all_wall_depths_m, acc.all_wall_pixels)
     return {"l1": l1_sum / max(1, n), "cgan": (cgan_sum / max(1, n)) if disc is not None else None, **m,
             "n_images": n}
 
@@ -240,8 +240,8 @@ def markdown(result: dict[str, Any]) -> str:
         lines += _surface_table(f"delta1 by surface ({model} model; share of the valid pixels in brackets), and "
                                 "the wall-filled views (walls >= 80 % of the valid pixels: no floor line, no "
                                 "edge, the wall's distance ambiguous from one image), the all-wall views "
-                                "(walls >= 99.5 %) and the delta1 that no single-image estimator beats on them, "
-                                "expected over the generator's walls (models/depth/ambiguity.py; over all "
+                                "(walls >= 99.5 %) and their ceiling, the Bayes-optimal delta1 of one image of "
+                                "one wall whose texture period is unknown (models/depth/ambiguity.py; over all "
                                 "views only):",
                                 {w: m for w, m in table.items() if m.get("wall_filled")})
     if "baselines" in result:

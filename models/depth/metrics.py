@@ -19,9 +19,9 @@ With per-pixel surface labels (:mod:`sim.surfaces`), ``delta1_by_surface`` split
 sees (floor, ceiling, wall, obstacle, person), and ``wall_filled`` pools the views where walls are at
 least :data:`WALL_FILLED_SHARE` of the valid pixels: a wall that fills the frame shows no floor line or
 edge, and its plain or randomly scaled texture no scale, so its distance is ambiguous from one image.
-``all_wall`` pools the views that are nothing but wall (:data:`ALL_WALL_SHARE`), the ones where no
-single-image estimator can know the distance (:mod:`models.depth.ambiguity` says how well one can
-guess it); the accumulator keeps their median true depths for that ceiling.
+``all_wall`` pools the views that are nothing but wall (:data:`ALL_WALL_SHARE`), where one image does
+not tell the distance (:mod:`models.depth.ambiguity` says how well one can guess it); the accumulator
+keeps their median true depths and valid pixel counts for that ceiling.
 """
 
 from __future__ import annotations
@@ -108,6 +108,8 @@ class MetricAccumulator:
         self.all_wall = [0, 0, 0]  # the same of the all-wall views
         self.all_wall_depths_m: list[float] = []
         """Median valid true depth of each all-wall view, in the order added."""
+        self.all_wall_pixels: list[int] = []
+        """Valid pixels of each all-wall view, in the same order."""
 
     def add(self, pred_m: npt.ArrayLike, true_m: npt.ArrayLike, surface: npt.ArrayLike | None = None) -> None:
         """Add a prediction and its ground truth (same shape: one (H, W) image or a stack (N, H, W)), and
@@ -165,7 +167,9 @@ class MetricAccumulator:
             sums[1] += int(n_valid[views].sum())
             sums[2] += int(views_hit[views].sum())
         views_t = t.reshape(views_m.shape)
-        self.all_wall_depths_m += [float(np.median(views_t[i][views_m[i]])) for i in np.flatnonzero(all_wall)]
+        for i in np.flatnonzero(all_wall):
+            self.all_wall_depths_m.append(float(np.median(views_t[i][views_m[i]])))
+            self.all_wall_pixels.append(int(n_valid[i]))
 
     def _surface_result(
         self,

@@ -47,6 +47,9 @@ class WallView:
     delta1: float
     log_error: float
     """Median of ``log(pred / true)`` over the valid pixels: > 0 reads the wall too far."""
+    response: tuple[float, ...] = ()
+    """Per period factor of :func:`wall_views`: the median ``log(pred_f / pred_1)`` over the wall's pixels
+    when every wall's period is multiplied by ``f`` and the view rendered again (people left out)."""
 
 
 def view_error(pred_m: npt.ArrayLike, true_m: npt.ArrayLike) -> tuple[float, float, float]:
@@ -64,10 +67,12 @@ def view_error(pred_m: npt.ArrayLike, true_m: npt.ArrayLike) -> tuple[float, flo
     )
 
 
-def summarise(views: list[WallView]) -> dict[str, Any]:
+def summarise(views: list[WallView], period_factors: tuple[float, ...] = ()) -> dict[str, Any]:
     """By texture, by period band and by one wall against several, plus the least-squares fit
     ``log_error = a log(period) + b log(depth) + c`` over the textured walls (``a`` near -1: the
-    network reads distance from the texture alone; near 0: not at all)."""
+    network reads distance from the texture alone; near 0: not at all), and, with the views'
+    ``response`` to ``period_factors``, its median per factor on textured and on plain walls and
+    the slope ``median / log f`` on the textured ones (-1: the texture alone; 0: ignored)."""
     def group(sel: list[WallView]) -> dict[str, float]:
         return {"views": len(sel),
                 "delta1": float(np.mean([v.delta1 for v in sel])) if sel else math.nan,
@@ -90,17 +95,42 @@ def summarise(views: list[WallView]) -> dict[str, Any]:
         fit = {"log_period": float(coef[0]), "log_depth": float(coef[1]), "intercept": float(coef[2]),
                "corr_log_period": float(np.corrcoef(a[:, 0], y)[0, 1])}
     out["fit"] = fit
+    out["response"] = {}
+    for k, f in enumerate(period_factors):
+        tex = [v.response[k] for v in textured if len(v.response) > k]
+        plain = [v.response[k] for v in views if v.texture == "PLAIN" and len(v.response) > k]
+        med = float(np.median(tex)) if tex else math.nan
+        out["response"][f"{f:g}"] = {
+            "textured_views": len(tex), "textured": med, "slope": med / math.log(f) if f != 1.0 else math.nan,
+            "plain_views": len(plain), "plain": float(np.median(plain)) if plain else math.nan,
+        }
     return out
 
 
-def wall_views(split: DepthSplit, split_dir: Path, predict: Any, progress: bool = True) -> list[WallView]:
+def scaled_walls(world: Any, factor: float) -> Any:
+    """``world`` with the texture period of every enclosure wall (``kind == "wall"``) times ``factor``."""
+    from dataclasses import replace
+
+    boxes = tuple(replace(b, material=replace(b.material, scale_m=b.material.scale_m * factor)) if b.kind == "wall"
+                  else b for b in world.boxes)
+    return replace(world, boxes=boxes)
+
+
+def wall_views(
+    split: DepthSplit, split_dir: Path, predict: Any, progress: bool = True, period_factors: tuple[float, ...] = (),
+) -> list[WallView]:
     """Every wall-filled view of a labelled split, with its dominant wall's material; ``predict`` maps an
-    (S, S, 3) uint8 image to (S, S) metres.
+    (S, S, 3) uint8 image to (S, S) metres. With ``period_factors``, each view is rendered again with every
+    wall's period times each factor, and :attr:`WallView.response` says how far the prediction moves: an
+    estimator that reads distance from the texture alone moves by ``-log f``, one that ignores it by 0.
 
     Raises:
-        DepthDatasetError: a split without surface labels or without stored poses.
+        DepthDatasetError: a split without surface labels or stored poses, or an augmented one (its views
+            are cropped, zoomed and flipped from what its poses render).
     """
-    from sim.raycast import SRC_STATIC, hit_buffers, render_rgbd
+    from models.depth.augment import IDENTITY, augment_pair
+    from sim.raycast import SRC_STATIC, build_grid, hit_buffers, render_rgbd
+    from sim.scene import compile_primitives
     from sim.simworld import SimulatedWorld
     from sim.surfaces import WALL, static_surfaces
     from sim.world_io import load_world
@@ -108,6 +138,9 @@ def wall_views(split: DepthSplit, split_dir: Path, predict: Any, progress: bool 
 
     if split.surface is None:
         raise DepthDatasetError(f"{split_dir}: the split has no surface labels (export it again)")
+    if split.manifest.get("augmented"):
+        raise DepthDatasetError(f"{split_dir}: an augmented split (its views are not what their poses render); "
+                                "use a held-out one (val, test)")
     poses = []
     for shard in split.manifest["shards"]:
         with np.load(split_dir / shard["file"]) as z:
@@ -121,8 +154,19 @@ def wall_views(split: DepthSplit, split_dir: Path, predict: Any, progress: bool 
     n_valid = valid.sum(axis=(1, 2))
     n_wall = (valid & (split.surface == WALL)).sum(axis=(1, 2))
     filled = np.flatnonzero((n_valid > 0) & (n_wall >= WALL_FILLED_SHARE * n_valid))
+    from flight.camera import CameraModel
+
+    cam_cfg = split.manifest.get("camera")
+    try:
+        camera = CameraModel(**cam_cfg) if isinstance(cam_cfg, dict) else None  # the split's own camera
+    except (TypeError, ValueError) as err:
+        raise DepthDatasetError(f"{split_dir}: the manifest's camera {cam_cfg} is not a camera model: {err}") from err
     out: list[WallView] = []
-    opened: dict[str, tuple[Any, list[Any], npt.NDArray[np.uint8]]] = {}
+    if any(not (f > 0.0 and math.isfinite(f)) for f in period_factors):
+        raise ValueError(f"period factors must be finite and > 0, got {period_factors}")
+    size = int(split.rgb.shape[1])
+    opened: dict[str, tuple[Any, list[Any], npt.NDArray[np.uint8], list[Any]]] = {}
+    ids, geo = hit_buffers(0, 0)
     try:
         for i in tqdm(filled, desc="wall-filled views", unit="view", disable=not progress, dynamic_ncols=True):
             name = names[int(split.world[i])]
@@ -130,11 +174,15 @@ def wall_views(split: DepthSplit, split_dir: Path, predict: Any, progress: bool 
                 w = load_world(world_path(name))
                 mats = [*(b.material for b in w.boxes), *(c.material for c in w.cylinders),
                         *(s.material for s in w.spheres)]  # the order of static_surfaces' rows
-                opened[name] = (SimulatedWorld(w), mats, static_surfaces(w))
-            sw, mats, static = opened[name]
+                table = static_surfaces(w)
+                grids = [build_grid(compile_primitives(v.boxes, v.cylinders, v.spheres))
+                         for v in (scaled_walls(w, f) for f in (1.0, *period_factors))] if period_factors else []
+                opened[name] = (SimulatedWorld(w, camera=camera), mats, table, grids)
+            sw, mats, static, grids = opened[name]
             cam = sw.camera
+            if ids.shape[:2] != (cam.height, cam.width):
+                ids, geo = hit_buffers(cam.height, cam.width)  # every pixel is rewritten by each render
             origin, rot = cam.pose_in_world(tuple(pose[i, :3]), *(float(a) for a in pose[i, 3:]))
-            ids, geo = hit_buffers(cam.height, cam.width)
             no_people = np.zeros((0, sw.crowd.primitives.shape[1]))  # a person in front hides no wall's material
             render_rgbd(sw.grid, no_people, sw.planes, sw.light, origin, rot, sw.rays(cam.width, cam.height),
                         cam.max_depth_m, (ids, geo))
@@ -145,10 +193,20 @@ def wall_views(split: DepthSplit, split_dir: Path, predict: Any, progress: bool 
             counts = np.bincount(rows)
             mat = mats[int(counts.argmax())]
             d1, log_err, med = view_error(predict(split.rgb[i]), true[i])
+            response: list[float] = []
+            if grids:
+                on_wall = valid[i] & (split.surface[i] == WALL)
+                preds = []
+                for grid in grids:
+                    rgb, depth = render_rgbd(grid, no_people, sw.planes, sw.light, origin, rot,
+                                             sw.rays(cam.width, cam.height), cam.max_depth_m)
+                    preds.append(predict(augment_pair(rgb, depth, size, IDENTITY)[0]))
+                base = np.clip(preds[0][on_wall], 0.3, 10.0)
+                response = [float(np.median(np.log(np.clip(p[on_wall], 0.3, 10.0) / base))) for p in preds[1:]]
             out.append(WallView(int(i), name, mat.texture.name, float(mat.scale_m), float(counts.max() / rows.size),
-                                med, d1, log_err))
+                                med, d1, log_err, tuple(response)))
     finally:
-        for sw, _, _ in opened.values():
+        for sw, *_ in opened.values():
             sw.close()
     return out
 
@@ -188,6 +246,14 @@ def markdown(summary: dict[str, Any]) -> str:
     lines += rows("texture", summary["by_texture"])
     lines += rows("period (m), textured walls", summary["by_period"])
     lines += rows("walls in view", {"one": summary["one_wall"], "several": summary["several_walls"]})
+    if summary.get("response"):
+        lines += ["Every wall's period times f, the same views rendered again: median log(pred_f / pred_1) on the "
+                  "wall's pixels (reading the texture alone: -log f, slope -1; ignoring it: 0; a plain wall "
+                  "cannot change):", "", "| f | textured walls | slope | plain walls |", "|---|---|---|---|"]
+        for f, r in summary["response"].items():
+            lines.append(f"| {f} | {r['textured']:+.3f} ({r['textured_views']} views) | {r['slope']:+.2f} | "
+                         f"{r['plain']:+.3f} ({r['plain_views']} views) |")
+        lines.append("")
     fit = summary["fit"]
     if fit:
         lines.append(f"Fit over the textured walls: log(pred/true) = {fit['log_period']:+.2f} log(period) "
@@ -197,20 +263,21 @@ def markdown(summary: dict[str, Any]) -> str:
 
 
 def main(checkpoint: str | None, data_dir: str, split_name: str, out_dir: str, threads: int = 1,
-         as_json: bool = False) -> int:
+         as_json: bool = False, period_factors: tuple[float, ...] = (0.5, 2.0)) -> int:
     """Entry point of ``uav-oa depth walls``."""
     from models.depth.estimator import DepthEstimator
 
     split_dir = Path(data_dir) / split_name
     split = load_split(split_dir)
     est = DepthEstimator.load(checkpoint, threads=threads)
-    views = wall_views(split, split_dir, est.predict_net)
+    views = wall_views(split, split_dir, est.predict_net, period_factors=period_factors)
     if not views:
         raise DepthDatasetError(f"{split_dir}: no wall-filled view")
-    summary = summarise(views)
+    summary = summarise(views, period_factors)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    result = {"checkpoint": checkpoint, "split": str(split_dir), "summary": summary,
+    result = {"checkpoint": checkpoint, "split": str(split_dir), "period_factors": list(period_factors),
+              "summary": summary,
               "views": [asdict(v) for v in views]}
     (out / "walls.json").write_text(json.dumps(result, indent=1) + "\n")
     md = markdown(summary)
