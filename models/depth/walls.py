@@ -211,14 +211,17 @@ def wall_views(
     return out
 
 
-def plot(views: list[WallView], path: Path) -> None:
-    """Median log error against the wall's period, one colour per texture."""
+def plot(views: list[WallView], path: Path, period_factors: tuple[float, ...] = ()) -> None:
+    """Median log error against the wall's period, one colour per texture; beside it, with
+    ``period_factors``, how far each view's prediction moves when every period is scaled."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4.5), dpi=110)
+    panels = 2 if period_factors else 1
+    fig, axes = plt.subplots(1, panels, figsize=(7 * panels, 4.5), dpi=110, squeeze=False)
+    ax = axes[0, 0]
     for t in sorted({v.texture for v in views}):
         sel = [v for v in views if v.texture == t]
         ax.scatter([v.period_m for v in sel], [v.log_error for v in sel], s=14, alpha=0.7, label=f"{t} ({len(sel)})")
@@ -227,8 +230,21 @@ def plot(views: list[WallView], path: Path) -> None:
         ax.axhline(y, color="k", lw=0.6, ls="--")
     ax.set_xlabel("texture period of the wall (m)")
     ax.set_ylabel("median log(predicted / true)")
-    ax.set_title("Wall-filled views: error against the wall's texture period (dashed: delta1 band)")
+    ax.set_title("Error against the wall's period (dashed: delta1 band)")
     ax.legend(fontsize=8)
+    if period_factors:
+        ax = axes[0, 1]
+        for k, f in enumerate(period_factors):
+            sel = [v for v in views if v.texture != "PLAIN" and len(v.response) > k]
+            ax.scatter([v.period_m for v in sel], [v.response[k] for v in sel], s=14, alpha=0.7,
+                       label=f"periods x {f:g}")
+            ax.axhline(-math.log(f), lw=0.8, ls="--", color=ax.collections[-1].get_facecolor()[0])
+        ax.axhline(0.0, color="k", lw=0.8)
+        ax.set_xlabel("texture period of the wall (m)")
+        ax.set_ylabel("median log(pred with periods x f / pred)")
+        ax.set_title("Same views, every wall's period scaled (dashed: texture alone)")
+        ax.legend(fontsize=8)
+    fig.suptitle("Wall-filled views")
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
@@ -282,7 +298,7 @@ def main(checkpoint: str | None, data_dir: str, split_name: str, out_dir: str, t
     (out / "walls.json").write_text(json.dumps(result, indent=1) + "\n")
     md = markdown(summary)
     (out / "walls.md").write_text(md)
-    plot(views, out / "walls.png")
+    plot(views, out / "walls.png", period_factors)
     print(md, file=sys.stderr if as_json else sys.stdout)
     print(f"wrote {out / 'walls.json'}, {out / 'walls.md'} and {out / 'walls.png'}", file=sys.stderr)
     if as_json:
