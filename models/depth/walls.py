@@ -116,6 +116,28 @@ def scaled_walls(world: Any, factor: float) -> Any:
     return replace(world, boxes=boxes)
 
 
+def _stored_poses(split: DepthSplit, split_dir: Path) -> npt.NDArray[np.float64]:
+    """(N, 6) poses of the split's pairs, in :func:`load_split`'s order (shard by shard)."""
+    poses = []
+    for shard in split.manifest["shards"]:
+        with np.load(split_dir / shard["file"]) as z:
+            if "pose" not in z.files:
+                raise DepthDatasetError(f"{split_dir / shard['file']}: no stored poses")
+            poses.append(z["pose"])
+    return np.concatenate(poses).astype(np.float64)
+
+
+def _split_camera(split: DepthSplit, split_dir: Path) -> Any:
+    """The camera the split was rendered with (its manifest's), or None for the default one."""
+    from flight.camera import CameraModel
+
+    cfg = split.manifest.get("camera")
+    try:
+        return CameraModel(**cfg) if isinstance(cfg, dict) else None
+    except (TypeError, ValueError) as err:
+        raise DepthDatasetError(f"{split_dir}: the manifest's camera {cfg} is not a camera model: {err}") from err
+
+
 def wall_views(
     split: DepthSplit, split_dir: Path, predict: Any, progress: bool = True, period_factors: tuple[float, ...] = (),
 ) -> list[WallView]:
@@ -141,29 +163,17 @@ def wall_views(
     if split.manifest.get("augmented"):
         raise DepthDatasetError(f"{split_dir}: an augmented split (its views are not what their poses render); "
                                 "use a held-out one (val, test)")
-    poses = []
-    for shard in split.manifest["shards"]:
-        with np.load(split_dir / shard["file"]) as z:
-            if "pose" not in z.files:
-                raise DepthDatasetError(f"{split_dir / shard['file']}: no stored poses")
-            poses.append(z["pose"])
-    pose = np.concatenate(poses)
+    if any(not (f > 0.0 and math.isfinite(f)) for f in period_factors):
+        raise ValueError(f"period factors must be finite and > 0, got {period_factors}")
+    pose = _stored_poses(split, split_dir)
+    camera = _split_camera(split, split_dir)
     true = depth_mm_to_m(split.depth_mm)
     names = split.manifest["worlds"]
     valid = valid_mask(true)
     n_valid = valid.sum(axis=(1, 2))
     n_wall = (valid & (split.surface == WALL)).sum(axis=(1, 2))
     filled = np.flatnonzero((n_valid > 0) & (n_wall >= WALL_FILLED_SHARE * n_valid))
-    from flight.camera import CameraModel
-
-    cam_cfg = split.manifest.get("camera")
-    try:
-        camera = CameraModel(**cam_cfg) if isinstance(cam_cfg, dict) else None  # the split's own camera
-    except (TypeError, ValueError) as err:
-        raise DepthDatasetError(f"{split_dir}: the manifest's camera {cam_cfg} is not a camera model: {err}") from err
     out: list[WallView] = []
-    if any(not (f > 0.0 and math.isfinite(f)) for f in period_factors):
-        raise ValueError(f"period factors must be finite and > 0, got {period_factors}")
     size = int(split.rgb.shape[1])
     opened: dict[str, tuple[Any, list[Any], npt.NDArray[np.uint8], list[Any]]] = {}
     ids, geo = hit_buffers(0, 0)
