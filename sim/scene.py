@@ -167,6 +167,12 @@ class World:
     description: str = ""
 
     @property
+    def static_primitives(self) -> tuple[Box | Cylinder | Sphere, ...]:
+        """Boxes, then cylinders, then spheres: the row order of :func:`compile_primitives` (and so of
+        the ray caster's static hit rows)."""
+        return (*self.boxes, *self.cylinders, *self.spheres)
+
+    @property
     def static_primitive_count(self) -> int:
         """Boxes + cylinders + spheres (humans excluded)."""
         return len(self.boxes) + len(self.cylinders) + len(self.spheres)

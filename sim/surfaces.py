@@ -26,8 +26,7 @@ def static_surfaces(world: World) -> U8:
     """Label of each static primitive row (boxes, then cylinders, then spheres, as
     :func:`sim.scene.compile_primitives` lays them out): ``WALL`` for the enclosure's walls, else
     ``OBSTACLE``."""
-    kinds = [b.kind for b in world.boxes] + [c.kind for c in world.cylinders] + [s.kind for s in world.spheres]
-    return np.asarray([WALL if k == "wall" else OBSTACLE for k in kinds], dtype=np.uint8)
+    return np.asarray([WALL if p.kind == "wall" else OBSTACLE for p in world.static_primitives], dtype=np.uint8)
 
 
 def surface_labels(source: npt.ArrayLike, row: npt.ArrayLike, static: npt.ArrayLike) -> U8:

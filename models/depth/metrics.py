@@ -105,7 +105,7 @@ class MetricAccumulator:
         self.surface_n = [0] * len(_SURFACE_NAMES)
         self.surface_hits = [0] * len(_SURFACE_NAMES)
         self.filled = [0, 0, 0]  # views, valid pixels, delta1 hits of the wall-filled views
-        self.all_wall = [0, 0, 0]  # the same of the all-wall views
+        self.all_wall_hits = 0  # delta1 hits of the all-wall views (their count and pixels: the lists below)
         self.all_wall_depths_m: list[float] = []
         """Median valid true depth of each all-wall view, in the order added."""
         self.all_wall_pixels: list[int] = []
@@ -162,10 +162,10 @@ class MetricAccumulator:
         n_wall = views_wall.sum(axis=(1, 2))
         filled = (n_valid > 0) & (n_wall >= WALL_FILLED_SHARE * n_valid)
         all_wall = (n_valid > 0) & (n_wall >= ALL_WALL_SHARE * n_valid)
-        for sums, views in ((self.filled, filled), (self.all_wall, all_wall)):
-            sums[0] += int(views.sum())
-            sums[1] += int(n_valid[views].sum())
-            sums[2] += int(views_hit[views].sum())
+        self.filled[0] += int(filled.sum())
+        self.filled[1] += int(n_valid[filled].sum())
+        self.filled[2] += int(views_hit[filled].sum())
+        self.all_wall_hits += int(views_hit[all_wall].sum())
         views_t = t.reshape(views_m.shape)
         for i in np.flatnonzero(all_wall):
             self.all_wall_depths_m.append(float(np.median(views_t[i][views_m[i]])))
@@ -189,9 +189,9 @@ class MetricAccumulator:
             "delta1": (hits_filled / n_filled) if n_filled else math.nan,
             "delta1_rest": ((self.hits[0] - hits_filled) / rest) if rest else math.nan,
         }
-        views, n_all, hits_all = self.all_wall
-        all_wall = {"views": float(views), "share": (n_all / self.n) if self.n else math.nan,
-                    "delta1": (hits_all / n_all) if n_all else math.nan}
+        n_all = sum(self.all_wall_pixels)
+        all_wall = {"views": float(len(self.all_wall_pixels)), "share": (n_all / self.n) if self.n else math.nan,
+                    "delta1": (self.all_wall_hits / n_all) if n_all else math.nan}
         return by_surface, wall_filled, all_wall
 
     def result(self) -> DepthMetrics:

@@ -182,11 +182,10 @@ def wall_views(
             name = names[int(split.world[i])]
             if name not in opened:
                 w = load_world(world_path(name))
-                mats = [*(b.material for b in w.boxes), *(c.material for c in w.cylinders),
-                        *(s.material for s in w.spheres)]  # the order of static_surfaces' rows
+                mats = [p.material for p in w.static_primitives]  # the rows of static_surfaces' table
                 table = static_surfaces(w)
                 grids = [build_grid(compile_primitives(v.boxes, v.cylinders, v.spheres))
-                         for v in (scaled_walls(w, f) for f in (1.0, *period_factors))] if period_factors else []
+                         for v in (scaled_walls(w, f) for f in period_factors)]
                 opened[name] = (SimulatedWorld(w, camera=camera), mats, table, grids)
             sw, mats, static, grids = opened[name]
             cam = sw.camera
@@ -194,8 +193,9 @@ def wall_views(
                 ids, geo = hit_buffers(cam.height, cam.width)  # every pixel is rewritten by each render
             origin, rot = cam.pose_in_world(tuple(pose[i, :3]), *(float(a) for a in pose[i, 3:]))
             no_people = np.zeros((0, sw.crowd.primitives.shape[1]))  # a person in front hides no wall's material
-            render_rgbd(sw.grid, no_people, sw.planes, sw.light, origin, rot, sw.rays(cam.width, cam.height),
-                        cam.max_depth_m, (ids, geo))
+            rays = sw.rays(cam.width, cam.height)
+            rgb1, depth1 = render_rgbd(sw.grid, no_people, sw.planes, sw.light, origin, rot, rays, cam.max_depth_m,
+                                       (ids, geo))
             rows = ids[..., 1][ids[..., 0] == SRC_STATIC]
             rows = rows[static[rows] == WALL]
             if rows.size == 0:
@@ -204,15 +204,13 @@ def wall_views(
             mat = mats[int(counts.argmax())]
             d1, log_err, med = view_error(predict(split.rgb[i]), true[i])
             response: list[float] = []
-            if grids:
+            if grids:  # the render above is the f = 1 baseline: the same world, pose and (no) people
                 on_wall = valid[i] & (split.surface[i] == WALL)
-                preds = []
+                base = np.clip(predict(augment_pair(rgb1, depth1, size, IDENTITY)[0])[on_wall], 0.3, 10.0)
                 for grid in grids:
-                    rgb, depth = render_rgbd(grid, no_people, sw.planes, sw.light, origin, rot,
-                                             sw.rays(cam.width, cam.height), cam.max_depth_m)
-                    preds.append(predict(augment_pair(rgb, depth, size, IDENTITY)[0]))
-                base = np.clip(preds[0][on_wall], 0.3, 10.0)
-                response = [float(np.median(np.log(np.clip(p[on_wall], 0.3, 10.0) / base))) for p in preds[1:]]
+                    rgb, depth = render_rgbd(grid, no_people, sw.planes, sw.light, origin, rot, rays, cam.max_depth_m)
+                    p = np.clip(predict(augment_pair(rgb, depth, size, IDENTITY)[0])[on_wall], 0.3, 10.0)
+                    response.append(float(np.median(np.log(p / base))))
             out.append(WallView(int(i), name, mat.texture.name, float(mat.scale_m), float(counts.max() / rows.size),
                                 med, d1, log_err, tuple(response)))
     finally:
