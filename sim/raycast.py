@@ -1143,7 +1143,7 @@ def benchmark(n_prims: int = 80, people: int = 0, frames: int = 200, seed: int =
     rays_full = CameraModel().ray_directions()
     poses = [
         cam84.pose_in_world(
-            (*rng.uniform(-8.0, 8.0, 2), rng.uniform(0.5, 2.5)), 0.0, 0.0, rng.uniform(-math.pi, math.pi)
+            np.array([*rng.uniform(-8.0, 8.0, 2), rng.uniform(0.5, 2.5)]), 0.0, 0.0, rng.uniform(-math.pi, math.pi)
         )
         for _ in range(16)
     ]

@@ -25,3 +25,54 @@ def test_ci_runs_the_readme_test_command() -> None:
     test_cmd = _setup_commands()[1]
     ci = (ROOT / ".ci" / "run").read_text().splitlines()
     assert test_cmd in ci, f".ci/run must run the README's test command: {test_cmd!r}"
+
+
+def _install_lines() -> list[tuple[str, str]]:
+    """Every documented `pip install` line, with the file it is in."""
+    files = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md")), ROOT / ".ci" / "run"]
+    return [
+        (str(f.relative_to(ROOT)), line.strip())
+        for f in files
+        for line in f.read_text().splitlines()
+        if re.search(r"\bpip3? install\b", line)
+    ]
+
+
+def _pulls_torch(line: str) -> bool:
+    """Whether a pip line installs this project (which depends on torch) or torch itself."""
+    for cmd in re.split(r"&&|;", line):
+        if not re.search(r"\bpip3? install\b", cmd):
+            continue
+        for token in cmd.split("install", 1)[1].split():
+            token = token.strip("\"'")
+            if token in (".", "uav-oa", "torch") or token.startswith((".[", "./", "-e")):
+                return True
+    return False
+
+
+def test_install_line_detector() -> None:
+    assert _pulls_torch("pip install .") and _pulls_torch('pip install ".[test]"')
+    assert _pulls_torch("cd x && pip install -e .") and _pulls_torch("pip install torch")
+    assert not _pulls_torch("pip install pyulog") and not _pulls_torch("echo install .")
+
+
+def test_every_install_line_pins_the_cpu_torch() -> None:
+    """An unpinned torch resolves to a multi-GB CUDA build on these machines."""
+    lines = _install_lines()
+    assert len(lines) >= 3, lines
+    bare = [(f, line) for f, line in lines if _pulls_torch(line) and "torch==2.13.0" not in line]
+    assert not bare, f"install lines that would pull torch unpinned: {bare}"
+
+
+def test_ci_runs_in_a_fresh_virtual_environment() -> None:
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert "-m venv" in ci and "/bin/activate" in ci
+    assert ci.index("/bin/activate") < ci.index("pip install")
+
+
+def test_checkers_are_pinned_to_one_version() -> None:
+    """A fresh resolve of an open range (mypy 2.5 over 1.10) once broke the README's test command."""
+    extras = (ROOT / "setup.cfg").read_text().split("test =", 1)[1].split("\n[", 1)[0]
+    for tool in ("ruff", "mypy"):
+        assert re.search(rf"^\s*{tool}==\d", extras, flags=re.M), f"{tool} must be pinned with =="
+    assert re.search(r"^\s*pytest>=[\d.]+,<[\d.]+", extras, flags=re.M)
