@@ -80,6 +80,11 @@ def _add_sitl(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="local port the offboard-API link sends from (0: any free port)")
     p.add_argument("--bind-host", default="0.0.0.0", help="address the MAVLink links bind (127.0.0.1: loopback only)")
     p.add_argument("--gcs-port", type=int, default=14550, help="ground-station link remote port (0: none)")
+    _add_camera_options(p)
+
+
+def _add_camera_options(p: argparse.ArgumentParser) -> None:
+    """The camera stream's options, shared by ``sitl`` and ``cosim`` (same outputs, same defaults)."""
     p.add_argument("--camera-width", type=int, default=320)
     p.add_argument("--camera-height", type=int, default=240)
     p.add_argument("--fps", type=float, default=30.0, help="camera frames per second")
@@ -88,6 +93,29 @@ def _add_sitl(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--jpeg-url", default="jpeg+udp://127.0.0.1:5601", help="JPEG/UDP destination ('' = off)")
     p.add_argument("--depth-url", default="", help="true-depth stream destination, e.g. depth+udp://127.0.0.1:5602")
     p.add_argument("--no-video", action="store_true", help="no camera stream at all")
+
+
+def _add_cosim(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "cosim",
+        help="a real autopilot (PX4 SITL) flies one of our worlds: its pose in, our camera out",
+        description="Runs no dynamics of its own: follows the autopilot's pose from its ground-station link "
+        "(asking for LOCAL_POSITION_NED and ATTITUDE_QUATERNION at 50 Hz), places it on the world's spawn "
+        "pose at arming, streams the camera from that pose exactly as `uav-oa sitl` does (RTP/H.264 on 5600, "
+        "JPEG/UDP on 5601) and detects collisions with the world. Runs until Ctrl-C/SIGTERM or --duration.",
+    )
+    p.add_argument("--world", default="Env-5", help="world name or .toml path (default Env-5)")
+    p.add_argument("--autopilot", default="udpin://0.0.0.0:14550",
+                   help="the autopilot's ground-station link (default udpin://0.0.0.0:14550, PX4 SITL's)")
+    p.add_argument("--spawn", default=None,
+                   help="x,y,yaw (m, m, rad) the vehicle stands on at arming (default: the world's spawn region)")
+    p.add_argument("--on-collision", choices=("land", "hold", "none"), default="land",
+                   help="what the autopilot is told on a collision (default land)")
+    p.add_argument("--events", type=Path, default=None, help="JSON Lines of collisions, pose gaps and state")
+    p.add_argument("--json", action="store_true", help="print a one-line JSON summary at exit")
+    p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    p.add_argument("--seed", type=int, default=0, help="seed of the people's walk")
+    _add_camera_options(p)
 
 
 def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -215,6 +243,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_sim(sub)
     bench_sub = _add_bench(sub)
     _add_sitl(sub)
+    _add_cosim(sub)
     _add_fly(sub)
     _add_demo(sub)
     train_sub = _add_train(sub)
@@ -290,6 +319,8 @@ def _dispatch(args: argparse.Namespace) -> int:
             return 0
     if args.command == "sitl":
         return _run_sitl(args)
+    if args.command == "cosim":
+        return _run_cosim(args)
     if args.command == "fly":
         return _run_fly(args)
     if args.command == "demo":
@@ -398,7 +429,7 @@ def _run_fly(args: argparse.Namespace) -> int:
 
     from flight.commands import CommandConfig
     from gcs_plugin.console import FlightConsole
-    from gcs_plugin.fly import FlyConfig, install_signal_stop, run_flight
+    from gcs_plugin.fly import PILOT_TOOK_OVER, FlyConfig, install_signal_stop, run_flight
     from gcs_plugin.link import LinkConfig
 
     if not (args.duration > 0 and args.duration < 1e6):
@@ -423,6 +454,10 @@ def _run_fly(args: argparse.Namespace) -> int:
     else:
         for key in ("steps", "collisions", "distance_m", "latency_ms_p50", "latency_ms_p99", "end_reason", "landed"):
             print(f"{key}: {result[key]}")
+    if summary.end_reason == PILOT_TOOK_OVER:  # the pilot's flight now: nothing of ours failed
+        if not summary.landed:
+            print("uav-oa: the pilot has the vehicle; it was still armed when recording stopped", file=sys.stderr)
+        return 0
     if not summary.landed:
         print("uav-oa: the landing was never confirmed (no disarm seen): check the vehicle", file=sys.stderr)
         return 3
@@ -450,6 +485,37 @@ def _run_sitl(args: argparse.Namespace) -> int:
 
         services.append(camera_service(cam, on_start=announce))
     return run_sitl(cfg, duration_s=args.duration, services=services)
+
+
+def _run_cosim(args: argparse.Namespace) -> int:
+    import json
+    import signal
+    import threading
+
+    from sim.cosim.run import CosimConfig, parse_spawn, run_cosim
+    from sim.stream.service import CameraStreamConfig
+
+    cam = CameraStreamConfig(width=args.camera_width, height=args.camera_height, fps=args.fps,
+                             rtp_port=None if args.no_video else (args.rtp_port or None), sdp_path=args.sdp,
+                             jpeg_url=None if args.no_video else (args.jpeg_url or None),
+                             depth_url=None if args.no_video else (args.depth_url or None))
+    cfg = CosimConfig(world=args.world, autopilot=args.autopilot,
+                      spawn=None if args.spawn is None else parse_spawn(args.spawn), on_collision=args.on_collision,
+                      events=args.events, duration_s=args.duration, camera=cam, seed=args.seed)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+
+    def announce(cosim: object) -> None:
+        streamer = getattr(cosim, "streamer", None)
+        print(f"cosim: following {args.autopilot} in {args.world}", flush=True)
+        for line in [] if streamer is None else streamer.describe():
+            print(line, flush=True)
+
+    summary = run_cosim(cfg, stop, on_start=announce)
+    if args.json:
+        print(json.dumps(summary), flush=True)
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -24,3 +24,7 @@ class LinkError(PluginError):
 
     MAVSDK's own errors (``ActionError``, ``OffboardError``, ...) are chained as the cause.
     """
+
+
+class PilotTookOverError(LinkError):
+    """The pilot (or PX4 itself) changed the mode away from the plugin's: it commands nothing any more."""

@@ -48,6 +48,7 @@ class FlightLog:
         while avoiding, so that Wh/m is over the avoided path, not take-off and landing)."""
         self._last_power: tuple[float, float] | None = None
         self._last_battery: float | None = None
+        self._armed: bool | None = None
 
     def open(self) -> FlightLog:
         self.recorder.open()
@@ -97,6 +98,10 @@ class FlightLog:
         """A :attr:`gcs_plugin.link.VehicleLink.telemetry_listeners` entry: odometry at every update, battery
         at most every ``battery_period_s``."""
         now = snap.position_time if snap.position_time is not None else time.monotonic()
+        if snap.armed != self._armed:  # the window ``uav-oa analyze`` measures in: arm to disarm
+            if self._armed is not None or snap.armed:
+                self.event("state", "armed" if snap.armed else "disarmed", now, armed=snap.armed)
+            self._armed = snap.armed
         with_battery = self._last_battery is None or now - self._last_battery >= self.battery_period_s
         if with_battery and snap.battery_voltage_v is not None:
             self._last_battery = now

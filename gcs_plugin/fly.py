@@ -24,12 +24,13 @@ from typing import Any
 import numpy as np
 
 from flight.actions import VelocityCommand
+from flight.authority import Authority
 from flight.camera import CameraModel
 from flight.commands import CommandConfig
 from flight.metrics import energy_per_metre, path_length
 from flight.safety import Decision, SupervisorConfig, SupervisorInputs
 from gcs_plugin.controllers import Controller, make_controller
-from gcs_plugin.errors import LinkError, PluginError
+from gcs_plugin.errors import LinkError, PilotTookOverError, PluginError
 from gcs_plugin.flight_log import FlightLog
 from gcs_plugin.link import LinkConfig, TelemetrySnapshot, VehicleLink
 from gcs_plugin.pipeline import CommandGate, DecisionLoop, DecisionRecord, DepthFn, Perception
@@ -39,6 +40,9 @@ from gcs_plugin.video import FrameSource, check_frame
 from models.onnx_runtime import DEFAULT_BACKEND
 
 log = logging.getLogger(__name__)
+
+PILOT_TOOK_OVER = "pilot took over"
+"""``end_reason`` when the mode left OFFBOARD other than by the plugin's command (a contract)."""
 
 REQUIRED_PARAMS: dict[str, tuple[str, Callable[[float], bool]]] = {
     "COM_RCL_EXCEPT": ("bit 2 (offboard) set, so offboard flies without RC", lambda v: int(v) & 4 != 0),
@@ -292,8 +296,6 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
     collisions = 0
     fault: list[str] = []
     t_start = time.monotonic()
-    offboard_started = False
-    run: FlightRun | None = None
     try:
         feed.set_state("video")
         status(f"video: waiting for the first frame from {source_url}")
@@ -333,117 +335,8 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
             if hk.stop.is_set():  # an operator stop before arming: nothing to land
                 summary.end_reason = "operator stop before take-off"
                 return summary
-            feed.set_state("arming")
-            await _arm_with_retries(link, config, status)
-            feed.set_state("taking off")
-            status("armed; taking off")
-            await link.takeoff()
-            target = config.commands.altitude_m
-            await link.wait_until(lambda s: s.altitude_m >= 0.9 * target, config.takeoff_timeout_s,
-                                  f"take-off to {target:g} m", progress=status)
-            home = link.snapshot.position_ned
-            gate = CommandGate(link.send_velocity)
-            perception = Perception(source, config.camera, depth_fn,
-                                    on_result=None if flight_log is None else flight_log.perceived).start()
-            decisions = DecisionLoop(perception, controller, gate, lambda: link.snapshot.altitude_m, config.commands,
-                                     on_decision=_fan_out(None if flight_log is None else flight_log.decision,
-                                                          hk.on_decision))
-            stop_event = hk.stop
-            flight_start = time.monotonic()
-
-            vehicle_told = threading.Event()  # the supervisor's land / RTL was accepted: leave it alone
-            returning = threading.Event()  # ... and it was an RTL (a longer wait for the disarm)
-
-            def inputs(now: float) -> SupervisorInputs:
-                snap: TelemetrySnapshot = link.snapshot
-                latest = perception.latest
-                telemetry_age = None if snap.position_time is None else now - snap.position_time
-                vehicle_fault = fault[0] if fault else None
-                if vehicle_fault is None and telemetry_age is not None and telemetry_age > 3.0:
-                    vehicle_fault = f"no telemetry for {telemetry_age:.1f} s"
-                if (vehicle_fault is None and offboard_started and not vehicle_told.is_set()
-                        and snap.flight_mode not in ("OFFBOARD", "UNKNOWN")):
-                    # not after the supervisor's own land/RTL: that mode change is expected, and treating it
-                    # as a fault would turn an RTL into a land on the spot
-                    vehicle_fault = f"vehicle left offboard (mode {snap.flight_mode})"
-                stop = stop_event.is_set() or (config.stop_file is not None and config.stop_file.exists())
-                return SupervisorInputs(
-                    now=now,
-                    last_frame_time=None if latest is None else latest.frame.receive_time,
-                    last_command_time=decisions.last_command_time,
-                    flight_start_time=flight_start,
-                    distance_from_home_m=_distance(snap.position_ned, home),
-                    battery_remaining=snap.battery_remaining,
-                    operator_stop=stop,
-                    vehicle_fault=vehicle_fault,
-                )
-
-
-            def on_latch(decision: Decision, reason: str) -> None:
-                gate.set_decision(decision)
-                if decision is Decision.RTL:
-                    returning.set()
-                    link.return_to_launch_blocking()
-                else:
-                    link.land_blocking()
-                vehicle_told.set()
-
-            def on_transition(tr: Any) -> None:
-                summary.transitions.append(f"{tr.previous.value}->{tr.decision.value}: {tr.reason}")
-                if flight_log is not None:
-                    kind = "state" if tr.decision is Decision.FLY else "failsafe"
-                    flight_log.event(kind, f"{tr.previous.value} -> {tr.decision.value}: {tr.reason}", tr.time,
-                                     decision=tr.decision.value)
-                    if tr.decision is not Decision.FLY:  # the gate has just sent zero velocity
-                        flight_log.setpoint(VelocityCommand.zero(), tr.time)
-
-            supervisor = SupervisorThread(inputs, gate.set_decision, on_latch, config.supervisor,
-                                          on_transition=on_transition)
-            run = FlightRun(link, perception, decisions, gate, supervisor)
-            feed.run = run
-            positions: list[tuple[float, float, float]] = []
-            try:
-                link.send_velocity(VelocityCommand.zero())
-                await asyncio.sleep(0.7)  # PX4 wants a setpoint stream before OFFBOARD
-                await link.start_offboard()
-                offboard_started = True
-                if flight_log is not None:
-                    flight_log.measuring_energy = True  # Wh/m over the avoided path
-                feed.state = "avoiding"
-                status(f"offboard; avoiding with {controller.name} for {config.duration_s:g} s")
-                decisions.start()
-                supervisor.start()
-                if hk.on_airborne is not None:
-                    hk.on_airborne(run)
-                while time.monotonic() - flight_start < config.duration_s and not supervisor.latched.is_set():
-                    positions.append(link.snapshot.position_ned)
-                    feed.push()
-                    await asyncio.sleep(0.1)
-                summary.end_reason = supervisor.supervisor.reason if supervisor.latched.is_set() else "duration"
-            finally:
-                supervisor.stop()
-                decisions.stop()
-                perception.stop()
-                gate.set_decision(Decision.LAND)
-                if flight_log is not None:
-                    flight_log.measuring_energy = False
-                    flight_log.setpoint(VelocityCommand.zero(), time.monotonic())  # _make_safe sends it now
-                feed.set_state("landing")
-                status(f"ending flight ({summary.end_reason or 'error'}): hold, land, disarm")
-                summary.landed = await _make_safe(link, offboard_started, config, status,
-                                                  already_landing=vehicle_told.is_set(),
-                                                  returning=returning.is_set() and vehicle_told.is_set())
-                feed.set_state("armed" if link.snapshot.armed else "landed")
-                summary.steps = decisions.decisions
-                lat = np.asarray(decisions.latencies) * 1e3
-                if lat.size:
-                    summary.latency_ms_mean = float(lat.mean())
-                    summary.latency_ms_p50 = float(np.percentile(lat, 50))
-                    summary.latency_ms_p99 = float(np.percentile(lat, 99))
-                summary.distance_m = path_length(np.asarray(positions)[:, :2]) if len(positions) > 1 else 0.0
-                if flight_log is not None and flight_log.energy_wh > 0:
-                    summary.energy_wh = flight_log.energy_wh
-                    summary.energy_wh_per_m = energy_per_metre(flight_log.energy_wh, summary.distance_m)
+            summary.landed = await _fly_from_arming(link, config, hk, summary, feed, status, controller, depth_fn,
+                                                    source, flight_log, fault)
     finally:
         source.close()
         if flight_log is not None:
@@ -453,6 +346,178 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
         summary.duration_s = time.monotonic() - t_start
     return summary
 
+
+async def _fly_from_arming(link: VehicleLink, config: FlyConfig, hk: FlightHooks, summary: FlightSummary,
+                           feed: _LiveFeed, status: Callable[[str], None], controller: Controller,
+                           depth_fn: DepthFn | None, source: FrameSource, flight_log: FlightLog | None,
+                           fault: list[str]) -> bool:
+    """Arm, take off, avoid, and end safe: every step from the arming command on is inside the one
+    ``finally`` that lands the vehicle, or that leaves it alone once the pilot has it. Returns landed."""
+    offboard_started = False
+    perception: Perception | None = None
+    decisions: DecisionLoop | None = None
+    supervisor: SupervisorThread | None = None
+    gate: CommandGate | None = None
+    vehicle_told = threading.Event()  # the supervisor's land / RTL was accepted: leave it alone
+    returning = threading.Event()  # ... and it was an RTL (a longer wait for the disarm)
+    positions: list[tuple[float, float, float]] = []
+    if flight_log is not None:
+        link.ground_listeners.append(lambda z, n: flight_log.event(
+            "state", f"take-off point at estimator z {z:.3f} m (median of {n} samples over the last "
+            f"{link.config.ground_window_s:g} s on the ground); heights are above it", time.monotonic(),
+            ground_z_m=z, samples=n))
+        link.authority_listeners.append(lambda state, reason: flight_log.event(
+            "state", reason, time.monotonic(), authority=state.value))
+    try:
+        feed.set_state("arming")
+        await _arm_with_retries(link, config, status)
+        feed.set_state("taking off")
+        status(f"armed; taking off (take-off point at estimator z {link.snapshot.ground_z_m})")
+        await link.takeoff()
+        target = config.commands.altitude_m
+        await link.wait_until(lambda s: s.altitude_m >= 0.9 * target, config.takeoff_timeout_s,
+                              f"take-off to {target:g} m above the take-off point", progress=status)
+        home = link.snapshot.position_ned
+        gate = CommandGate(link.send_velocity, max_frame_age_s=config.supervisor.stale_frame_s)
+        perception = Perception(source, config.camera, depth_fn,
+                                on_result=None if flight_log is None else flight_log.perceived).start()
+        decisions = DecisionLoop(perception, controller, gate, lambda: link.snapshot.altitude_m, config.commands,
+                                 on_decision=_fan_out(None if flight_log is None else flight_log.decision,
+                                                      hk.on_decision))
+        stop_event = hk.stop
+        flight_start = time.monotonic()
+        loop_decisions, loop_perception = decisions, perception
+
+        def inputs(now: float) -> SupervisorInputs:
+            link.poll_authority(now)  # ends mode grace periods even without new telemetry
+            snap: TelemetrySnapshot = link.snapshot
+            latest = loop_perception.latest
+            telemetry_age = None if snap.position_time is None else now - snap.position_time
+            vehicle_fault = fault[0] if fault else None
+            if vehicle_fault is None and telemetry_age is not None and telemetry_age > 3.0:
+                vehicle_fault = f"no telemetry for {telemetry_age:.1f} s"
+            stop = stop_event.is_set() or (config.stop_file is not None and config.stop_file.exists())
+            return SupervisorInputs(
+                now=now,
+                last_frame_time=None if latest is None else latest.frame.taken_time,
+                last_command_time=loop_decisions.last_command_time,
+                flight_start_time=flight_start,
+                distance_from_home_m=_distance(snap.position_ned, home),
+                battery_remaining=snap.battery_remaining,
+                operator_stop=stop,
+                vehicle_fault=vehicle_fault,
+            )
+
+        loop_gate = gate
+
+        def on_latch(decision: Decision, reason: str) -> None:
+            loop_gate.set_decision(decision)
+            if link.pilot_has_it:  # the plugin's failsafes act only while it holds offboard
+                return
+            if decision is Decision.RTL:
+                returning.set()
+                link.return_to_launch_blocking()
+            else:
+                link.land_blocking()
+            vehicle_told.set()
+
+        def on_transition(tr: Any) -> None:
+            summary.transitions.append(f"{tr.previous.value}->{tr.decision.value}: {tr.reason}")
+            if flight_log is not None:
+                kind = "state" if tr.decision is Decision.FLY else "failsafe"
+                flight_log.event(kind, f"{tr.previous.value} -> {tr.decision.value}: {tr.reason}", tr.time,
+                                 decision=tr.decision.value)
+                if tr.decision is not Decision.FLY and not link.pilot_has_it:  # the gate has just sent zero
+                    flight_log.setpoint(VelocityCommand.zero(), tr.time)
+
+        supervisor = SupervisorThread(inputs, gate.set_decision, on_latch, config.supervisor,
+                                      on_transition=on_transition)
+        run = FlightRun(link, perception, decisions, gate, supervisor)
+        feed.run = run
+        link.send_velocity(VelocityCommand.zero())
+        await asyncio.sleep(0.7)  # PX4 wants a setpoint stream before OFFBOARD
+        await link.start_offboard()
+        offboard_started = True
+        authority = await _wait_for_mode(link)
+        if authority is Authority.REFUSED:
+            raise PluginError(f"PX4 did not switch to OFFBOARD: {link.authority.reason}")
+        flight_start = time.monotonic()  # avoidance time counts once telemetry shows OFFBOARD
+        if flight_log is not None:
+            flight_log.measuring_energy = True  # Wh/m over the avoided path
+        feed.state = "avoiding"
+        status(f"offboard; avoiding with {controller.name} for {config.duration_s:g} s")
+        decisions.start()
+        supervisor.start()
+        if hk.on_airborne is not None:
+            hk.on_airborne(run)
+        while (time.monotonic() - flight_start < config.duration_s and not supervisor.latched.is_set()
+               and not link.pilot_has_it):
+            positions.append(link.snapshot.position_ned)
+            feed.push()
+            await asyncio.sleep(0.1)
+        summary.end_reason = supervisor.supervisor.reason if supervisor.latched.is_set() else "duration"
+    except PilotTookOverError as err:
+        log.warning("fly: %s", err)
+    finally:
+        for worker in (supervisor, decisions, perception):
+            if worker is not None:
+                worker.stop()
+        pilot = link.pilot_has_it
+        if gate is not None and not pilot:
+            gate.set_decision(Decision.LAND)
+        if flight_log is not None:
+            flight_log.measuring_energy = False
+            if not pilot:
+                flight_log.setpoint(VelocityCommand.zero(), time.monotonic())  # _make_safe sends it now
+        if pilot:
+            summary.end_reason = PILOT_TOOK_OVER
+            feed.set_state("pilot")
+            status(f"{PILOT_TOOK_OVER}: {link.authority.reason}; the plugin sends nothing more and records "
+                   "until the disarm")
+            landed = await _record_until_disarm(link, hk.stop, status)
+        else:
+            feed.set_state("landing")
+            status(f"ending flight ({summary.end_reason or 'error'}): hold, land, disarm")
+            landed = await _make_safe(link, offboard_started, config, status,
+                                      already_landing=vehicle_told.is_set(),
+                                      returning=returning.is_set() and vehicle_told.is_set())
+        feed.set_state("armed" if link.snapshot.armed else "landed")
+        if decisions is not None:
+            summary.steps = decisions.decisions
+            lat = np.asarray(decisions.latencies) * 1e3
+            if lat.size:
+                summary.latency_ms_mean = float(lat.mean())
+                summary.latency_ms_p50 = float(np.percentile(lat, 50))
+                summary.latency_ms_p99 = float(np.percentile(lat, 99))
+        summary.distance_m = path_length(np.asarray(positions)[:, :2]) if len(positions) > 1 else 0.0
+        if flight_log is not None and flight_log.energy_wh > 0:
+            summary.energy_wh = flight_log.energy_wh
+            summary.energy_wh_per_m = energy_per_metre(flight_log.energy_wh, summary.distance_m)
+    return landed
+
+
+async def _wait_for_mode(link: VehicleLink) -> Authority:
+    """Until telemetry shows the commanded mode (HELD), the grace period ends (REFUSED), or the pilot acts."""
+    while True:
+        state = link.poll_authority()
+        if state is not Authority.PENDING:
+            return state
+        await asyncio.sleep(0.05)
+
+
+async def _record_until_disarm(link: VehicleLink, stop: threading.Event, status: Callable[[str], None]) -> bool:
+    """The pilot has the vehicle: command nothing, keep the telemetry (and the bag) until the disarm, the
+    vehicle being lost, or the operator's stop. Returns True when the disarm was seen."""
+    try:
+        await link.wait_until(lambda s: not s.armed or stop.is_set(), math.inf, "the pilot's landing and disarm",
+                              progress=status, pilot_ok=True)
+    except LinkError as err:
+        log.error("%s", err)
+    if link.snapshot.armed:
+        status("stopped recording with the vehicle still armed: the pilot has it")
+        return False
+    status("disarmed by the pilot or PX4")
+    return True
 
 async def _make_safe(link: VehicleLink, offboard_started: bool, config: FlyConfig,
                      status: Callable[[str], None], already_landing: bool = False, returning: bool = False) -> bool:
@@ -478,8 +543,8 @@ async def _make_safe(link: VehicleLink, offboard_started: bool, config: FlyConfi
         except Exception as err:
             log.error("could not stop offboard: %s", err)
     snap = link.snapshot
-    if snap.armed and snap.landed_state != "ON_GROUND" and not already_landing:
-        try:
+    if snap.armed and not already_landing:
+        try:  # also on the ground: the landed state telemetry lags a take-off, and PX4 disarms after a land
             await asyncio.wait_for(link.land(), timeout=5.0)
         except Exception as err:
             log.error("could not command land: %s", err)

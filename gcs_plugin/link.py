@@ -11,6 +11,11 @@
   ``OffboardAsync`` wraps), one instance for setpoints, start and stop: MAVSDK keeps the setpoint per
   plugin instance, so ``start()`` on another instance would answer NO_SETPOINT_SET.
 * Every MAVSDK failure surfaces as :class:`gcs_plugin.errors.LinkError` with the cause chained.
+* Heights are above the take-off point: the estimator's z at arming (the median over the last second on
+  the ground), not PX4's local origin, which is not the floor and drifts on the ground.
+* The pilot wins: every mode command is judged by :class:`flight.authority.ModeAuthority` against the mode
+  telemetry (PX4's 1 Hz HEARTBEAT). Once someone else changes the mode, the link sends nothing any more:
+  velocity setpoints are dropped and every command raises :class:`gcs_plugin.errors.PilotTookOverError`.
 """
 
 from __future__ import annotations
@@ -27,7 +32,8 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from flight.actions import VelocityCommand
-from gcs_plugin.errors import LinkError
+from flight.authority import MODE_GRACE_S, Authority, ModeAuthority
+from gcs_plugin.errors import LinkError, PilotTookOverError
 
 log = logging.getLogger(__name__)
 
@@ -76,11 +82,15 @@ class TelemetrySnapshot:
     position_time: float | None = None
     status_texts: tuple[str, ...] = ()
     """The last status texts the autopilot sent (newest last)."""
+    ground_z_m: float | None = None
+    """The estimator's z (NED, down) of the take-off point: the median over the last second on the ground
+    before arming. None before the first arming."""
 
     @property
     def altitude_m(self) -> float:
-        """Height above the local origin (m, up)."""
-        return -self.position_ned[2]
+        """Height above the take-off point (m, up); above the estimator's origin before the first arming."""
+        ground = 0.0 if self.ground_z_m is None else self.ground_z_m
+        return ground - self.position_ned[2]
 
 
 @dataclass(frozen=True)
@@ -96,12 +106,17 @@ class LinkConfig:
     lost_after_s: float = 5.0
     """Telemetry silent this long, after it once flowed, means the vehicle is lost: every
     :meth:`VehicleLink.wait_until` then fails at once instead of waiting out its timeout."""
+    mode_grace_s: float = MODE_GRACE_S
+    """After a mode command, how long telemetry may take to show the new mode before PX4 counts as having
+    refused it (PX4 reports the mode in its 1 Hz HEARTBEAT)."""
+    ground_window_s: float = 1.0
+    """The take-off point's z is the median of the position telemetry over this long before arming."""
 
     def __post_init__(self) -> None:
         check_connection_url(self.url)
         if self.sysid is not None and not (isinstance(self.sysid, int) and 1 <= self.sysid <= 255):
             raise LinkError(f"LinkConfig.sysid must be a MAVLink system id 1-255, got {self.sysid!r}")
-        for name in ("connect_timeout_s", "lost_after_s"):
+        for name in ("connect_timeout_s", "lost_after_s", "ground_window_s"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise LinkError(f"LinkConfig.{name} must be a number of seconds > 0, got {value!r}")
@@ -132,6 +147,15 @@ class VehicleLink:
         self.sysid: int | None = None
         self.text_listeners: list[Callable[[str], None]] = []
         """Called (on the event loop) with every status text the autopilot sends."""
+        self.authority = ModeAuthority(self.config.mode_grace_s)
+        """The plugin's hold on the vehicle (judged on the event loop and the supervisor thread)."""
+        self._authority_lock = threading.Lock()
+        self._ground: deque[tuple[float, float]] = deque(maxlen=500)
+        self._silenced_logged = False
+        self.authority_listeners: list[Callable[[Authority, str], None]] = []
+        """Called with the new state and its reason whenever :attr:`authority` changes state."""
+        self.ground_listeners: list[Callable[[float, int], None]] = []
+        """Called with the take-off point's z and the number of samples it is the median of, at arming."""
         self.telemetry_listeners: list[Callable[[TelemetrySnapshot], None]] = []
         """Called (on the event loop) with the new snapshot at every position update (PX4: 30-50 Hz), from
         connect to close: the flight recorder's odometry covers take-off and landing too. A listener that
@@ -235,9 +259,12 @@ class VehicleLink:
 
         def pv(item: Any) -> None:
             p, v = item.position, item.velocity
+            now = time.monotonic()
             self._update(position_ned=(p.north_m, p.east_m, p.down_m),
-                         velocity_ned=(v.north_m_s, v.east_m_s, v.down_m_s), position_time=time.monotonic())
+                         velocity_ned=(v.north_m_s, v.east_m_s, v.down_m_s), position_time=now)
             snap = self.snapshot
+            if not snap.armed and math.isfinite(p.down_m):
+                self._ground.append((now, float(p.down_m)))
             for listener in list(self.telemetry_listeners):
                 try:
                     listener(snap)
@@ -269,8 +296,8 @@ class VehicleLink:
             (t.subscribe_attitude_euler,
              lambda e: self._update(roll_deg=e.roll_deg, pitch_deg=e.pitch_deg, yaw_deg=e.yaw_deg)),
             (t.subscribe_heading, lambda h: self._update(heading_deg=h.heading_deg)),
-            (t.subscribe_armed, lambda a: self._update(armed=bool(a))),
-            (t.subscribe_flight_mode, lambda m: self._update(flight_mode=m.name)),
+            (t.subscribe_armed, self._on_armed),
+            (t.subscribe_flight_mode, self._on_mode),
             (t.subscribe_landed_state, lambda s: self._update(landed_state=s.name)),
             (t.subscribe_battery, battery),
             (t.subscribe_health, health),
@@ -279,15 +306,82 @@ class VehicleLink:
         loop = asyncio.get_running_loop()
         self._tasks = [loop.create_task(each(stream, apply)) for stream, apply in subs]
 
+    def _on_armed(self, armed: Any) -> None:
+        was = self.snapshot.armed
+        if bool(armed) and not was and self.snapshot.ground_z_m is None:  # armed by someone else
+            self.take_ground_reference()
+        self._update(armed=bool(armed))
+
+    def _on_mode(self, mode: Any) -> None:
+        self._update(flight_mode=str(mode.name))
+        self.poll_authority()
+
+    def take_ground_reference(self, now: float | None = None) -> float | None:
+        """Fix the take-off point's z: the median of the z telemetry over ``ground_window_s`` up to now."""
+        t = time.monotonic() if now is None else now
+        recent = [z for (ts, z) in self._ground if t - ts <= self.config.ground_window_s]
+        if not recent:
+            return self.snapshot.ground_z_m
+        recent.sort()
+        mid = len(recent) // 2
+        z = recent[mid] if len(recent) % 2 else 0.5 * (recent[mid - 1] + recent[mid])
+        self._update(ground_z_m=z)
+        log.info("link: take-off point at estimator z %.2f m (median of %d samples)", z, len(recent))
+        for listener in list(self.ground_listeners):
+            try:
+                listener(z, len(recent))
+            except Exception as err:
+                log.warning("link: ground listener failed: %s", err)
+        return z
+
+    # ---- authority ----------------------------------------------------------------------------
+    def poll_authority(self, now: float | None = None) -> Authority:
+        """Judge the newest mode telemetry (the supervisor calls it every tick to end grace periods)."""
+        t = time.monotonic() if now is None else now
+        with self._authority_lock:
+            before = self.authority.state
+            snap = self.snapshot
+            after = self.authority.observe(t, snap.flight_mode, snap.armed)
+            reason = self.authority.reason
+        if after is not before:
+            (log.warning if after in (Authority.TAKEN, Authority.REFUSED) else log.info)("link: %s", reason)
+            for listener in list(self.authority_listeners):
+                try:
+                    listener(after, reason)
+                except Exception as err:
+                    log.warning("link: authority listener failed: %s", err)
+        return after
+
+    @property
+    def pilot_has_it(self) -> bool:
+        """True once the pilot or PX4 changed the mode: the plugin commands nothing any more."""
+        return self.authority.taken
+
+    def _may_command(self, what: str) -> None:
+        if self.authority.taken:
+            raise PilotTookOverError(f"{what} not sent: {self.authority.reason}")
+
+    def _mode_commanded(self, what: str, targets: set[str], allowed: set[str] | None = None) -> None:
+        with self._authority_lock:
+            self.authority.commanded(time.monotonic(), what, targets, allowed or set())
+            reason = self.authority.reason
+        for listener in list(self.authority_listeners):
+            try:
+                listener(Authority.PENDING, reason)
+            except Exception as err:
+                log.warning("link: authority listener failed: %s", err)
+
     def telemetry_age(self, now: float | None = None) -> float | None:
         """Seconds since the newest position telemetry (None before the first)."""
         t = self.snapshot.position_time
         return None if t is None else (time.monotonic() if now is None else now) - t
 
     async def wait_until(self, predicate: Callable[[TelemetrySnapshot], bool], timeout_s: float,
-                         what: str, progress: Callable[[str], None] | None = None) -> TelemetrySnapshot:
+                         what: str, progress: Callable[[str], None] | None = None,
+                         pilot_ok: bool = False) -> TelemetrySnapshot:
         """Poll the snapshot until ``predicate`` holds; LinkError naming ``what`` on timeout, or at once
-        when the vehicle is lost (telemetry silent for ``LinkConfig.lost_after_s``)."""
+        when the vehicle is lost (telemetry silent for ``LinkConfig.lost_after_s``); PilotTookOverError at once
+        when the pilot takes the vehicle, unless ``pilot_ok`` (waiting for the pilot's landing)."""
         deadline = time.monotonic() + timeout_s
         last_note = 0.0
         while True:
@@ -295,6 +389,8 @@ class VehicleLink:
             if predicate(snap):
                 return snap
             now = time.monotonic()
+            if self.poll_authority(now) is Authority.TAKEN and not pilot_ok:
+                raise PilotTookOverError(f"stopped waiting for {what}: {self.authority.reason}")
             age = self.telemetry_age(now)
             if age is not None and age > self.config.lost_after_s:
                 raise LinkError(f"vehicle lost: no telemetry for {age:.1f} s while waiting for {what} (last seen: "
@@ -310,12 +406,22 @@ class VehicleLink:
     # ---- commands -----------------------------------------------------------------------------
     async def _call(self, what: str, coro: Any) -> Any:
         try:
+            self._may_command(what)
             return await coro
+        except PilotTookOverError:
+            if asyncio.iscoroutine(coro):
+                coro.close()
+            raise
         except Exception as err:
             raise LinkError(f"{what} failed: {err}") from err
 
     async def arm(self) -> None:
+        """Arm; the take-off point is fixed from the ground telemetry just before."""
+        self._may_command("arm")
+        self.take_ground_reference()
         await self._call("arm", self.action.arm())
+        # PX4 reports arming in its 1 Hz HEARTBEAT: until telemetry shows it, "disarmed" means nothing
+        await self.wait_until(lambda s: s.armed, self.config.mode_grace_s, "telemetry to show the vehicle armed")
 
     async def disarm(self) -> None:
         await self._call("disarm", self.action.disarm())
@@ -324,27 +430,41 @@ class VehicleLink:
         await self._call("set takeoff altitude", self.action.set_takeoff_altitude(float(altitude_m)))
 
     async def takeoff(self) -> None:
+        self._may_command("takeoff")
+        self._mode_commanded("takeoff", {"TAKEOFF"}, {"HOLD"})
         await self._call("takeoff", self.action.takeoff())
 
     async def land(self) -> None:
+        self._may_command("land")
+        self._mode_commanded("land", {"LAND"})
         await self._call("land", self.action.land())
 
     async def hold(self) -> None:
+        self._may_command("hold")
+        self._mode_commanded("hold", {"HOLD"})
         await self._call("hold", self.action.hold())
 
     async def return_to_launch(self) -> None:
+        self._may_command("return to launch")
+        self._mode_commanded("return to launch", {"RETURN_TO_LAUNCH"}, {"LAND"})
         await self._call("return to launch", self.action.return_to_launch())
 
     async def start_offboard(self) -> None:
         """Switch to OFFBOARD (a setpoint must have been sent with :meth:`send_velocity`)."""
+        self._may_command("offboard start")
+        self._mode_commanded("offboard", {"OFFBOARD"})
         await self._call("offboard start", asyncio.to_thread(self._offboard().start))
 
     async def stop_offboard(self) -> None:
         """Leave OFFBOARD for Hold."""
+        self._may_command("offboard stop")
+        self._mode_commanded("offboard stop (hold)", {"HOLD"})
         await self._call("offboard stop", asyncio.to_thread(self._offboard().stop))
 
     def stop_offboard_blocking(self) -> None:
         """:meth:`stop_offboard` for threads (the supervisor); raises LinkError."""
+        self._may_command("offboard stop")
+        self._mode_commanded("offboard stop (hold)", {"HOLD"})
         try:
             self._offboard().stop()
         except Exception as err:
@@ -354,6 +474,8 @@ class VehicleLink:
         """Land, callable from any thread (the supervisor); raises LinkError."""
         if self._action_sync is None:
             raise LinkError("the link is not open")
+        self._may_command("land")
+        self._mode_commanded("land", {"LAND"})
         try:
             self._action_sync.land()
         except Exception as err:
@@ -363,6 +485,8 @@ class VehicleLink:
         """Return to launch, callable from any thread (the supervisor); raises LinkError."""
         if self._action_sync is None:
             raise LinkError("the link is not open")
+        self._may_command("return to launch")
+        self._mode_commanded("return to launch", {"RETURN_TO_LAUNCH"}, {"LAND"})
         try:
             self._action_sync.return_to_launch()
         except Exception as err:
@@ -383,9 +507,16 @@ class VehicleLink:
     def send_velocity(self, cmd: VelocityCommand) -> None:
         """Set the body-velocity setpoint MAVSDK streams at 20 Hz (thread-safe, loop-independent).
 
-        Non-finite commands are refused: a vehicle never receives NaN from us.
+        Non-finite commands are refused: a vehicle never receives NaN from us. Once the pilot has the
+        vehicle nothing is sent (MAVSDK would restart its setpoint stream on any ``set_*`` call).
         """
         from mavsdk.plugins.offboard import VelocityBodyYawspeed
+
+        if self.authority.taken:
+            if not self._silenced_logged:
+                self._silenced_logged = True
+                log.warning("link: setpoints are no longer sent: %s", self.authority.reason)
+            return
 
         if not cmd.is_finite():
             raise LinkError(f"refusing a non-finite velocity command {cmd}")

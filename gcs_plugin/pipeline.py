@@ -139,8 +139,13 @@ class Perception(Worker):
 class CommandGate:
     """The one place setpoints leave the plugin; obeys the supervisor's decision."""
 
-    def __init__(self, send: Callable[[VelocityCommand], None]) -> None:
+    def __init__(self, send: Callable[[VelocityCommand], None], max_frame_age_s: float | None = None) -> None:
+        """``max_frame_age_s``: a controller command from a frame taken longer ago than this is not sent
+        (the supervisor's stale-frame limit), whatever the supervisor last said: a buffered frame that
+        arrives late must never fly."""
         self._send = send
+        self.max_frame_age_s = max_frame_age_s
+        self.stale_refused = 0
         self._lock = threading.Lock()
         self.decision = SafetyDecision.HOVER
         self.sent: list[tuple[float, VelocityCommand, str]] = []
@@ -156,10 +161,15 @@ class CommandGate:
             return
         self.sent.append((time.monotonic(), cmd, why))
 
-    def submit(self, cmd: VelocityCommand) -> bool:
-        """The controller's command: sent now if the supervisor says FLY; True when sent."""
+    def submit(self, cmd: VelocityCommand, frame_time: float | None = None) -> bool:
+        """The controller's command: sent now if the supervisor says FLY and the frame it came from (taken
+        at ``frame_time``, monotonic) is fresh; True when sent."""
         with self._lock:
             if self.decision is not SafetyDecision.FLY:
+                return False
+            if (self.max_frame_age_s is not None and frame_time is not None
+                    and time.monotonic() - frame_time > self.max_frame_age_s):
+                self.stale_refused += 1
                 return False
             self._emit(cmd, "controller")
             return True
@@ -231,7 +241,7 @@ class DecisionLoop(Worker):
         self.history.push(perceived.observation)
         decision = self.controller.decide(self.history.frames, self.history.mask)
         command = action_to_command(Action(decision.action), self.altitude_fn(), self.commands)
-        sent = self.gate.submit(command)
+        sent = self.gate.submit(command, perceived.frame.taken_time)
         now = time.monotonic()
         self.last_command_time = now
         record = DecisionRecord(now, perceived.frame, perceived, decision, command, sent,

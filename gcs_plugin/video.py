@@ -50,6 +50,7 @@ import numpy.typing as npt
 
 from flight.camera import CameraModel
 from gcs_plugin.errors import VideoError
+from gcs_plugin.frame_clock import TransportDelay
 
 if TYPE_CHECKING:
     from sim.stream.jpeg_udp import FrameUrl
@@ -80,6 +81,15 @@ class Frame:
     """``time.monotonic()`` when the reader got the frame: use it for ages and deadlines."""
     receive_wall_time: float
     """``time.time()`` at the same moment: compare with :attr:`capture_time`."""
+    delay_s: float = 0.0
+    """How much later than the stream's fastest frame of the last 30 s this one arrived, by the sender's
+    clock (:mod:`gcs_plugin.frame_clock`): the JPEG/UDP capture time, or the presentation time FFmpeg gives
+    an RTP/network stream. 0 where the stream carries no sender time (a V4L2 device, MJPEG over HTTP)."""
+
+    @property
+    def taken_time(self) -> float:
+        """``time.monotonic()`` when the frame was taken, as far as the stream tells: judge freshness by it."""
+        return self.receive_time - self.delay_s
 
     def age(self, now: float | None = None) -> float:
         """Seconds since the frame was received (monotonic clock)."""
@@ -434,6 +444,8 @@ class _CaptureReader:
         self.period = 1.0 / pace_fps if pace_fps and 0.0 < pace_fps <= 1000.0 else 0.0
         self.opened_at = self._next = time.monotonic()
         self.got_first = False
+        self.stream_time: float | None = None
+        """The last frame's presentation time (s) on the stream's clock, where FFmpeg knows one."""
 
     def read(self) -> tuple[npt.NDArray[Any], int | None, float | None] | None:
         if self.period:  # a file plays at its own frame rate, as a camera would deliver it
@@ -454,6 +466,11 @@ class _CaptureReader:
         else:
             rgb = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
         self.got_first = True
+        try:
+            pos_ms = float(self.cap.get(cv2.CAP_PROP_POS_MSEC))
+        except cv2.error:
+            pos_ms = 0.0
+        self.stream_time = pos_ms / 1000.0 if math.isfinite(pos_ms) and pos_ms > 0 else None
         return rgb, None, None
 
     def close(self) -> None:
@@ -532,6 +549,7 @@ class FrameSource:
         self._error: VideoError | None = None
         self._count = 0
         self._lost_before = 0
+        self._delay = TransportDelay()
         self._started = time.monotonic()
         self.received = 0
         """Frames received."""
@@ -600,6 +618,7 @@ class FrameSource:
                         self._set_error(e)
                         continue
                     self._reader = reader
+                    self._delay.reset()
                     self.reconnects += 1
                     if self._stop.is_set():
                         break
@@ -648,9 +667,16 @@ class FrameSource:
     def _publish(self, got: tuple[npt.NDArray[Any], int | None, float | None], now: float) -> None:
         image, seq, capture_time = got
         wall = time.time()
+        reader = self._reader
+        if capture_time is not None:  # the sender's wall clock against ours
+            delay = self._delay.update(capture_time, wall)
+        elif isinstance(reader, _CaptureReader) and self.kind != "file":  # the stream clock against ours
+            delay = self._delay.update(reader.stream_time, now)
+        else:
+            delay = 0.0
         with self._cond:
             self._count += 1
-            frame = Frame(image, self._count if seq is None else seq, capture_time, now, wall)
+            frame = Frame(image, self._count if seq is None else seq, capture_time, now, wall, delay)
             if not self._taken:
                 self.dropped += 1
             self._latest, self._taken = frame, False

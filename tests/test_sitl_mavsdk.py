@@ -31,7 +31,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 from flight.actions import VelocityCommand
 from sim.env import UavOAEnv
 from sim.scene import Box, Region, World
-from sim.sitl.px4 import COLLISION_TEXT, PARAMS, FlightMode, LandedState
+from sim.sitl.estimator import EstimatorConfig
+from sim.sitl.px4 import COLLISION_TEXT, PARAMS, CommanderConfig, FlightMode, LandedState
 from sim.sitl.runner import run_sitl
 from sim.sitl.vehicle import SitlConfig, SitlVehicle
 
@@ -61,11 +62,16 @@ def open_world(wall_at_x: float | None = None) -> World:
 
 
 def config(**kwargs: Any) -> SitlConfig:
+    """These tests check the MAVLink mapping against the simulated truth, so the vehicle reports the world's
+    frame (no estimator offset) and arms at once; PX4's offset, drift and boot delay are tested, with a
+    client that copes with them, in ``test_fly_px4_timing.py``."""
     base: dict[str, Any] = {
         "api_port": free_port(),
         "api_local_port": 0,
         "gcs_port": free_port(),
         "gcs_local_port": 0,
+        "estimator": EstimatorConfig.exact(),
+        "commander": CommanderConfig(arming_delay_s=0.0),
     }
     base.update(kwargs)
     return SitlConfig(**base)
@@ -137,7 +143,7 @@ def test_telemetry_params_takeoff_land_disarm() -> None:
             lon = cfg.origin_lon_deg + math.degrees(x / (6378137.0 * math.cos(math.radians(cfg.origin_lat_deg))))
             assert pos.latitude_deg == pytest.approx(lat, abs=2e-7)
             assert pos.longitude_deg == pytest.approx(lon, abs=2e-7)
-            assert pos.relative_altitude_m == pytest.approx(v.state.position[2], abs=0.01)
+            assert pos.relative_altitude_m == pytest.approx(0.0, abs=0.01)  # home is where it stands, as on PX4
             heading = await first(tel.subscribe_heading())
             assert yaw_diff_deg(math.radians(heading.heading_deg), math.pi / 2 - yaw) == pytest.approx(0.0, abs=1.0)
             att = await first(tel.subscribe_attitude_euler())

@@ -74,7 +74,7 @@ class Sim:
         store = ParamStore()
         for k, v in params.items():
             assert store.set(k, v)
-        self.cmd = Commander(store, CommanderConfig())
+        self.cmd = Commander(store, CommanderConfig(arming_delay_s=0.0))  # the boot delay: its own test
         self.cmd.reset(self.clock.now(), self.vehicle.obs())
         self.texts: list[str] = []
         self.setpoint: OffboardSetpoint | None = None
@@ -239,11 +239,11 @@ def test_arm_takeoff_hold_land_and_auto_disarm() -> None:
     assert sim.cmd.mode is FlightMode.HOLD and sim.cmd.landed_state is LandedState.ON_GROUND
     assert sim.cmd.takeoff(sim.now) is Result.DENIED  # disarmed
     sim.airborne()
-    assert sim.vehicle.pos[2] == pytest.approx(1.2, abs=0.1)  # MIS_TAKEOFF_ALT default here
+    assert sim.vehicle.pos[2] == pytest.approx(GROUND_Z + 1.2, abs=0.1)  # MIS_TAKEOFF_ALT above home (where it stood)
     assert "Armed by external command" in sim.texts and "Takeoff detected" in sim.texts
     assert sim.cmd.landed_state is LandedState.IN_AIR
     sim.run(3.0)  # hold keeps the position
-    assert sim.vehicle.pos[2] == pytest.approx(1.2, abs=0.1)
+    assert sim.vehicle.pos[2] == pytest.approx(GROUND_Z + 1.2, abs=0.1)
     assert math.hypot(sim.vehicle.pos[0], sim.vehicle.pos[1]) < 0.05
     assert sim.cmd.disarm(sim.now) is Result.DENIED  # in the air
     assert sim.cmd.land(sim.now) is Result.ACCEPTED
@@ -260,7 +260,7 @@ def test_takeoff_altitude_follows_the_parameter() -> None:
     sim = Sim(MIS_TAKEOFF_ALT=2.0)
     sim.airborne()
     sim.run(1.0)
-    assert sim.vehicle.pos[2] == pytest.approx(2.0, abs=0.1)
+    assert sim.vehicle.pos[2] == pytest.approx(GROUND_Z + 2.0, abs=0.1)
 
 
 def test_preflight_auto_disarm_after_10_s_on_the_ground() -> None:
@@ -449,3 +449,15 @@ def test_velocity_command_zero_when_disarmed() -> None:
     sim = Sim()
     control = sim.cmd.update(sim.now, sim.vehicle.obs())
     assert control == Control(VelocityCommand.zero(), False)
+
+
+def test_arming_is_refused_with_px4s_text_until_the_estimator_settles() -> None:
+    """A stock PX4 refuses arming for ~35 s after boot ("Preflight Fail: ..."), and reports the pre-arm
+    check failing meanwhile; the commander does the same for ``arming_delay_s``."""
+    from sim.sitl.px4 import PREFLIGHT_UNSTABLE_TEXT
+
+    cmd = Commander(ParamStore(), CommanderConfig(arming_delay_s=35.0))
+    assert not cmd.armable(10.0)
+    assert cmd.arm(10.0) is Result.TEMPORARILY_REJECTED
+    assert any(e.text == PREFLIGHT_UNSTABLE_TEXT for e in cmd.drain_events())
+    assert cmd.armable(35.0)

@@ -102,6 +102,17 @@ def _extra(skipped: list[str]) -> str:
     return f" ({'; '.join(skipped)})" if skipped else ""
 
 
+def _window_line(result: dict[str, Any]) -> str:
+    w = result.get("flight_window")
+    if not w:
+        return "flight window: the whole bag (it records no arming)"
+    start, end = result["flight_window_s"]
+    left = "n/a" if w["left_out_s"] is None else f"{w['left_out_s']:.1f} s"
+    stretches = len(w["intervals_s"])
+    return (f"flight window: armed {start:.1f}..{end:.1f} s ({w['source']}; {stretches} armed stretch(es)); "
+            f"left out {left} and {w['left_out_odometry']} odometry messages on the ground")
+
+
 def _human(result: dict[str, Any]) -> str:
     def f(key: str, unit: str = "", digits: int = 3) -> str:
         v = result.get(key)
@@ -110,8 +121,9 @@ def _human(result: dict[str, Any]) -> str:
     lines = [
         f"bag: {result['bag']} (ROS {result['ros_version']}, {result['messages']} messages, {f('duration_s', ' s')})",
         "topics: " + ", ".join(f"{k}={v}" for k, v in result["topics"].items()),
-        f"path {f('path_length_m', ' m')}, speed mean {f('speed_mean_m_s', ' m/s')}, "
-        f"altitude {f('altitude_min_m', ' m')}..{f('altitude_max_m', ' m')}",
+        _window_line(result),
+        f"path {f('path_length_m', ' m')} horizontal ({f('path_length_3d_m', ' m')} in 3-D), speed mean "
+        f"{f('speed_mean_m_s', ' m/s')}, altitude {f('altitude_min_m', ' m')}..{f('altitude_max_m', ' m')}",
         f"energy {f('energy_wh', ' Wh', 4)}, {f('energy_wh_per_m', ' Wh/m', 4)}; wobbles {f('wobble_count')}; "
         f"collisions {f('collisions')}; min clearance {f('min_clearance_m', ' m')}",
         f"camera {f('camera_frames')} frames at {f('camera_fps', ' fps', 1)}, {f('camera_gaps')} gaps; "

@@ -3,10 +3,15 @@
 Path length, Wh/m and the wobble count come from :mod:`flight.metrics` (the same code the evaluation
 uses). Everything is ``None`` where the bag cannot tell (no odometry, no battery, no depth, ...).
 
+* flight window: from arming to disarm (our ``armed`` events, else a MAVROS ``mavros_msgs/State`` topic):
+  path, speed, altitude and energy are measured inside it only, so the estimator's jumps on the ground
+  before take-off and its drift after landing do not count (``flight_window_s``; what was left out is
+  ``flight_window``); the whole bag where it records no arming;
+* altitude: above the take-off point where the bag records it (``uav-oa fly``), else the odometry's z;
 * duration: first to last log time of the bag;
 * camera fps: frames / span of the camera topic; a *gap* is an interval longer than
   ``gap_factor`` x the median interval (and at least ``min_gap_s``);
-* path length: horizontal polyline of the positions (odometry, else pose);
+* path length: horizontal polyline of the positions (odometry, else pose); ``path_length_3d_m`` the 3-D one;
 * speed: horizontal norm of the world-frame velocity (3-D norm of a body-frame one), else from
   differentiated positions;
 * yaw rate: differentiated unwrapped yaw (the histogram's unit is deg/s; ROS sign: positive = left);
@@ -23,10 +28,11 @@ uses). Everything is ``None`` where the bag cannot tell (no odometry, no battery
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from flight.actions import Action
 from flight.metrics import WobbleConfig, energy_per_metre, path_length, wobble_count
@@ -92,6 +98,11 @@ class BagMetrics:
     latency_ms_p99: float | None
     latency_ms_mean: float | None
     latency_ms_max: float | None
+    path_length_3d_m: float | None = None
+    flight_window_s: tuple[float, float] | None = None
+    """First arming to last disarm, in seconds from the bag's start; None where the bag records no arming."""
+    flight_window: dict[str, Any] | None = None
+    """The armed intervals, where the window came from, and what was left out (seconds, odometry messages)."""
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (tuples as lists)."""
@@ -172,13 +183,83 @@ def latencies_ms(data: FlightData) -> F64:
     return (data.command_t[ok] - data.command_stamp[ok]).astype(np.float64) * 1e-6
 
 
+def armed_intervals(data: FlightData) -> list[tuple[int, int]]:
+    """(arm, disarm) log times of each armed stretch; one still armed at the end runs to the bag's end."""
+    out: list[tuple[int, int]] = []
+    start: int | None = None
+    for t, armed in zip(data.armed_t.tolist(), data.armed.tolist(), strict=True):
+        if armed and start is None:
+            start = t
+        elif not armed and start is not None:
+            out.append((start, t))
+            start = None
+    if start is not None:
+        out.append((start, max(start, data.end_ns if data.end_ns is not None else start)))
+    return out
+
+
+def _inside(t: I64, intervals: list[tuple[int, int]]) -> npt.NDArray[np.bool_]:
+    mask = np.zeros(t.shape, bool)
+    for a, b in intervals:
+        mask |= (t >= a) & (t <= b)
+    return mask
+
+
+def in_flight_window(data: FlightData) -> tuple[FlightData, dict[str, Any] | None]:
+    """``data`` with its motion, altitude and battery series cut to the armed intervals, and what was cut."""
+    intervals = armed_intervals(data)
+    if not intervals:
+        return data, None
+    keep_p = _inside(data.position_t, intervals)
+    keep_v = _inside(data.velocity_t, intervals)
+    keep_a = _inside(data.altitude_t, intervals)
+    keep_b = _inside(data.battery_t, intervals)
+    cut = replace(
+        data,
+        position_t=data.position_t[keep_p], position=data.position[keep_p],
+        yaw=data.yaw[keep_p] if data.yaw.size == keep_p.size else data.yaw,
+        velocity_t=data.velocity_t[keep_v], velocity=data.velocity[keep_v],
+        angular_z=data.angular_z[keep_v] if data.angular_z.size == keep_v.size else data.angular_z,
+        altitude_t=data.altitude_t[keep_a], altitude=data.altitude[keep_a],
+        battery_t=data.battery_t[keep_b], voltage=data.voltage[keep_b], current=data.current[keep_b],
+        percentage=data.percentage[keep_b],
+    )
+    armed_s = sum(b - a for a, b in intervals) * 1e-9
+    span = None if data.start_ns is None or data.end_ns is None else (data.end_ns - data.start_ns) * 1e-9
+    info = {
+        "source": data.armed_source,
+        "intervals_s": [[float(data.rel([a])[0]), float(data.rel([b])[0])] for a, b in intervals],
+        "armed_s": armed_s,
+        "left_out_s": None if span is None else max(0.0, span - armed_s),
+        "left_out_odometry": int((~keep_p).sum()),
+    }
+    return cut, info
+
+
+def _path_in(data: FlightData, intervals: list[tuple[int, int]] | None, dims: int) -> float:
+    """Path length over each interval separately (the ground between two flights is not a path)."""
+    pieces = [data.position] if not intervals else [
+        data.position[(data.position_t >= a) & (data.position_t <= b)] for a, b in intervals]
+    total = 0.0
+    for pts in pieces:
+        if dims == 2:
+            total += path_length(pts)
+        else:
+            ok = pts[np.all(np.isfinite(pts), axis=1)]
+            total += float(np.sum(np.linalg.norm(np.diff(ok, axis=0), axis=1))) if len(ok) > 1 else 0.0
+    return total
+
+
 def compute(data: FlightData, config: MetricsConfig | None = None) -> BagMetrics:
     """Every metric of :class:`BagMetrics` for one recording."""
     cfg = config or MetricsConfig()
     has = data.kinds
     duration = None if data.start_ns is None or data.end_ns is None else (data.end_ns - data.start_ns) * 1e-9
     gaps = camera_gaps(data, cfg) if "camera" in has else ()
-    length = path_length(data.position) if data.position_t.size else None
+    intervals = armed_intervals(data)
+    data, window = in_flight_window(data)
+    length = _path_in(data, intervals, 2) if data.position_t.size else None
+    length_3d = _path_in(data, intervals, 3) if data.position_t.size else None
     _, spd = speeds(data)
     _, rates = yaw_rates(data)
     yaw_hist = None
@@ -207,6 +288,8 @@ def compute(data: FlightData, config: MetricsConfig | None = None) -> BagMetrics
         )
     lat = latencies_ms(data)
     alt = data.altitude[np.isfinite(data.altitude)]
+    if data.ground_z_m is not None and data.kinds.get("odometry") == topics.ODOMETRY.name:
+        alt = alt - data.ground_z_m  # above the take-off point, not the estimator's origin
     return BagMetrics(
         duration_s=duration,
         messages=int(sum(data.topic_counts.values())),
@@ -238,4 +321,7 @@ def compute(data: FlightData, config: MetricsConfig | None = None) -> BagMetrics
         latency_ms_p99=float(np.percentile(lat, 99)) if lat.size else None,
         latency_ms_mean=float(np.mean(lat)) if lat.size else None,
         latency_ms_max=float(np.max(lat)) if lat.size else None,
+        path_length_3d_m=length_3d,
+        flight_window_s=None if window is None else (window["intervals_s"][0][0], window["intervals_s"][-1][1]),
+        flight_window=window,
     )

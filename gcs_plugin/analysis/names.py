@@ -4,7 +4,7 @@ from __future__ import annotations
 
 KINDS = (
     "camera", "depth", "command", "velocity", "odometry", "pose", "altitude", "battery",
-    "action", "q_values", "attention", "events",
+    "action", "q_values", "attention", "events", "state",
 )
 """What a topic can be used as (``--topic KIND=NAME``)."""
 

@@ -60,6 +60,7 @@ KIND_TYPES: dict[str, tuple[str, ...]] = {
     "q_values": ("std_msgs/Float32MultiArray", "std_msgs/Float64MultiArray"),
     "attention": ("std_msgs/Float32MultiArray", "std_msgs/Float64MultiArray"),
     "events": ("diagnostic_msgs/DiagnosticArray",),
+    "state": ("mavros_msgs/State",),
 }
 """Message types (ROS 1 spelling) each kind accepts."""
 
@@ -421,6 +422,8 @@ def _score(kind: str, name: str, msgtype: str, encoding: str | None) -> int | No
     if t not in KIND_TYPES[kind]:
         return None
     depthish = "depth" in lname or (encoding is not None and encoding in DEPTH_ENCODINGS)
+    if kind == "state":
+        return 10
     if kind == "camera":
         if depthish or "compresseddepth" in lname:
             return None

@@ -92,7 +92,9 @@ def markdown(result: dict[str, Any]) -> str:
         "",
         "| metric | value |",
         "| --- | --- |",
+        f"| flight window (arm to disarm) | {_fmt_window(r)} |",
         f"| path length | {_fmt(r['path_length_m'], ' m')} |",
+        f"| path length, 3-D | {_fmt(r.get('path_length_3d_m'), ' m')} |",
         f"| speed mean / max | {_fmt(r['speed_mean_m_s'], ' m/s')} / {_fmt(r['speed_max_m_s'], ' m/s')} |",
         f"| altitude min / mean / max | {_fmt(r['altitude_min_m'], ' m')} / {_fmt(r['altitude_mean_m'], ' m')} / "
         f"{_fmt(r['altitude_max_m'], ' m')} |",
@@ -174,3 +176,11 @@ def listing(name: str, summaries: Sequence[TopicSummary], start_ns: int | None, 
         )
         lines.append(f"{s.name:<{width}}  {s.msgtype:<{twidth}}  {s.message_count:>7}  {rate:>9}  {tspan}")
     return "\n".join(lines)
+
+
+def _fmt_window(r: dict[str, Any]) -> str:
+    w = r.get("flight_window")
+    if not w:
+        return "the whole bag (no arming recorded)"
+    start, end = r["flight_window_s"]
+    return f"{start:.1f} .. {end:.1f} s ({w['source']}), {w['left_out_odometry']} odometry messages left out"

@@ -9,6 +9,7 @@ has the ROS sign (negative while discharging). Camera frames are not kept (see :
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -94,6 +95,12 @@ class FlightData:
     attention: F64 = field(default_factory=lambda: _empty_f(1))
     events: list[Event] = field(default_factory=list)
     skipped: list[str] = field(default_factory=list)
+    armed_t: I64 = field(default_factory=_empty_i)
+    armed: npt.NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, bool))
+    """Arming state changes: our ``armed`` events, else a MAVROS ``mavros_msgs/State`` topic."""
+    armed_source: str | None = None
+    ground_z_m: float | None = None
+    """The take-off point's height (ENU z) in the odometry's frame, where the bag records it."""
 
     def rel(self, t_ns: npt.ArrayLike) -> F64:
         """Log times as seconds since the start of the bag."""
@@ -265,8 +272,36 @@ def load_flight(bag: FlightBag, overrides: dict[str, str] | None = None) -> Flig
                     continue
                 kind = values.pop("kind", "state")
                 data.events.append(Event(ts, kind, str(status.message), int(status.level), values))
+    _load_arming(bag, kinds, data)
     data.skipped = bag.finish()
     return data
+
+
+def _load_arming(bag: FlightBag, kinds: dict[str, str], data: FlightData) -> None:
+    """Arming changes and the take-off point: our events first, else the MAVROS state topic."""
+    t: list[int] = []
+    armed: list[bool] = []
+    for e in data.events:
+        if "armed" in e.values:
+            t.append(e.t_ns)
+            armed.append(e.values["armed"].lower() == "true")
+        if "ground_z_m" in e.values and data.ground_z_m is None:
+            with contextlib.suppress(ValueError):
+                data.ground_z_m = -float(e.values["ground_z_m"])  # recorded as NED z
+    source = "events" if t else None
+    if not t and "state" in kinds:
+        last: bool | None = None
+        for ts, msg in bag.messages(kinds["state"]):
+            a = bool(msg.armed)
+            if a != last:
+                t.append(ts)
+                armed.append(a)
+                last = a
+        source = kinds["state"] if t else None
+    order = np.argsort(np.asarray(t, np.int64), kind="stable")
+    data.armed_t = np.asarray(t, np.int64)[order]
+    data.armed = np.asarray(armed, bool)[order]
+    data.armed_source = source
 
 
 def _load_motion(bag: FlightBag, kinds: dict[str, str], data: FlightData) -> None:

@@ -600,6 +600,10 @@ class LandDetector:
 
 
 # ---- the commander ---------------------------------------------------------------------------
+PREFLIGHT_UNSTABLE_TEXT = "Preflight Fail: vertical velocity unstable"
+"""PX4 v1.15's refusal while its estimator settles after boot."""
+
+
 @dataclass(frozen=True)
 class CommanderConfig:
     """Gains and figures of the modes the commander flies itself (not PX4 parameters)."""
@@ -632,6 +636,9 @@ class CommanderConfig:
     """A failsafe Hold (offboard or data-link loss) lands after this many seconds."""
     land_detect_s: float = 0.3
     """Time on the legs, slowly, before "landed"."""
+    arming_delay_s: float = 2.0
+    """After boot, arming is refused this long with PX4's preflight text, and SYS_STATUS reports the
+    pre-arm check failing (a stock PX4 SITL: about 35 s while its estimator settles)."""
 
 
 class Commander:
@@ -656,6 +663,7 @@ class Commander:
     def reset(self, now: float, obs: Observation | None) -> None:
         """Back to power-on: disarmed, Hold, landed (if on the ground), no crash, no failsafe."""
         self.mode = FlightMode.HOLD
+        self.ready_at = now + self.config.arming_delay_s
         self.armed = False
         self.crashed = False
         self.has_flown = False
@@ -678,8 +686,9 @@ class Commander:
             self.set_home(obs)
 
     def set_home(self, obs: Observation) -> None:
-        """Home = the floor point below the vehicle, with its heading (as PX4 sets it on arming)."""
-        self.home = (obs.position[0], obs.position[1], 0.0, obs.yaw)
+        """Home = where the vehicle stands, with its heading, as PX4 sets it on arming: take-off climbs
+        ``MIS_TAKEOFF_ALT`` above it (above the vehicle on its legs, not above the floor)."""
+        self.home = (obs.position[0], obs.position[1], obs.position[2] if obs.on_ground else 0.0, obs.yaw)
 
     def _event(self, now: float, text: str, severity: Severity = Severity.INFO) -> None:
         self.events.append(Event(now, severity, text))
@@ -707,7 +716,8 @@ class Commander:
 
     def armable(self, now: float) -> bool:
         """What SYS_STATUS reports as the pre-arm check."""
-        return not self.crashed and (self.mode is not FlightMode.OFFBOARD or self.stream.healthy(now))
+        return (not self.crashed and now >= self.ready_at
+                and (self.mode is not FlightMode.OFFBOARD or self.stream.healthy(now)))
 
     # ---- commands -----------------------------------------------------------------------
     def arm(self, now: float) -> Result:
@@ -716,6 +726,9 @@ class Commander:
         if self.crashed:
             self._event(now, "Arming denied: vehicle crashed, reboot first", Severity.CRITICAL)
             return Result.DENIED
+        if now < self.ready_at:
+            self._event(now, PREFLIGHT_UNSTABLE_TEXT, Severity.CRITICAL)
+            return Result.TEMPORARILY_REJECTED
         if not self.landed:
             self._event(now, "Arming denied: not landed", Severity.CRITICAL)
             return Result.DENIED

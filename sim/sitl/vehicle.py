@@ -110,6 +110,7 @@ from sim.raycast import render_rgbd
 from sim.scene import World
 from sim.simworld import SimulatedWorld
 from sim.sitl.clock import SimClock
+from sim.sitl.estimator import EstimatorConfig, EstimatorOffset
 from sim.sitl.px4 import (
     COLLISION_TEXT,
     DISARM_FORCE_MAGIC,
@@ -273,6 +274,9 @@ class SitlConfig:
     """The pack BATTERY_STATUS reports."""
     commander: CommanderConfig = field(default_factory=CommanderConfig)
     """Gains and delays of the modes the vehicle flies itself."""
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    """How the local frame it reports differs from the world, as PX4's does (:mod:`sim.sitl.estimator`);
+    ``EstimatorConfig.exact()`` for none."""
 
     def __post_init__(self) -> None:
         if not (isinstance(self.speedup, int | float) and math.isfinite(self.speedup) and 0.01 <= self.speedup <= 100):
@@ -399,6 +403,7 @@ class _Link:
     def send(self, msg: Any) -> None:
         try:
             buf = msg.pack(self.mav)
+            self.mav.seq = (self.mav.seq + 1) % 256  # pack() does not advance it; ground stations count gaps
         except Exception:  # a value out of a field's range: never let it stop the stream
             self.tx_errors += 1
             log.debug("could not pack %s", msg.get_type(), exc_info=True)
@@ -473,11 +478,15 @@ class SitlVehicle:
         self._snapshot: VehicleSnapshot | None = None
         self._events: list[Event] = []
         self._listeners: list[Callable[[VehicleSnapshot], None]] = []
+        self.message_listeners: list[Callable[[float, Any], None]] = []
+        """Called with (``time.monotonic()``, message) for every valid MAVLink message received, on the
+        physics thread: what reached the vehicle on the wire (the tests check who sent what when)."""
         self._params = ParamStore()
         for name, value in self.config.params:
             self._params.set(name, value)
         self._commander = Commander(self._params, self.config.commander)
         self._battery = Battery(self.config.battery)
+        self._estimator = EstimatorOffset(self.config.estimator, self.config.seed)
         self._clock = SimClock(self.config.speedup)
         self._dt = 1.0 / self.config.physics_rate_hz
         self._sim_t = 0.0
@@ -595,6 +604,7 @@ class SitlVehicle:
         self._world.place_drone((x, y, yaw), 0.0, airborne=False)
         state = self._world.state
         self._commander.reset(self._sim_t, self._observation(state))
+        self._estimator.reset(self._sim_t)
         self._update_snapshot(state)
 
     # ---- read-outs (thread-safe) ----------------------------------------------------------
@@ -784,6 +794,7 @@ class SitlVehicle:
             self._commander.collision(self._sim_t)
             state = world.state
         self._sim_t += dt
+        self._estimator.step(self._sim_t, dt, state.on_ground, self._commander.armed)
         self.stats["ticks"] += 1
         self._battery.draw(max(0.0, state.power_w) if math.isfinite(state.power_w) else 0.0, dt)
         if not state.on_ground and not self._commander.crashed:
@@ -860,6 +871,11 @@ class SitlVehicle:
                     continue
                 self.stats["rx_messages"] += 1
                 link.heard(addr, time.monotonic())
+                for listener in list(self.message_listeners):
+                    try:
+                        listener(time.monotonic(), m)
+                    except Exception:
+                        log.exception("SITL message listener failed")
                 try:
                     self._handle(link, m)
                 except Exception:
@@ -985,16 +1001,11 @@ class SitlVehicle:
             after()
 
     def _after_change(self, state: VehicleState | None = None) -> None:
-        """After a command or a step: announce the events, refresh the snapshot, and tell the clients
-        at once with an extra HEARTBEAT if the mode or the arming state changed."""
+        """After a command or a step: announce the events and refresh the snapshot. No extra HEARTBEAT on a
+        mode change: PX4 sends none, so a client sees the new mode up to 1 s after the COMMAND_ACK."""
         self._announce()
         assert self._world is not None
-        before = self._snapshot
         self._update_snapshot(self._world.state if state is None else state)
-        after = self._snapshot
-        if before is not None and after is not None and (before.mode, before.armed) != (after.mode, after.armed):
-            for link in self._links:
-                self._send_one(link, M.MAVLINK_MSG_ID_HEARTBEAT)
 
     def _set_mode(self, base_mode: int, main: int, sub: int) -> Result:
         if not base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
@@ -1133,7 +1144,8 @@ class SitlVehicle:
         c = self._commander
         t_ms = int(snap.time_s * 1000.0) & 0xFFFFFFFF
         t_us = int(snap.time_s * 1e6)
-        x, y, z = s.position
+        ox, oy, oz = self._estimator.offset_enu
+        x, y, z = s.position[0] + ox, s.position[1] + oy, s.position[2] + oz  # the estimator's, not the truth
         ve, vn, vu = s.velocity
         yaw_ned = math.atan2(math.sin(math.pi / 2.0 - s.yaw), math.cos(math.pi / 2.0 - s.yaw))
         heading_deg = math.degrees(yaw_ned) % 360.0
@@ -1213,7 +1225,7 @@ class SitlVehicle:
                 lat,
                 lon,
                 _clip_int((self.config.origin_alt_m + z) * 1000.0, -(2**31), 2**31 - 1),
-                _clip_int((z - c.home[2]) * 1000.0, -(2**31), 2**31 - 1),
+                _clip_int((s.position[2] - c.home[2]) * 1000.0, -(2**31), 2**31 - 1),
                 _clip_int(vn * 100.0, -32768, 32767),
                 _clip_int(ve * 100.0, -32768, 32767),
                 _clip_int(-vu * 100.0, -32768, 32767),
@@ -1252,6 +1264,7 @@ class SitlVehicle:
             )
         if msg_id == M.MAVLINK_MSG_ID_HOME_POSITION:
             hx, hy, hz, _hyaw = c.home
+            hx, hy, hz = hx + ox, hy + oy, hz + oz
             lat, lon = self._geodetic(hx, hy)
             return mav.home_position_encode(
                 lat,

@@ -20,7 +20,10 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
+
+import numpy as np
+import numpy.typing as npt
 
 from flight.periodic import run_periodic
 from sim.stream.errors import StreamError
@@ -29,6 +32,13 @@ from sim.stream.rtp import RtpH264Streamer
 
 if TYPE_CHECKING:
     from sim.sitl.vehicle import SitlVehicle
+
+
+class CameraRig(Protocol):
+    """What the streamer renders from: the SITL vehicle, or the co-simulation following a real autopilot."""
+
+    def render_camera(self, width: int, height: int) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.float32], float]:
+        ...
 
 
 @dataclass(frozen=True)
@@ -63,7 +73,7 @@ class CameraStreamConfig:
 class CameraStreamer:
     """Renders and sends frames until :meth:`stop`; ``frames`` and ``fps`` say how it went."""
 
-    def __init__(self, vehicle: SitlVehicle, config: CameraStreamConfig) -> None:
+    def __init__(self, vehicle: CameraRig, config: CameraStreamConfig) -> None:
         self.vehicle = vehicle
         self.config = config
         self.rtp: RtpH264Streamer | None = None

@@ -1,0 +1,341 @@
+"""Flights against the stock PX4 firmware (``../shared/px4-sitl``, SIH physics): one PX4, many scenarios.
+
+Run inside a private network namespace (PX4 must never reach another host), as ``test_px4_firmware.py``
+does: ``unshare -n python tests/px4_scenarios.py OUT.json [SCENARIO ...]``. PX4 boots once with its default
+parameters; each scenario flies ``gcs_plugin.fly`` (real MAVSDK) with a fresh ``uav-oa cosim`` as the camera,
+and the results go to OUT.json, one entry per scenario. A UDP relay between PX4's offboard-API port and
+MAVSDK parses everything MAVSDK sends, so "the plugin sent nothing after the pilot took over" is checked
+on the wire.
+
+``--repeat N straight`` flies the straight scenario N times (the figures of docs/px4.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import traceback
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from flight.commands import CommandConfig  # noqa: E402
+from flight.safety import SupervisorConfig  # noqa: E402
+from gcs_plugin.fly import FlightHooks, FlightRun, FlyConfig, run_flight  # noqa: E402
+from gcs_plugin.link import LinkConfig  # noqa: E402
+from sim.cosim.follower import MAV_CMD_DO_SET_MODE, MAV_CMD_NAV_LAND  # noqa: E402
+from sim.cosim.run import Cosim, CosimConfig  # noqa: E402
+from sim.stream.service import CameraStreamConfig  # noqa: E402
+
+PX4_DIR = ROOT.parent / "shared" / "px4-sitl"
+PX4_API_PORT = 14540
+"""PX4 sends its offboard-API link here; the relay listens on it."""
+PLUGIN_PORT = 14541
+"""MAVSDK listens here, behind the relay."""
+MAVSDK_SYSID = 245
+WORLD = "Env-5"
+SPAWN = (0.0, -7.0, math.pi / 2)
+"""A start in Env-5 with room ahead."""
+BOOT_WAIT_S = 90.0
+
+
+class WireTap:
+    """UDP relay PX4 <-> MAVSDK that records (time, sysid, type, command) of every message MAVSDK sends."""
+
+    def __init__(self) -> None:
+        from pymavlink.dialects.v20 import common as mavlink2
+
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", PX4_API_PORT))
+        self.sock.settimeout(0.2)
+        self.plugin = ("127.0.0.1", PLUGIN_PORT)
+        self.px4: tuple[str, int] | None = None
+        self.parser = mavlink2.MAVLink(None)
+        self.parser.robust_parsing = True
+        self.sent: list[tuple[float, int, str, int | None]] = []
+        self.lock = threading.Lock()
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (TimeoutError, OSError):
+                continue
+            if addr == self.plugin:
+                now = time.monotonic()
+                for m in self.parser.parse_buffer(data) or []:
+                    if m.get_type() != "BAD_DATA":
+                        with self.lock:
+                            self.sent.append((now, m.get_srcSystem(), m.get_type(), getattr(m, "command", None)))
+                if self.px4 is not None:
+                    self.sock.sendto(data, self.px4)
+            else:
+                self.px4 = addr
+                self.sock.sendto(data, self.plugin)
+
+    def commands_after(self, t0: float) -> list[tuple[float, int, str, int | None]]:
+        kinds = ("SET_POSITION_TARGET_LOCAL_NED", "SET_MODE", "COMMAND_LONG", "COMMAND_INT")
+        with self.lock:
+            return [r for r in self.sent if r[0] > t0 and r[1] == MAVSDK_SYSID and r[2] in kinds]
+
+    def close(self) -> None:
+        self._stop.set()
+        self.thread.join(timeout=1.0)
+        self.sock.close()
+
+
+def runnable_px4(into: Path) -> Path:
+    """A runnable copy of the shared build under ``into`` (outside the repository): its ``bin/px4-*`` module
+    aliases arrive as 3-byte files holding the link target ``px4`` (symlinks flattened by the copy that made
+    the shared folder), which PX4's start-up script cannot execute; here they are symlinks again."""
+    import shutil
+
+    dest = into / "px4-sitl"
+    shutil.copytree(PX4_DIR, dest, symlinks=True)
+    for alias in (dest / "bin").glob("px4-*"):
+        if alias.is_file() and not alias.is_symlink() and alias.stat().st_size <= 16:
+            target = alias.read_text().strip()
+            if target == "px4":
+                alias.unlink()
+                alias.symlink_to(target)
+    for f in (dest / "run-sih.sh", dest / "bin" / "px4", dest / "bin" / "px4-alias.sh"):
+        f.chmod(0o755)
+    return dest
+
+
+def start_px4(work: Path) -> subprocess.Popen[bytes]:
+    log = (work / "px4.log").open("wb")
+    px4 = runnable_px4(work)
+    return subprocess.Popen([str(px4 / "run-sih.sh"), str(work)], stdout=log, stderr=subprocess.STDOUT,
+                            start_new_session=True)
+
+
+def stop_px4(proc: subprocess.Popen[bytes]) -> None:
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+
+
+def camera(kind: str) -> CameraStreamConfig:
+    if kind == "depth":
+        return CameraStreamConfig(rtp_port=None, jpeg_url=None, depth_url="depth+udp://127.0.0.1:5602",
+                                  width=160, height=120, fps=15)
+    return CameraStreamConfig(rtp_port=None, jpeg_url="jpeg+udp://127.0.0.1:5601", width=320, height=240, fps=15)
+
+
+def fly_config(**kw: Any) -> FlyConfig:
+    base: dict[str, Any] = {
+        "link": LinkConfig(url=f"udpin://0.0.0.0:{PLUGIN_PORT}", connect_timeout_s=20),
+        "depth_source": "true", "depth_url": "depth+udp://0.0.0.0:5602", "policy": "straight",
+        "duration_s": 8.0, "ready_timeout_s": BOOT_WAIT_S, "land_timeout_s": 60.0, "takeoff_timeout_s": 40.0,
+    }
+    base.update(kw)
+    return FlyConfig(**base)
+
+
+def with_cosim(kind: str, on_collision: str, fn: Callable[[Cosim], dict[str, Any]]) -> dict[str, Any]:
+    cfg = CosimConfig(world=WORLD, autopilot="udpin://0.0.0.0:14550", spawn=SPAWN, on_collision=on_collision,
+                      camera=camera(kind), pose_timeout_s=60.0)
+    cosim = Cosim(cfg).start()
+    try:
+        out = fn(cosim)
+    finally:
+        cosim.stop()
+    out["cosim"] = cosim.summary()
+    return out
+
+
+def _track(marks: dict[str, Any]) -> Callable[[FlightRun], None]:
+    def on_airborne(run: FlightRun) -> None:
+        marks["t_air"] = time.monotonic()
+        marks["track"] = []
+
+        def listener(snap: Any) -> None:
+            marks["track"].append((time.monotonic(), snap.position_ned))
+
+        run.link.telemetry_listeners.append(listener)
+        marks["run"] = run
+
+    return on_airborne
+
+
+def _flown_after(marks: dict[str, Any], settle_s: float, duration_s: float) -> tuple[float, float]:
+    """Horizontal distance flown from ``settle_s`` after offboard to its end, and that span (the displacement:
+    summing 50 Hz of estimator jitter would count noise as path)."""
+    t0 = marks["t_air"] + settle_s
+    t1 = marks["t_air"] + duration_s
+    pts = [p for t, p in marks["track"] if t0 <= t <= t1]
+    if len(pts) < 2:
+        return 0.0, t1 - t0
+    return math.hypot(pts[-1][0] - pts[0][0], pts[-1][1] - pts[0][1]), t1 - t0  # a straight leg: its displacement
+
+
+def scenario_straight(tap: WireTap) -> dict[str, Any]:
+    marks: dict[str, Any] = {}
+
+    def fly(_cosim: Cosim) -> dict[str, Any]:
+        cfg = fly_config(duration_s=10.0)
+        s = asyncio.run(run_flight(cfg, FlightHooks(on_airborne=_track(marks))))
+        flown, span = _flown_after(marks, 3.0, cfg.duration_s)
+        commanded = CommandConfig().forward_speed_m_s * span
+        t_air = marks["t_air"]
+        per_s = []
+        for k in range(int(cfg.duration_s)):
+            pts = [p for t, p in marks["track"] if t_air + k <= t <= t_air + k + 1]
+            per_s.append(round(math.hypot(pts[-1][0] - pts[0][0], pts[-1][1] - pts[0][1]), 3) if len(pts) > 1 else None)
+        sent = [(round(t - t_air, 2), round(c.forward_m_s, 2), why) for t, c, why in marks["run"].gate.sent]
+        return {"summary": s.as_dict(), "flown_m": flown, "commanded_m": commanded, "metres_per_second": per_s,
+                "sent_head": sent[:20]}
+
+    return with_cosim("depth", "none", fly)
+
+
+def scenario_darqn(tap: WireTap) -> dict[str, Any]:
+    def fly(_cosim: Cosim) -> dict[str, Any]:
+        cfg = fly_config(depth_source="predicted", video_url="jpeg+udp://0.0.0.0:5601", policy="darqn",
+                         duration_s=10.0)
+        return {"summary": asyncio.run(run_flight(cfg)).as_dict()}
+
+    return with_cosim("jpeg", "none", fly)
+
+
+def scenario_video_loss(tap: WireTap) -> dict[str, Any]:
+    marks: dict[str, Any] = {}
+
+    def fly(cosim: Cosim) -> dict[str, Any]:
+        def on_airborne(run: FlightRun) -> None:
+            asyncio.get_running_loop().call_later(2.0, lambda: (marks.setdefault("t", time.monotonic()),
+                                                                cosim.streamer and cosim.streamer.stop()))
+
+        cfg = fly_config(duration_s=30.0, supervisor=SupervisorConfig(hover_to_land_s=2.0))
+        s = asyncio.run(run_flight(cfg, FlightHooks(on_airborne=on_airborne)))
+        return {"summary": s.as_dict()}
+
+    return with_cosim("depth", "none", fly)
+
+
+def scenario_sigint(tap: WireTap) -> dict[str, Any]:
+    def fly(_cosim: Cosim) -> dict[str, Any]:
+        t_start = time.monotonic()
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "gcs_plugin.cli", "fly", "--url", f"udpin://0.0.0.0:{PLUGIN_PORT}",
+             "--policy", "straight", "--depth-source", "true", "--depth-url", "depth+udp://0.0.0.0:5602",
+             "--duration", "60", "--no-bag", "--json", "--quiet"],
+            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + BOOT_WAIT_S + 30
+        sent_at = None
+        while time.monotonic() < deadline and proc.poll() is None:
+            setpoints = [r for r in tap.commands_after(t_start) if r[2] == "SET_POSITION_TARGET_LOCAL_NED"]
+            modes = [r for r in tap.commands_after(t_start) if r[3] == 176]  # DO_SET_MODE: offboard start
+            if setpoints and modes and time.monotonic() - modes[0][0] > 3.0:
+                proc.send_signal(signal.SIGINT)
+                sent_at = time.monotonic()
+                break
+            time.sleep(0.1)
+        try:
+            out, err = proc.communicate(timeout=90)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, err = proc.communicate()
+        lines = [ln for ln in out.splitlines() if ln.startswith("{")]
+        return {"returncode": proc.returncode, "sigint_sent": sent_at is not None,
+                "summary": json.loads(lines[-1]) if lines else None, "stderr_tail": err[-2000:]}
+
+    return with_cosim("depth", "none", fly)
+
+
+def _scenario_mode(main: int, sub: int, name: str) -> Callable[[WireTap], dict[str, Any]]:
+    def scenario(tap: WireTap) -> dict[str, Any]:
+        marks: dict[str, Any] = {}
+
+        def fly(cosim: Cosim) -> dict[str, Any]:
+            def on_airborne(run: FlightRun) -> None:
+                loop = asyncio.get_running_loop()
+
+                def take_over() -> None:
+                    marks["t"] = time.monotonic()
+                    cosim.follower.command(MAV_CMD_DO_SET_MODE, 1, main, sub)
+
+                def land() -> None:
+                    marks["mode_before_land"] = run.link.snapshot.flight_mode
+                    cosim.follower.command(MAV_CMD_NAV_LAND)
+
+                loop.call_later(2.0, take_over)
+                loop.call_later(7.0, land)
+
+            s = asyncio.run(run_flight(fly_config(duration_s=30.0), FlightHooks(on_airborne=on_airborne)))
+            late = tap.commands_after(marks["t"] + 1.2) if "t" in marks else []
+            return {"summary": s.as_dict(), "mode": name, "mode_before_land": marks.get("mode_before_land"),
+                    "commands_after_takeover": [list(r) for r in late[:10]], "n_after": len(late)}
+
+        return with_cosim("depth", "none", fly)
+
+    return scenario
+
+
+SCENARIOS: dict[str, Callable[[WireTap], dict[str, Any]]] = {
+    "straight": scenario_straight,
+    "darqn": scenario_darqn,
+    "video_loss": scenario_video_loss,
+    "sigint": scenario_sigint,
+    "mode_position": _scenario_mode(3, 0, "POSCTL"),
+    "mode_hold": _scenario_mode(4, 3, "HOLD"),
+}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("out", type=Path)
+    ap.add_argument("scenarios", nargs="*", default=list(SCENARIOS))
+    ap.add_argument("--repeat", type=int, default=1)
+    args = ap.parse_args()
+    subprocess.run(["ip", "link", "set", "lo", "up"], check=False)
+    results: dict[str, Any] = {"px4": str(PX4_DIR), "runs": []}
+    work = Path(tempfile.mkdtemp(prefix="uav-oa-px4-"))
+    px4 = start_px4(work)
+    tap = WireTap()
+    t0 = time.monotonic()
+    try:
+        for _ in range(args.repeat):
+            for name in args.scenarios:
+                started = time.monotonic()
+                print(f"px4 scenario {name} at {started - t0:.0f} s", file=sys.stderr, flush=True)
+                try:
+                    result = SCENARIOS[name](tap)
+                except Exception as err:
+                    result = {"error": f"{type(err).__name__}: {err}", "traceback": traceback.format_exc()}
+                result.update(name=name, wall_s=round(time.monotonic() - started, 1))
+                results["runs"].append(result)
+                args.out.write_text(json.dumps(results, default=str, indent=1))
+                time.sleep(3.0)  # PX4 settles after the disarm before the next arming
+    finally:
+        tap.close()
+        stop_px4(px4)
+        results["wall_s"] = round(time.monotonic() - t0, 1)
+        results["px4_log_tail"] = (work / "px4.log").read_text(errors="replace")[-3000:]
+        args.out.write_text(json.dumps(results, default=str, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

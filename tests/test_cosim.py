@@ -1,0 +1,117 @@
+"""``uav-oa cosim`` against a MAVLink autopilot: here our strict SITL vehicle (its local frame offset and
+drifting like PX4's, its GCS link at PX4's default rates) stands in for PX4; the same code follows the
+stock PX4 in ``test_px4_firmware.py``. The plugin flies on the co-simulation's camera."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from test_fly import fly_config, open_hall
+
+from gcs_plugin.fly import PILOT_TOOK_OVER, run_flight
+from sim.cosim.alignment import FrameAlignment, euler_from_quaternion, ned_yaw_to_enu
+from sim.cosim.follower import CosimError, pymavlink_url
+from sim.cosim.run import Cosim, CosimConfig, parse_spawn
+from sim.scene import Box, Region, World
+from sim.sitl.vehicle import SitlConfig, SitlVehicle
+from sim.stream.service import CameraStreamConfig
+
+
+def test_alignment_maps_the_arming_pose_onto_the_spawn() -> None:
+    a = FrameAlignment(origin_ned=(10.0, -3.0, 0.7), yaw_ned=0.0, spawn=(1.0, 2.0, 0.0), rest_z_m=0.12)
+    at_arm = a.to_world((10.0, -3.0, 0.7), 0.0, 0.0, 0.0)
+    assert (at_arm.x, at_arm.y, at_arm.z, at_arm.yaw) == pytest.approx((1.0, 2.0, 0.12, 0.0))
+    # PX4 faced north (yaw_ned 0 = ENU pi/2), the world spawn faces +x: 1 m north in PX4 is 1 m +x here
+    ahead = a.to_world((11.0, -3.0, -0.3), 0.0, 0.0, 0.0)
+    assert (ahead.x, ahead.y, ahead.z) == pytest.approx((2.0, 2.0, 1.12))
+    assert ned_yaw_to_enu(math.pi / 2) == pytest.approx(0.0)
+    assert euler_from_quaternion(1.0, 0.0, 0.0, 0.0) == pytest.approx((0.0, 0.0, 0.0))
+
+
+def test_bad_options_are_one_clear_error() -> None:
+    with pytest.raises(CosimError, match="udpin"):
+        pymavlink_url("http://x")
+    with pytest.raises(CosimError, match="x,y,yaw"):
+        parse_spawn("1,2")
+    with pytest.raises(CosimError, match="on-collision"):
+        CosimConfig(on_collision="explode")
+
+
+def _gcs_sitl(world: World, api: int, gcs: int) -> SitlVehicle:
+    return SitlVehicle(SitlConfig(world=world, api_port=api, api_local_port=0, gcs_port=gcs, gcs_local_port=0,
+                                  start_pose=(0.0, 0.0, 0.0))).start()
+
+
+def _cosim(world: World, gcs: int, vport: int, tmp: Path, on_collision: str) -> Cosim:
+    cam = CameraStreamConfig(rtp_port=None, jpeg_url=None, depth_url=f"depth+udp://127.0.0.1:{vport}",
+                             width=160, height=120, fps=20)
+    cfg = CosimConfig(world=world, autopilot=f"udpin://127.0.0.1:{gcs}", spawn=(0.0, 0.0, 0.0),
+                      on_collision=on_collision, events=tmp / "events.jsonl", camera=cam, pose_timeout_s=10.0)
+    return Cosim(cfg).start()
+
+
+def test_the_plugin_flies_on_the_cosimulated_camera_and_the_pose_follows_the_truth(tmp_path: Path) -> None:
+    world = open_hall()
+    vehicle = _gcs_sitl(world, 14840, 14841)
+    errors: list[float] = []
+    stop = threading.Event()
+    try:
+        cosim = _cosim(world, 14841, 5840, tmp_path, "none")
+
+        def sample() -> None:
+            while not stop.wait(0.05):
+                if cosim.alignment is not None and vehicle.armed:
+                    wp, s = cosim.world_pose, vehicle.state.position
+                    errors.append(math.dist((wp.x, wp.y, wp.z), s))
+
+        sampler = threading.Thread(target=sample, daemon=True)
+        sampler.start()
+        try:
+            summary = asyncio.run(run_flight(fly_config(14840, 5840, duration_s=4.0)))
+        finally:
+            stop.set()
+            sampler.join()
+            cosim.stop()
+        result = cosim.summary()
+    finally:
+        vehicle.stop()
+    assert summary.end_reason == "duration" and summary.landed, summary
+    assert result["aligned"] and result["collisions"] == 0
+    assert result["pose_rate_hz"] >= 40.0, result  # asked with SET_MESSAGE_INTERVAL: the GCS link's default is 5 Hz
+    assert result["frames"] > 50 and result["pose_to_frame_ms_p99"] is not None
+    assert result["true_path_m"] > 2.0
+    err = np.asarray(errors)
+    print(f"\ncosim pose vs SITL truth over {err.size} samples: p50 {np.percentile(err, 50) * 100:.1f} cm, "
+          f"p99 {np.percentile(err, 99) * 100:.1f} cm; {json.dumps(result)}")
+    assert err.size > 50 and np.percentile(err, 99) < 0.10
+
+
+def test_a_collision_in_the_cosimulated_world_lands_the_autopilot(tmp_path: Path) -> None:
+    """A wall only the co-simulation's world has, 3 m ahead: it lands the autopilot, which the plugin takes as
+    someone else's mode change (the pilot wins), and the event is written."""
+    empty = World(name="Empty", boxes=open_hall().boxes, spawn=Region((-1.0, 1.0), (-1.0, 1.0), (0.0, 0.0)))
+    walled = World(name="Walled", boxes=(*empty.boxes, Box((3.0, 0.0, 1.5), (0.4, 8.0, 3.0), kind="wall")),
+                   spawn=empty.spawn)
+    vehicle = _gcs_sitl(empty, 14844, 14845)
+    try:
+        cosim = _cosim(walled, 14845, 5844, tmp_path, "land")
+        try:
+            summary = asyncio.run(run_flight(fly_config(14844, 5844, duration_s=15.0)))
+        finally:
+            cosim.stop()
+        result = cosim.summary()
+    finally:
+        vehicle.stop()
+    assert result["collisions"] == 1 and result["collision_surfaces"] == ["obstacle"], result
+    assert summary.end_reason == PILOT_TOOK_OVER and summary.landed
+    events: list[dict[str, Any]] = [json.loads(line) for line in (tmp_path / "events.jsonl").read_text().splitlines()]
+    assert any(e["kind"] == "collision" and e["action"] == "land" for e in events)
+    assert time.time() - events[-1]["t"] < 120
