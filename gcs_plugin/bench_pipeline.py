@@ -39,6 +39,7 @@ import numpy.typing as npt
 from flight.camera import CameraModel
 from flight.commands import CommandConfig
 from flight.safety import Decision as SafetyDecision
+from gcs_plugin.cli_options import add_bench_pipeline_arguments
 from gcs_plugin.controllers import Controller, Decision, make_controller, shipped_weights
 from gcs_plugin.pipeline import CommandGate, DecisionLoop, DecisionRecord, DepthFn, Perceived, Perception
 from gcs_plugin.video import Frame, FrameSource
@@ -320,22 +321,8 @@ def bench_pipeline(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of ``uav-oa bench pipeline``."""
-    parser.add_argument("--frames", type=int, default=300, help="measured in-process frames (default 300)")
-    parser.add_argument("--warmup", type=int, default=10, help="in-process frames run before measuring")
-    parser.add_argument("--duration", type=float, default=6.0, help="measured seconds of the RTP stream")
-    parser.add_argument("--threads", type=int, default=1,
-                        help="torch threads (default 1: 2 threads were ~25x slower on a shared 2-core machine)")
-    parser.add_argument("--world", default="Env-6", help="world the in-process frames are rendered from")
-    parser.add_argument("--checkpoint", type=Path, default=None,
-                        help="DARQN weights (default: the shipped darqn.pt, else an untrained network of its shape)")
-    parser.add_argument("--depth-checkpoint", type=Path, default=None, help="depth weights (default: the shipped)")
-    parser.add_argument("--rtp-port", type=int, default=5630, help="loopback UDP port of the RTP stream")
-    parser.add_argument("--no-rtp", action="store_true", help="skip the glass-to-command measurement")
-    parser.add_argument("--reference-seconds", type=float, default=2.0, help="time spent timing the baseline")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--json", action="store_true", help="one JSON line")
+add_arguments = add_bench_pipeline_arguments
+"""The options of ``uav-oa bench pipeline`` (defined where ``--help`` can read them cheaply)."""
 
 
 def run(args: argparse.Namespace) -> int:

@@ -55,7 +55,7 @@ def _add_bench(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> argp
     ctl.add_argument("--rounds", type=int, default=5, help="timed rounds (the best and the median are reported)")
     ctl.add_argument("--updates", type=int, default=8, help="training updates per timed round")
     ctl.add_argument("--json", action="store_true")
-    from gcs_plugin.bench_pipeline import add_arguments as add_pipeline_arguments
+    from gcs_plugin.cli_options import add_bench_pipeline_arguments as add_pipeline_arguments
 
     pl = bench_sub.add_parser("pipeline", help="frame -> command latency in process, glass-to-command over RTP")
     add_pipeline_arguments(pl)
@@ -80,6 +80,8 @@ def _add_sitl(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="local port the offboard-API link sends from (0: any free port)")
     p.add_argument("--bind-host", default="0.0.0.0", help="address the MAVLink links bind (127.0.0.1: loopback only)")
     p.add_argument("--gcs-port", type=int, default=14550, help="ground-station link remote port (0: none)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="a PX4 parameter at start, over PX4's defaults (repeatable), e.g. COM_RCL_EXCEPT=4")
     _add_camera_options(p)
 
 
@@ -120,7 +122,7 @@ def _add_cosim(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
 
 def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
-        "fly",
+        "fly", formatter_class=argparse.ArgumentDefaultsHelpFormatter,
         help="fly a PX4 vehicle off-board from its camera: depth + controller -> velocity commands",
         description="Connects through MAVSDK, takes off to the avoidance altitude, avoids obstacles in offboard "
         "mode for --duration seconds under the safety supervisor, then lands. Ctrl-C, SIGTERM or the stop "
@@ -152,7 +154,7 @@ def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def _add_backend_option(p: argparse.ArgumentParser) -> None:
-    from models.onnx_runtime import BACKENDS, DEFAULT_BACKEND
+    from models.backends import BACKENDS, DEFAULT_BACKEND
 
     p.add_argument("--backend", choices=BACKENDS, default=DEFAULT_BACKEND,
                    help="runtime of the depth and control networks (default onnxruntime: faster on a CPU)")
@@ -165,7 +167,7 @@ def _add_console_options(p: argparse.ArgumentParser) -> None:
 
 
 def _add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    from gcs_plugin.demo import DEMO_API_PORT, DEMO_DURATION_S, DEMO_OUT, DEMO_VIDEO_PORT, DEMO_WORLD
+    from gcs_plugin.cli_options import DEMO_API_PORT, DEMO_DURATION_S, DEMO_OUT, DEMO_VIDEO_PORT, DEMO_WORLD
 
     p = sub.add_parser(
         "demo",
@@ -215,12 +217,14 @@ def _add_train(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> argp
 
 
 def _add_eval(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    p = sub.add_parser("eval", help="steps until collision in Env-1..6 and energy in the hallway (resumable)")
+    p = sub.add_parser("eval", formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+                       help="steps until collision in Env-1..6 and energy in the hallway (resumable)")
     p.add_argument("--policy", nargs="+", default=["straight", "random", "dqn", "d3qn", "drqn", "darqn"],
                    choices=("straight", "random", "dqn", "d3qn", "drqn", "darqn"))
-    p.add_argument("--world", nargs="+", default=[f"Env-{i}" for i in range(1, 7)])
-    p.add_argument("--episodes", type=int, default=200)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--world", nargs="+", default=[f"Env-{i}" for i in range(1, 7)],
+                   help="test worlds (names or .toml paths)")
+    p.add_argument("--episodes", type=int, default=200, help="episodes per policy and world")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first episode's start (episode i: seed + i)")
     p.add_argument("--clean", action="store_true", help="clean depth instead of the paper's noisy depth")
     p.add_argument("--predicted-depth", action="store_true",
                    help="the shipped depth network on the rendered camera (what uav-oa fly flies on)")
@@ -233,12 +237,21 @@ def _add_eval(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--max-steps", type=int, default=1000, help="episode truncation (paper: 1000)")
     p.add_argument("--out", type=Path, default=Path("results"), help="output folder (default: results)")
     p.add_argument("--no-progress", action="store_true")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="print the results as one JSON line")
+
+
+DESCRIPTION = (
+    "Obstacle avoidance for a PX4 drone with one forward camera, run from a ground station: it turns the "
+    "camera's images into depth, decides every 0.2 s to fly straight, turn left or turn right, and flies the "
+    "drone in offboard mode, landing it when anything goes wrong. It also simulates the drone and its worlds, "
+    "trains and evaluates the networks, and analyses recorded flights. Start with 'uav-oa demo'."
+)
+"""What ``uav-oa --help`` says, in plain words."""
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The whole command line."""
-    parser = argparse.ArgumentParser(prog="uav-oa", description=__doc__.splitlines()[0] if __doc__ else None)
+    parser = argparse.ArgumentParser(prog="uav-oa", description=DESCRIPTION)
     sub = parser.add_subparsers(dest="command", required=True)
     _add_sim(sub)
     bench_sub = _add_bench(sub)
@@ -464,13 +477,24 @@ def _run_fly(args: argparse.Namespace) -> int:
     return 0
 
 
+def _param(item: str) -> tuple[str, float]:
+    name, sep, value = item.partition("=")
+    try:
+        if not sep or not name:
+            raise ValueError
+        return name.strip(), float(value)
+    except ValueError:
+        raise ValueError(f"--param {item!r}: expected NAME=VALUE with a number, e.g. COM_RCL_EXCEPT=4") from None
+
+
 def _run_sitl(args: argparse.Namespace) -> int:
     from sim.sitl.runner import run_sitl
     from sim.sitl.vehicle import SitlConfig
     from sim.stream.service import CameraStreamConfig, CameraStreamer, camera_service
 
     cfg = SitlConfig(world=args.world, seed=args.seed, speedup=args.speedup, api_port=args.api_port,
-                     api_local_port=args.api_local_port, bind_host=args.bind_host, gcs_port=args.gcs_port or None)
+                     api_local_port=args.api_local_port, bind_host=args.bind_host, gcs_port=args.gcs_port or None,
+                     params=tuple(_param(item) for item in args.param))
     services = []
     if not args.no_video:
         cam = CameraStreamConfig(
@@ -518,19 +542,28 @@ def _run_cosim(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Console-script entry point."""
+def _user_error(err: BaseException) -> bool:
+    """A bad input the user can fix (one ``uav-oa: error:`` line), not a bug. The error classes are imported
+    here, on the error path: importing them up front would load torch for every ``--help``."""
     from flight.errors import FlightError
     from gcs_plugin.errors import PluginError
     from models.control.errors import ControlError
     from models.depth.errors import DepthError
     from sim.errors import SimError
 
+    return isinstance(err, (FlightError, SimError, PluginError, DepthError, ControlError, ValueError,
+                            FileNotFoundError))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Console-script entry point."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return _dispatch(args)
-    except (FlightError, SimError, PluginError, DepthError, ControlError, ValueError, FileNotFoundError) as err:
+    except Exception as err:
+        if not _user_error(err):
+            raise
         print(f"uav-oa: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from gcs_plugin.cli_options import DEMO_API_PORT, DEMO_DURATION_S, DEMO_OUT, DEMO_VIDEO_PORT, DEMO_WORLD
 from gcs_plugin.controllers import NETWORK_POLICIES, POLICIES, make_controller, shipped_weights
 from gcs_plugin.errors import PluginError
 from gcs_plugin.sitl_child import SitlChild, sitl_command
@@ -35,16 +36,7 @@ if TYPE_CHECKING:  # the flight's modules load with the command, not with the pa
 
 log = logging.getLogger(__name__)
 
-DEMO_WORLD = "Env-5"
-"""The world the demo flies by default: the test world where the shipped DARQN, on predicted depth, most
-often lasts the demo's 60 s while really flying (27 of 30 evaluation episodes; README, "Demo")."""
-DEMO_API_PORT = 14640
-"""UDP port the demo's MAVSDK listens on (PX4 SITL's 14540 + 100, so a running PX4 is left alone)."""
-DEMO_VIDEO_PORT = 5640
-"""UDP port of the demo's JPEG camera stream (the SITL default 5601 is left alone)."""
-DEMO_DURATION_S = 60.0
-DEMO_OUT = Path("uav-oa-demo")
-"""Parent of the default output folders (one timestamped folder per run)."""
+# re-exported: the command line reads them without importing this module
 
 
 @dataclass(frozen=True)

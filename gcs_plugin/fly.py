@@ -240,7 +240,7 @@ def make_depth_fn(config: FlyConfig) -> DepthFn | None:
 
 
 async def check_parameters(link: VehicleLink) -> list[str]:
-    """Warnings for PX4 parameters that a real flight needs set differently (README lists them)."""
+    """Warnings for PX4 parameters that a real flight needs set differently (docs/px4.md lists them)."""
     warnings = []
     for name, (meaning, ok) in REQUIRED_PARAMS.items():
         try:
@@ -375,8 +375,12 @@ async def _fly_from_arming(link: VehicleLink, config: FlyConfig, hk: FlightHooks
         status(f"armed; taking off (take-off point at estimator z {link.snapshot.ground_z_m})")
         await link.takeoff()
         target = config.commands.altitude_m
-        await link.wait_until(lambda s: s.altitude_m >= 0.9 * target, config.takeoff_timeout_s,
-                              f"take-off to {target:g} m above the take-off point", progress=status)
+        taken_off = await link.wait_until(lambda s: s.altitude_m >= 0.9 * target or _takeoff_done(link, s),
+                                          config.takeoff_timeout_s,
+                                          f"take-off to {target:g} m above the take-off point", progress=status)
+        if taken_off.altitude_m < 0.9 * target:  # PX4 judged its take-off by its own altitude (baro, AMSL)
+            status(f"PX4 ended its take-off at {taken_off.altitude_m:.2f} m above the take-off point by local z "
+                   f"(asked {target:g} m); the altitude hold climbs the rest in offboard")
         home = link.snapshot.position_ned
         gate = CommandGate(link.send_velocity, max_frame_age_s=config.supervisor.stale_frame_s)
         perception = Perception(source, config.camera, depth_fn,
@@ -494,6 +498,15 @@ async def _fly_from_arming(link: VehicleLink, config: FlyConfig, hk: FlightHooks
             summary.energy_wh = flight_log.energy_wh
             summary.energy_wh_per_m = energy_per_metre(flight_log.energy_wh, summary.distance_m)
     return landed
+
+
+def _takeoff_done(link: VehicleLink, snap: TelemetrySnapshot) -> bool:
+    """PX4 says the take-off is over: telemetry showed TAKEOFF (the authority holds the take-off) and now
+    shows HOLD in the air. PX4 climbs to ``MIS_TAKEOFF_ALT`` by its own (barometric, AMSL) altitude, which
+    on SIH differs from the local z by up to a metre."""
+    cmd = link.authority.command
+    return (cmd is not None and cmd.what == "takeoff" and link.authority.state is Authority.HELD
+            and snap.flight_mode == "HOLD" and snap.landed_state == "IN_AIR")
 
 
 async def _wait_for_mode(link: VehicleLink) -> Authority:

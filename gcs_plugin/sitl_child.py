@@ -28,6 +28,10 @@ from gcs_plugin.errors import PluginError
 
 log = logging.getLogger(__name__)
 
+DEMO_PARAMS = (("COM_RCL_EXCEPT", 4), ("NAV_DLL_ACT", 3), ("COM_OBL_RC_ACT", 5))
+"""What the demo's SITL is set to on its command line, as a user sets a real PX4 (docs/px4.md): offboard without
+RC, land on data-link loss, hold on offboard loss. The vehicle itself starts at PX4's defaults."""
+
 READY_MARKERS = ("Running for", "Ctrl-C stops it")
 """The last line ``uav-oa sitl`` prints once vehicle and camera are up (see :mod:`sim.sitl.runner`)."""
 
@@ -42,6 +46,8 @@ def sitl_command(
         "--api-port", str(api_port), "--api-local-port", "0", "--bind-host", "127.0.0.1", "--gcs-port", "0",
         "--rtp-port", "0", "--jpeg-url", f"jpeg+udp://127.0.0.1:{video_port}",
     ]
+    for name, value in DEMO_PARAMS:
+        cmd += ["--param", f"{name}={value}"]
     if duration_s is not None:
         cmd += ["--duration", f"{duration_s:g}"]
     return cmd

@@ -64,7 +64,9 @@ class SupervisorThread(Worker):
         decision = self.supervisor.update(self._inputs_fn(t))
         self._apply(decision)
         for tr in self.supervisor.transitions[n_before:]:
-            log.warning("supervisor: %s -> %s: %s", tr.previous.value, tr.decision.value, tr.reason)
+            expected = tr.reason.endswith(" yet")  # the start-up hover until the first frame and command
+            (log.info if expected else log.warning)("supervisor: %s -> %s: %s", tr.previous.value,
+                                                     tr.decision.value, tr.reason)
             if self._on_transition is not None:
                 self._on_transition(tr)
         if decision.latched and not self._latched:

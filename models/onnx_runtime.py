@@ -26,10 +26,8 @@ if TYPE_CHECKING:  # torch is imported where a module is traced, so reading BACK
     import torch
     from torch import nn
 
-BACKENDS = ("onnxruntime", "torch")
-"""Inference backends: ``onnxruntime`` (the default where a network is frozen) or ``torch`` (eager)."""
-DEFAULT_BACKEND = "onnxruntime"
-"""What the plugin, ``uav-oa eval`` and the benchmarks run the shipped networks on."""
+from models.backends import BACKENDS as BACKENDS  # re-exported: the one definition is models.backends
+from models.backends import DEFAULT_BACKEND as DEFAULT_BACKEND
 
 OPSET = 17
 

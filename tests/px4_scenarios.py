@@ -179,6 +179,18 @@ def _track(marks: dict[str, Any]) -> Callable[[FlightRun], None]:
     return on_airborne
 
 
+def _px4_clock_leg(cosim: Cosim, t0: float, t1: float) -> dict[str, float]:
+    """The leg between two wall times, measured on PX4's own clock (``time_boot_ms``) and on the wall's: a
+    starved SIH runs its simulation slower than real time, so speeds are judged by PX4's time."""
+    legs = [(t, ms, ned) for t, ms, ned in cosim.track if t0 <= t <= t1]
+    if len(legs) < 2:
+        return {"px4_s": 0.0, "wall_s": 0.0, "displacement_m": 0.0, "speed_px4_m_s": 0.0}
+    (ta, ma, a), (tb, mb, b) = legs[0], legs[-1]
+    d = math.hypot(b[0] - a[0], b[1] - a[1])
+    px4_s = (mb - ma) / 1000.0
+    return {"px4_s": px4_s, "wall_s": tb - ta, "displacement_m": d, "speed_px4_m_s": d / px4_s if px4_s > 0 else 0.0}
+
+
 def _flown_after(marks: dict[str, Any], settle_s: float, duration_s: float) -> tuple[float, float]:
     """Horizontal distance flown from ``settle_s`` after offboard to its end, and that span (the displacement:
     summing 50 Hz of estimator jitter would count noise as path)."""
@@ -190,51 +202,87 @@ def _flown_after(marks: dict[str, Any], settle_s: float, duration_s: float) -> t
     return math.hypot(pts[-1][0] - pts[0][0], pts[-1][1] - pts[0][1]), t1 - t0  # a straight leg: its displacement
 
 
-def scenario_straight(tap: WireTap) -> dict[str, Any]:
-    marks: dict[str, Any] = {}
+def scenario_straight_then_pilot(tap: WireTap) -> dict[str, Any]:
+    """Straight for 10 s (co-simulation with ``--on-collision none``); then a ground station switches to
+    Position, 3 s later to Hold, 3 s later lands the vehicle: the pilot wins from the first switch PX4 takes."""
+    marks: dict[str, Any] = {"modes": []}
 
-    def fly(_cosim: Cosim) -> dict[str, Any]:
-        cfg = fly_config(duration_s=10.0)
-        s = asyncio.run(run_flight(cfg, FlightHooks(on_airborne=_track(marks))))
-        flown, span = _flown_after(marks, 3.0, cfg.duration_s)
+    def fly(cosim: Cosim) -> dict[str, Any]:
+        hooks = FlightHooks(on_airborne=_track(marks))
+        cfg = fly_config(duration_s=40.0)
+
+        def on_airborne(run: FlightRun) -> None:
+            assert hooks.on_airborne is not None
+            hooks.on_airborne(run)
+            loop = asyncio.get_running_loop()
+
+            def on_authority(state: Any, _reason: str) -> None:
+                if state.value == "taken":
+                    marks.setdefault("t_taken", time.monotonic())
+
+            run.link.authority_listeners.append(on_authority)
+
+            def switch(main: int, sub: int, name: str) -> None:
+                marks["modes"].append((name, run.link.snapshot.flight_mode, run.link.pilot_has_it))
+                marks.setdefault("t_first_switch", time.monotonic())
+                cosim.follower.command(MAV_CMD_DO_SET_MODE, 1, main, sub)
+
+            def land() -> None:
+                marks["modes"].append(("land", run.link.snapshot.flight_mode, run.link.pilot_has_it))
+                cosim.follower.command(MAV_CMD_NAV_LAND)
+
+            loop.call_later(10.0, switch, 3, 0, "POSCTL")
+            loop.call_later(13.0, switch, 4, 3, "HOLD")
+            loop.call_later(16.0, land)
+
+        s = asyncio.run(run_flight(cfg, FlightHooks(on_airborne=on_airborne)))
+        leg = _px4_clock_leg(cosim, marks["t_air"] + 4.0, marks["t_air"] + 10.0)
+        flown, span = _flown_after(marks, 3.0, 10.0)
         commanded = CommandConfig().forward_speed_m_s * span
         t_air = marks["t_air"]
         per_s = []
-        for k in range(int(cfg.duration_s)):
+        for k in range(10):
             pts = [p for t, p in marks["track"] if t_air + k <= t <= t_air + k + 1]
-            per_s.append(round(math.hypot(pts[-1][0] - pts[0][0], pts[-1][1] - pts[0][1]), 3) if len(pts) > 1 else None)
-        sent = [(round(t - t_air, 2), round(c.forward_m_s, 2), why) for t, c, why in marks["run"].gate.sent]
+            per_s.append(round(math.hypot(pts[-1][0] - pts[0][0], pts[-1][1] - pts[0][1]), 3) if len(pts) > 1
+                         else None)
+        taken = marks.get("t_taken")
+        # MAVSDK stops its setpoint stream at the first HEARTBEAT that shows the pilot's mode (<= 1 s)
+        late = tap.commands_after(taken + 1.2) if taken is not None else []
         return {"summary": s.as_dict(), "flown_m": flown, "commanded_m": commanded, "metres_per_second": per_s,
-                "sent_head": sent[:20]}
+                "leg_px4_clock": leg, "modes_at_switch": marks["modes"],
+                "taken_after_first_switch_s": None if taken is None else taken - marks["t_first_switch"],
+                "commands_after_takeover": [list(r) for r in late[:10]], "n_after": len(late)}
 
     return with_cosim("depth", "none", fly)
 
 
-def scenario_darqn(tap: WireTap) -> dict[str, Any]:
-    def fly(_cosim: Cosim) -> dict[str, Any]:
-        cfg = fly_config(depth_source="predicted", video_url="jpeg+udp://0.0.0.0:5601", policy="darqn",
-                         duration_s=10.0)
-        return {"summary": asyncio.run(run_flight(cfg)).as_dict()}
-
-    return with_cosim("jpeg", "none", fly)
-
-
-def scenario_video_loss(tap: WireTap) -> dict[str, Any]:
+def scenario_darqn_then_video_loss(tap: WireTap) -> dict[str, Any]:
+    """The DARQN on predicted depth from the co-simulation's JPEG camera; after 8 s the camera stops."""
     marks: dict[str, Any] = {}
 
     def fly(cosim: Cosim) -> dict[str, Any]:
         def on_airborne(run: FlightRun) -> None:
-            asyncio.get_running_loop().call_later(2.0, lambda: (marks.setdefault("t", time.monotonic()),
-                                                                cosim.streamer and cosim.streamer.stop()))
+            marks["run"] = run
 
-        cfg = fly_config(duration_s=30.0, supervisor=SupervisorConfig(hover_to_land_s=2.0))
+            def cut() -> None:
+                marks["t_cut"] = time.monotonic()
+                marks["steps_at_cut"] = run.decisions.decisions
+                if cosim.streamer is not None:
+                    cosim.streamer.stop()
+
+            asyncio.get_running_loop().call_later(8.0, cut)
+
+        cfg = fly_config(depth_source="predicted", video_url="jpeg+udp://0.0.0.0:5601", policy="darqn",
+                         duration_s=40.0, supervisor=SupervisorConfig(hover_to_land_s=2.0))
         s = asyncio.run(run_flight(cfg, FlightHooks(on_airborne=on_airborne)))
-        return {"summary": s.as_dict()}
+        return {"summary": s.as_dict(), "steps_at_cut": marks.get("steps_at_cut")}
 
-    return with_cosim("depth", "none", fly)
+    return with_cosim("jpeg", "none", fly)
 
 
 def scenario_sigint(tap: WireTap) -> dict[str, Any]:
+    """``uav-oa fly`` as a user runs it; SIGINT 3 s into offboard."""
+
     def fly(_cosim: Cosim) -> dict[str, Any]:
         t_start = time.monotonic()
         proc = subprocess.Popen(
@@ -245,9 +293,8 @@ def scenario_sigint(tap: WireTap) -> dict[str, Any]:
         deadline = time.monotonic() + BOOT_WAIT_S + 30
         sent_at = None
         while time.monotonic() < deadline and proc.poll() is None:
-            setpoints = [r for r in tap.commands_after(t_start) if r[2] == "SET_POSITION_TARGET_LOCAL_NED"]
-            modes = [r for r in tap.commands_after(t_start) if r[3] == 176]  # DO_SET_MODE: offboard start
-            if setpoints and modes and time.monotonic() - modes[0][0] > 3.0:
+            offboard = [r for r in tap.commands_after(t_start) if r[3] == 176]  # DO_SET_MODE: offboard start
+            if offboard and time.monotonic() - offboard[0][0] > 4.0:
                 proc.send_signal(signal.SIGINT)
                 sent_at = time.monotonic()
                 break
@@ -264,43 +311,30 @@ def scenario_sigint(tap: WireTap) -> dict[str, Any]:
     return with_cosim("depth", "none", fly)
 
 
-def _scenario_mode(main: int, sub: int, name: str) -> Callable[[WireTap], dict[str, Any]]:
-    def scenario(tap: WireTap) -> dict[str, Any]:
-        marks: dict[str, Any] = {}
+def scenario_straight(tap: WireTap) -> dict[str, Any]:
+    """Straight for 20 s and land (the repeated flight of docs/px4.md)."""
+    marks: dict[str, Any] = {}
 
-        def fly(cosim: Cosim) -> dict[str, Any]:
-            def on_airborne(run: FlightRun) -> None:
-                loop = asyncio.get_running_loop()
+    def fly(cosim: Cosim) -> dict[str, Any]:
+        cfg = fly_config(duration_s=20.0)
+        s = asyncio.run(run_flight(cfg, FlightHooks(on_airborne=_track(marks))))
+        flown, span = _flown_after(marks, 8.0, cfg.duration_s)
+        leg = _px4_clock_leg(cosim, marks["t_air"] + 8.0, marks["t_air"] + cfg.duration_s)
+        return {"summary": s.as_dict(), "flown_m": flown, "commanded_m": CommandConfig().forward_speed_m_s * span,
+                "leg_px4_clock": leg, "commanded_speed_m_s": CommandConfig().forward_speed_m_s}
 
-                def take_over() -> None:
-                    marks["t"] = time.monotonic()
-                    cosim.follower.command(MAV_CMD_DO_SET_MODE, 1, main, sub)
-
-                def land() -> None:
-                    marks["mode_before_land"] = run.link.snapshot.flight_mode
-                    cosim.follower.command(MAV_CMD_NAV_LAND)
-
-                loop.call_later(2.0, take_over)
-                loop.call_later(7.0, land)
-
-            s = asyncio.run(run_flight(fly_config(duration_s=30.0), FlightHooks(on_airborne=on_airborne)))
-            late = tap.commands_after(marks["t"] + 1.2) if "t" in marks else []
-            return {"summary": s.as_dict(), "mode": name, "mode_before_land": marks.get("mode_before_land"),
-                    "commands_after_takeover": [list(r) for r in late[:10]], "n_after": len(late)}
-
-        return with_cosim("depth", "none", fly)
-
-    return scenario
+    return with_cosim("depth", "none", fly)
 
 
 SCENARIOS: dict[str, Callable[[WireTap], dict[str, Any]]] = {
-    "straight": scenario_straight,
-    "darqn": scenario_darqn,
-    "video_loss": scenario_video_loss,
+    "straight_then_pilot": scenario_straight_then_pilot,
+    "darqn_then_video_loss": scenario_darqn_then_video_loss,
     "sigint": scenario_sigint,
-    "mode_position": _scenario_mode(3, 0, "POSCTL"),
-    "mode_hold": _scenario_mode(4, 3, "HOLD"),
+    "straight": scenario_straight,
 }
+NOT_ARMABLE = "health and armable"
+"""A stock SIH sometimes stays "Preflight Fail: horizontal velocity unstable" after a few landings: the
+scenario then runs again on a freshly booted PX4."""
 
 
 def main() -> int:
@@ -313,6 +347,7 @@ def main() -> int:
     results: dict[str, Any] = {"px4": str(PX4_DIR), "runs": []}
     work = Path(tempfile.mkdtemp(prefix="uav-oa-px4-"))
     px4 = start_px4(work)
+    results["workdirs"] = [str(work)]
     tap = WireTap()
     t0 = time.monotonic()
     try:
@@ -320,10 +355,21 @@ def main() -> int:
             for name in args.scenarios:
                 started = time.monotonic()
                 print(f"px4 scenario {name} at {started - t0:.0f} s", file=sys.stderr, flush=True)
-                try:
-                    result = SCENARIOS[name](tap)
-                except Exception as err:
-                    result = {"error": f"{type(err).__name__}: {err}", "traceback": traceback.format_exc()}
+                for attempt in range(2):
+                    try:
+                        result = SCENARIOS[name](tap)
+                    except Exception as err:
+                        result = {"error": f"{type(err).__name__}: {err}", "traceback": traceback.format_exc()}
+                    if attempt == 0 and NOT_ARMABLE in json.dumps(result, default=str):
+                        print(f"px4 scenario {name}: PX4 not armable, rebooting it", file=sys.stderr, flush=True)
+                        stop_px4(px4)
+                        work = Path(tempfile.mkdtemp(prefix="uav-oa-px4-"))
+                        results["workdirs"].append(str(work))
+                        px4 = start_px4(work)
+                        results.setdefault("px4_reboots", 0)
+                        results["px4_reboots"] += 1
+                        continue
+                    break
                 result.update(name=name, wall_s=round(time.monotonic() - started, 1))
                 results["runs"].append(result)
                 args.out.write_text(json.dumps(results, default=str, indent=1))

@@ -23,7 +23,7 @@ def test_link_flies_the_sitl_vehicle_from_another_thread() -> None:
             async with VehicleLink(LinkConfig(url=f"udpin://0.0.0.0:{PORT}", connect_timeout_s=10)) as link:
                 assert link.sysid == 1
                 await link.wait_until(lambda s: s.armable and s.home_ok, 10, "armable")
-                assert (await link.get_param("MIS_TAKEOFF_ALT")) == pytest.approx(1.2)
+                assert (await link.get_param("MIS_TAKEOFF_ALT")) == pytest.approx(2.5)
                 await link.set_takeoff_altitude(1.2)
                 await link.arm()
                 await link.takeoff()

@@ -76,3 +76,13 @@ def test_checkers_are_pinned_to_one_version() -> None:
     for tool in ("ruff", "mypy"):
         assert re.search(rf"^\s*{tool}==\d", extras, flags=re.M), f"{tool} must be pinned with =="
     assert re.search(r"^\s*pytest>=[\d.]+,<[\d.]+", extras, flags=re.M)
+
+
+def test_the_readme_is_a_manual_and_nothing_reads_like_a_diary() -> None:
+    """README <= 300 lines; measurement history lives in docs/ as dated facts, never as a development diary."""
+    assert len((ROOT / "README.md").read_text().splitlines()) <= 300
+    files = [ROOT / "README.md", ROOT / "models" / "weights" / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+    diary = [(str(f.relative_to(ROOT)), i + 1, line.strip())
+             for f in files for i, line in enumerate(f.read_text().splitlines())
+             if re.search(r"\bsessions?[ -]\d|\bsession (one|two|three|four|five)\b", line, flags=re.I)]
+    assert not diary, f"diary wording (name the date or the commit instead): {diary[:5]}"

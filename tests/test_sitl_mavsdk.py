@@ -109,11 +109,14 @@ async def until(predicate: Callable[[], bool], timeout: float, what: str) -> Non
 
 
 async def arm_and_take_off(vehicle: SitlVehicle, action: ActionAsync, altitude: float = 1.2) -> None:
+    """Take off ``altitude`` above where it stands (PX4's home), the avoidance altitude by default."""
+    await action.set_takeoff_altitude(altitude)
+    home_z = vehicle.state.position[2]
     await action.arm()
     await action.takeoff()
     await until(lambda: vehicle.mode is FlightMode.HOLD and not vehicle.state.on_ground, 15.0, "takeoff")
     await until(
-        lambda: abs(vehicle.state.velocity[2]) < 0.05 and abs(vehicle.state.position[2] - altitude) < 0.1,
+        lambda: abs(vehicle.state.velocity[2]) < 0.05 and abs(vehicle.state.position[2] - home_z - altitude) < 0.1,
         10.0,
         "a settled hover",
     )
@@ -168,12 +171,12 @@ def test_telemetry_params_takeoff_land_disarm() -> None:
             assert rates["api"]["ATTITUDE"] == pytest.approx(10.0) and rates["gcs"]["ATTITUDE"] == pytest.approx(20.0)
 
             # parameters through MAVSDK
-            assert await param.get_param_float("MIS_TAKEOFF_ALT") == pytest.approx(1.2)
-            assert await action.get_takeoff_altitude() == pytest.approx(1.2)
+            assert await param.get_param_float("MIS_TAKEOFF_ALT") == pytest.approx(2.5)  # PX4's default
+            assert await action.get_takeoff_altitude() == pytest.approx(2.5)
             await action.set_takeoff_altitude(1.5)
             assert await action.get_takeoff_altitude() == pytest.approx(1.5)
             assert v.params["MIS_TAKEOFF_ALT"] == pytest.approx(1.5)
-            assert await param.get_param_int("COM_OBL_RC_ACT") == 5
+            assert await param.get_param_int("COM_OBL_RC_ACT") == 0
             await param.set_param_int("COM_OBL_RC_ACT", 4)
             assert v.params["COM_OBL_RC_ACT"] == 4
             await param.set_param_int("COM_OBL_RC_ACT", 5)
@@ -411,7 +414,7 @@ def test_offboard_refused_without_setpoint_stream_raw_mavlink() -> None:
                 assert m.param_count == len(PARAMS)
             act = seen["COM_OBL_RC_ACT"]
             assert act.param_type == M.MAV_PARAM_TYPE_INT32
-            assert struct.unpack("<i", struct.pack("<f", act.param_value))[0] == 5
+            assert struct.unpack("<i", struct.pack("<f", act.param_value))[0] == 0
         finally:
             c.close()
 

@@ -72,7 +72,8 @@ class Sim:
         self.clock = FakeClock()
         self.vehicle = FakeVehicle()
         store = ParamStore()
-        for k, v in params.items():
+        # the avoidance flight's take-off altitude and PX4's slower indoor speeds, unless a test says otherwise
+        for k, v in {"MIS_TAKEOFF_ALT": 1.2, "MPC_TKO_SPEED": 1.0, "MPC_LAND_SPEED": 0.5, **params}.items():
             assert store.set(k, v)
         self.cmd = Commander(store, CommanderConfig(arming_delay_s=0.0))  # the boot delay: its own test
         self.cmd.reset(self.clock.now(), self.vehicle.obs())
@@ -144,9 +145,11 @@ def test_parameter_table_names_types_defaults() -> None:
         "COM_RCL_EXCEPT",
     }
     expected = {
-        "MIS_TAKEOFF_ALT": (ParamType.REAL32, 1.2),
+        "MIS_TAKEOFF_ALT": (ParamType.REAL32, 2.5),  # PX4's defaults, as a stock PX4 starts
+        "MPC_TKO_SPEED": (ParamType.REAL32, 1.5),
+        "MPC_LAND_SPEED": (ParamType.REAL32, 0.7),
         "COM_OF_LOSS_T": (ParamType.REAL32, 1.0),
-        "COM_OBL_RC_ACT": (ParamType.INT32, 5),
+        "COM_OBL_RC_ACT": (ParamType.INT32, 0),
         "COM_DISARM_LAND": (ParamType.REAL32, 2.0),
         "COM_DISARM_PRFLT": (ParamType.REAL32, 10.0),
         "MPC_XY_VEL_MAX": (ParamType.REAL32, 12.0),
@@ -156,12 +159,11 @@ def test_parameter_table_names_types_defaults() -> None:
     for name, (ptype, default) in expected.items():
         assert specs[name].type is ptype and specs[name].default == default, name
         assert len(name) <= 16 and specs[name].description
-    assert "2.5" in specs["MIS_TAKEOFF_ALT"].description  # the deviation from PX4 is documented
 
 
 def test_param_store_clamps_refuses_and_encodes_bytewise() -> None:
     p = ParamStore()
-    assert p.get("MIS_TAKEOFF_ALT") == pytest.approx(1.2)
+    assert p.get("MIS_TAKEOFF_ALT") == pytest.approx(2.5)
     assert p.set("MIS_TAKEOFF_ALT", 1.5) and p.get("MIS_TAKEOFF_ALT") == 1.5
     assert p.set("MIS_TAKEOFF_ALT", 1e9) and p.get("MIS_TAKEOFF_ALT") == 10.0  # clamped
     assert not p.set("MIS_TAKEOFF_ALT", math.nan) and p.get("MIS_TAKEOFF_ALT") == 10.0
@@ -180,7 +182,7 @@ def test_param_store_clamps_refuses_and_encodes_bytewise() -> None:
     assert ParamStore.decode(1.25, ParamType.REAL32) == 1.25
     assert ParamStore.decode(1.0, 3) is None  # a type PX4 does not use
     p.reset()
-    assert p.get_int("COM_OBL_RC_ACT") == 5
+    assert p.get_int("COM_OBL_RC_ACT") == 0
 
 
 # ---- the offboard stream rule --------------------------------------------------------------------

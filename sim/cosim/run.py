@@ -110,6 +110,9 @@ class Cosim:
         self.latencies_ms: list[float] = []
         self.true_path_m = 0.0
         self.pose_count = 0
+        self.track: deque[tuple[float, int, tuple[float, float, float]]] = deque(maxlen=60_000)
+        """(arrival ``time.monotonic()``, the autopilot's ``time_boot_ms``, local NED) of every pose: the
+        autopilot's own clock runs slower than the wall's when its simulation is starved of CPU."""
         self._first_pose: float | None = None
         self._last_pose_t: float | None = None
         self.streamer: CameraStreamer | None = None
@@ -151,6 +154,7 @@ class Cosim:
         self._last_pose_t = now
         self._first_pose = self._first_pose or now
         self.pose_count += 1
+        self.track.append((now, pose.time_boot_ms, pose.ned))
         armed = self.follower.armed
         if armed != self._armed:
             self._armed = armed

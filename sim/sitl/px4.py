@@ -266,30 +266,30 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "MIS_TAKEOFF_ALT",
         ParamType.REAL32,
-        1.2,
+        2.5,
         0.3,
         10.0,
         "m",
-        "Take-off altitude above home (the floor). PX4's default is 2.5 m; 1.2 m here because the drone "
-        "flies indoors at its 1.2 m avoidance altitude. action.set_takeoff_altitude writes this.",
+        "Take-off altitude above home (where the vehicle stood at arming); PX4's default. uav-oa fly sets its "
+        "avoidance altitude (1.2 m) here with action.set_takeoff_altitude.",
     ),
     ParamSpec(
         "MPC_TKO_SPEED",
         ParamType.REAL32,
-        1.0,
+        1.5,
         0.5,
         3.0,
         "m/s",
-        "Climb rate of AUTO.TAKEOFF (PX4 default 1.5 m/s; 1.0 here, indoors).",
+        "Climb rate of AUTO.TAKEOFF (PX4's default).",
     ),
     ParamSpec(
         "MPC_LAND_SPEED",
         ParamType.REAL32,
-        0.5,
+        0.7,
         0.2,
         1.5,
         "m/s",
-        "Descent rate of AUTO.LAND and of the landing phase of RTL (PX4 default 0.7 m/s; 0.5 here).",
+        "Descent rate of AUTO.LAND and of the landing phase of RTL (PX4's default).",
     ),
     ParamSpec(
         "MPC_XY_VEL_MAX",
@@ -313,14 +313,13 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "COM_OBL_RC_ACT",
         ParamType.INT32,
-        5,
+        0,
         -1,
         7,
         "",
         "Offboard loss failsafe action: -1 disabled (hover), 0 Position, 1 Altitude, 2 Manual, 3 Return, "
-        "4 Land, 5 Hold, 6 Terminate, 7 Disarm. PX4's default is 0 (Position, needs RC); 5 (Hold) here: "
-        "there is no RC, and Position without sticks holds anyway. 0-2 act as Hold; 6 and 7 cut the "
-        "motors. A failsafe Hold lands after a further delay.",
+        "4 Land, 5 Hold, 6 Terminate, 7 Disarm; PX4's default 0. There is no RC here, so 0-2 act as Hold "
+        "(Position without sticks holds); 6 and 7 cut the motors. A failsafe Hold lands after a further delay.",
         values=(-1, 0, 1, 2, 3, 4, 5, 6, 7),
     ),
     ParamSpec(

@@ -1,0 +1,36 @@
+"""What ``uav-oa --help`` shows, kept in a module that imports nothing heavy (no torch, numba, OpenCV, MAVSDK
+or ONNX Runtime): building the parsers must not pay for the subcommands that are not run."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+DEMO_WORLD = "Env-5"
+"""The world the demo flies by default: the test world where the shipped DARQN, on predicted depth, most
+often lasts the demo's 60 s while really flying (27 of 30 evaluation episodes; docs/results.md)."""
+DEMO_API_PORT = 14640
+"""UDP port the demo's MAVSDK listens on (PX4 SITL's 14540 + 100, so a running PX4 is left alone)."""
+DEMO_VIDEO_PORT = 5640
+"""UDP port of the demo's JPEG camera stream (the SITL default 5601 is left alone)."""
+DEMO_DURATION_S = 60.0
+DEMO_OUT = Path("uav-oa-demo")
+"""Parent of the default output folders (one timestamped folder per run)."""
+
+
+def add_bench_pipeline_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``uav-oa bench pipeline``."""
+    parser.add_argument("--frames", type=int, default=300, help="measured in-process frames (default 300)")
+    parser.add_argument("--warmup", type=int, default=10, help="in-process frames run before measuring")
+    parser.add_argument("--duration", type=float, default=6.0, help="measured seconds of the RTP stream")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="torch threads (default 1: 2 threads were ~25x slower on a shared 2-core machine)")
+    parser.add_argument("--world", default="Env-6", help="world the in-process frames are rendered from")
+    parser.add_argument("--checkpoint", type=Path, default=None,
+                        help="DARQN weights (default: the shipped darqn.pt, else an untrained network of its shape)")
+    parser.add_argument("--depth-checkpoint", type=Path, default=None, help="depth weights (default: the shipped)")
+    parser.add_argument("--rtp-port", type=int, default=5630, help="loopback UDP port of the RTP stream")
+    parser.add_argument("--no-rtp", action="store_true", help="skip the glass-to-command measurement")
+    parser.add_argument("--reference-seconds", type=float, default=2.0, help="time spent timing the baseline")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", action="store_true", help="one JSON line")
