@@ -80,6 +80,8 @@ def _add_sitl(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="local port the offboard-API link sends from (0: any free port)")
     p.add_argument("--bind-host", default="0.0.0.0", help="address the MAVLink links bind (127.0.0.1: loopback only)")
     p.add_argument("--gcs-port", type=int, default=14550, help="ground-station link remote port (0: none)")
+    p.add_argument("--arming-delay-s", type=float, default=2.0,
+                   help="arming is refused this long after boot, with PX4's preflight text (a stock PX4: ~35 s)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="a PX4 parameter at start, over PX4's defaults (repeatable), e.g. COM_RCL_EXCEPT=4")
     _add_camera_options(p)
@@ -488,13 +490,15 @@ def _param(item: str) -> tuple[str, float]:
 
 
 def _run_sitl(args: argparse.Namespace) -> int:
+    from sim.sitl.px4 import CommanderConfig
     from sim.sitl.runner import run_sitl
     from sim.sitl.vehicle import SitlConfig
     from sim.stream.service import CameraStreamConfig, CameraStreamer, camera_service
 
     cfg = SitlConfig(world=args.world, seed=args.seed, speedup=args.speedup, api_port=args.api_port,
                      api_local_port=args.api_local_port, bind_host=args.bind_host, gcs_port=args.gcs_port or None,
-                     params=tuple(_param(item) for item in args.param))
+                     params=tuple(_param(item) for item in args.param),
+                     commander=CommanderConfig(arming_delay_s=args.arming_delay_s))
     services = []
     if not args.no_video:
         cam = CameraStreamConfig(

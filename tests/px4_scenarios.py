@@ -40,7 +40,18 @@ from sim.cosim.follower import MAV_CMD_DO_SET_MODE, MAV_CMD_NAV_LAND  # noqa: E4
 from sim.cosim.run import Cosim, CosimConfig  # noqa: E402
 from sim.stream.service import CameraStreamConfig  # noqa: E402
 
-PX4_DIR = ROOT.parent / "shared" / "px4-sitl"
+PX4_ENV = "UAV_OA_PX4_SITL"
+
+
+def find_px4() -> Path:
+    """The stock PX4 SITL build: ``$UAV_OA_PX4_SITL``, else ``../shared/px4-sitl`` beside the repository (or
+    beside the working directory); the first that has ``bin/px4``, else the default path."""
+    candidates = [Path(os.environ[PX4_ENV])] if os.environ.get(PX4_ENV) else []
+    candidates += [ROOT.parent / "shared" / "px4-sitl", Path.cwd().parent / "shared" / "px4-sitl"]
+    return next((c for c in candidates if (c / "bin" / "px4").is_file()), candidates[0])
+
+
+PX4_DIR = find_px4()
 PX4_API_PORT = 14540
 """PX4 sends its offboard-API link here; the relay listens on it."""
 PLUGIN_PORT = 14541
@@ -326,12 +337,115 @@ def scenario_straight(tap: WireTap) -> dict[str, Any]:
     return with_cosim("depth", "none", fly)
 
 
+def _newest_ulog(work: Path) -> Path | None:
+    logs = sorted((work / "rootfs" / "log").rglob("*.ulg"), key=lambda f: f.stat().st_mtime)
+    return logs[-1] if logs else None
+
+
+def _ulog_check(ulg: Path, cosim: Cosim, bag: Path) -> dict[str, Any]:
+    """PX4's own log against what we saw: the co-simulation's poses (error at the same PX4 time) and
+    ``uav-oa analyze``'s path over the armed window (against the log's, over its armed window)."""
+    import numpy as np
+    from pyulog import ULog
+
+    from gcs_plugin.analysis.metrics import compute
+    from gcs_plugin.analysis.reader import read_bag
+    from gcs_plugin.analysis.series import load_flight
+
+    log = ULog(str(ulg), ["vehicle_local_position", "vehicle_status"])
+    lp = log.get_dataset("vehicle_local_position").data
+    st = log.get_dataset("vehicle_status").data
+    t_us = lp["timestamp"].astype(np.float64)
+    armed_t = st["timestamp"][st["arming_state"] == 2]
+    a0, a1 = (float(armed_t[0]), float(armed_t[-1])) if armed_t.size else (t_us[0], t_us[-1])
+    inside = (t_us >= a0) & (t_us <= a1)
+    xy = np.stack([lp["x"], lp["y"]], axis=1)[inside]
+    ulog_path = float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1)))
+    track = [(ms, ned) for _t, ms, ned in cosim.track if a0 <= ms * 1000.0 <= a1]
+    err = []
+    for ms, ned in track:
+        q = ms * 1000.0
+        ex = float(np.interp(q, t_us, lp["x"])) - ned[0]
+        ey = float(np.interp(q, t_us, lp["y"])) - ned[1]
+        ez = float(np.interp(q, t_us, lp["z"])) - ned[2]
+        err.append(math.sqrt(ex * ex + ey * ey + ez * ez))
+    e = np.asarray(err)
+    m = compute(read_bag([bag], load_flight)).to_dict()
+    return {"ulog": ulg.name, "ulog_rate_hz": float(inside.sum() / max((a1 - a0) * 1e-6, 1e-9)),
+            "ulog_path_m": ulog_path, "analyze_path_m": m["path_length_m"], "flight_window_s": m["flight_window_s"],
+            "pose_error_m_p50": float(np.percentile(e, 50)) if e.size else None,
+            "pose_error_m_p99": float(np.percentile(e, 99)) if e.size else None, "pose_samples": int(e.size)}
+
+
+def scenario_straight_ulog(tap: WireTap) -> dict[str, Any]:
+    """Straight for 15 s with a bag; then the bag and the co-simulation against PX4's ULog."""
+    bag = Path(tempfile.mkdtemp(prefix="uav-oa-bag-")) / "flight"
+
+    def fly(cosim: Cosim) -> dict[str, Any]:
+        s = asyncio.run(run_flight(fly_config(duration_s=15.0, bag=bag)))
+        time.sleep(2.0)  # the logger closes the file after the disarm
+        ulg = _newest_ulog(Path(CURRENT_WORK[0]))
+        out: dict[str, Any] = {"summary": s.as_dict()}
+        if ulg is None:
+            out["error"] = "no ULog written"
+            return out
+        try:
+            out["ulog_check"] = _ulog_check(ulg, cosim, bag)
+        except ImportError as err:
+            out["ulog_check"] = {"skipped": f"pyulog is not installed ({err})"}
+        return out
+
+    return with_cosim("depth", "none", fly)
+
+
+CURRENT_WORK: list[str] = [""]
+"""The running PX4's working folder (its ULogs are under rootfs/log)."""
+
+
+def env5_starts(n: int) -> list[tuple[float, float, float]]:
+    """The start poses our SITL draws in Env-5 for seeds 0..n-1 (the same starts for both vehicles)."""
+    from sim.sitl.vehicle import SitlConfig, SitlVehicle
+
+    starts = []
+    for seed in range(n):
+        v = SitlVehicle(SitlConfig(world="Env-5", seed=seed, api_port=14999, api_local_port=0, gcs_port=None)).start()
+        try:
+            starts.append(v.start_pose)
+        finally:
+            v.stop()
+    return starts
+
+
+def scenario_darqn60(tap: WireTap, start: tuple[float, float, float] = SPAWN) -> dict[str, Any]:
+    """The DARQN on predicted depth from the co-simulated JPEG camera for 60 s in Env-5; a collision in the
+    world lands the autopilot (``--on-collision land``, the default)."""
+
+    def fly(cosim: Cosim) -> dict[str, Any]:
+        cfg = fly_config(depth_source="predicted", video_url="jpeg+udp://0.0.0.0:5601", policy="darqn",
+                         duration_s=60.0)
+        s = asyncio.run(run_flight(cfg))
+        return {"summary": s.as_dict(), "start": start, "load_1min": os.getloadavg()[0]}
+
+    cfg = CosimConfig(world=WORLD, autopilot="udpin://0.0.0.0:14550", spawn=start, on_collision="land",
+                      camera=camera("jpeg"), pose_timeout_s=60.0)
+    cosim = Cosim(cfg).start()
+    try:
+        out = fly(cosim)
+    finally:
+        cosim.stop()
+    out["cosim"] = cosim.summary()
+    return out
+
+
 SCENARIOS: dict[str, Callable[[WireTap], dict[str, Any]]] = {
     "straight_then_pilot": scenario_straight_then_pilot,
     "darqn_then_video_loss": scenario_darqn_then_video_loss,
     "sigint": scenario_sigint,
     "straight": scenario_straight,
+    "straight_ulog": scenario_straight_ulog,
 }
+TEST_SCENARIOS = ("straight_then_pilot", "darqn_then_video_loss", "sigint")
+"""What tests/test_px4_firmware.py flies."""
 NOT_ARMABLE = "health and armable"
 """A stock SIH sometimes stays "Preflight Fail: horizontal velocity unstable" after a few landings: the
 scenario then runs again on a freshly booted PX4."""
@@ -340,13 +454,24 @@ scenario then runs again on a freshly booted PX4."""
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("out", type=Path)
-    ap.add_argument("scenarios", nargs="*", default=list(SCENARIOS))
+    ap.add_argument("scenarios", nargs="*", default=[],
+                    help="scenarios to fly (default: those of test_px4_firmware.py, unless --env5-starts)")
     ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--env5-starts", type=int, default=0,
+                    help="fly darqn60 from the first N of our SITL's Env-5 start poses (the docs' comparison)")
     args = ap.parse_args()
+    if args.env5_starts:
+        starts = env5_starts(args.env5_starts)
+        for k, start in enumerate(starts):
+            SCENARIOS[f"darqn60_start{k}"] = lambda tap, start=start: scenario_darqn60(tap, start)  # type: ignore[misc]
+        args.scenarios = [*args.scenarios, *(f"darqn60_start{k}" for k in range(len(starts)))]
+    elif not args.scenarios:
+        args.scenarios = list(TEST_SCENARIOS)
     subprocess.run(["ip", "link", "set", "lo", "up"], check=False)
     results: dict[str, Any] = {"px4": str(PX4_DIR), "runs": []}
     work = Path(tempfile.mkdtemp(prefix="uav-oa-px4-"))
     px4 = start_px4(work)
+    CURRENT_WORK[0] = str(work)
     results["workdirs"] = [str(work)]
     tap = WireTap()
     t0 = time.monotonic()
@@ -365,6 +490,7 @@ def main() -> int:
                         stop_px4(px4)
                         work = Path(tempfile.mkdtemp(prefix="uav-oa-px4-"))
                         results["workdirs"].append(str(work))
+                        CURRENT_WORK[0] = str(work)
                         px4 = start_px4(work)
                         results.setdefault("px4_reboots", 0)
                         results["px4_reboots"] += 1

@@ -222,3 +222,48 @@ def test_analyze_measures_from_arming_to_disarm(tmp_path: Path) -> None:
     assert m["path_length_3d_m"] >= m["path_length_m"]
     assert m["altitude_min_m"] > -0.3, "altitude is above the take-off point, not PX4's origin"
     assert m["altitude_max_m"] == pytest.approx(1.2, abs=0.3)
+
+
+def test_a_ground_station_gets_ftp_naks_at_once_and_its_amsl_takeoff_as_px4_takes_it() -> None:
+    """MAVProxy's parameter fetch tries MAVLink FTP first: a NAK at once (not ~11 s of silence) lets it fall
+    back. Its ``takeoff 1.5`` is NAV_TAKEOFF at 1.5 m AMSL, below the vehicle: PX4 climbs MIS_TAKEOFF_ALT."""
+    vehicle = SitlVehicle(SitlConfig(world=open_hall(), api_port=14850, api_local_port=0, gcs_port=14851,
+                                     gcs_local_port=0, commander=CommanderConfig(arming_delay_s=0.0))).start()
+    gcs = GroundStation(14851)
+    parser = mavlink2.MAVLink(None)
+    parser.robust_parsing = True
+
+    def wait(match: Any, timeout: float) -> tuple[float, Any]:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            try:
+                data = gcs.sock.recv(65535)
+            except TimeoutError:
+                continue
+            for m in parser.parse_buffer(data) or []:
+                if m.get_type() != "BAD_DATA" and match(m):
+                    return time.monotonic(), m
+        raise AssertionError("no reply")
+
+    try:
+        addr = gcs._find_vehicle()
+        payload = bytearray(251)
+        payload[0:2], payload[3], payload[4] = (7).to_bytes(2, "little"), 4, 16  # seq 7, OpenFileRO, 16 bytes
+        payload[12:28] = b"@PARAM/param.pck"
+        t0 = time.monotonic()
+        gcs.sock.sendto(gcs.mav.file_transfer_protocol_encode(0, 1, 1, list(payload)).pack(gcs.mav), addr)
+        t1, nak = wait(lambda m: m.get_type() == "FILE_TRANSFER_PROTOCOL", 2.0)
+        reply = bytes(nak.payload)
+        assert t1 - t0 < 0.5 and reply[3] == 129 and reply[5] == 4 and reply[12] == 10
+        assert int.from_bytes(reply[0:2], "little") == 8
+        home_z = vehicle.state.position[2]
+        for cmd, p1, p7 in ((M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0), (M.MAV_CMD_NAV_TAKEOFF, 0.0, 1.5)):
+            msg = gcs.mav.command_long_encode(1, 1, cmd, 0, p1, 0, 0, math.nan, math.nan, math.nan, p7)
+            gcs.sock.sendto(msg.pack(gcs.mav), addr)
+            _t, ack = wait(lambda m, cmd=cmd: m.get_type() == "COMMAND_ACK" and m.command == cmd, 2.0)
+            assert ack.result == M.MAV_RESULT_ACCEPTED, (cmd, ack.result)
+        assert vehicle.wait_until(lambda v: v.mode is FlightMode.HOLD and not v.state.on_ground, 15.0)
+        assert vehicle.state.position[2] - home_z == pytest.approx(2.5, abs=0.15)  # PX4's MIS_TAKEOFF_ALT
+    finally:
+        gcs.close()
+        vehicle.stop()

@@ -19,13 +19,15 @@ from typing import Any
 import pytest
 
 HERE = Path(__file__).resolve().parent
-PX4_DIR = HERE.parents[0].parent / "shared" / "px4-sitl"
-SCENARIOS = ("straight_then_pilot", "darqn_then_video_loss", "sigint")
+sys.path.insert(0, str(HERE))
+from px4_scenarios import PX4_ENV, TEST_SCENARIOS, find_px4  # noqa: E402
+
+PX4_DIR = find_px4()
 
 
 def _unavailable() -> str | None:
     if not (PX4_DIR / "bin" / "px4").is_file():
-        return f"no PX4 SITL build at {PX4_DIR}"
+        return f"no PX4 SITL build at {PX4_DIR} (set {PX4_ENV} to its folder)"
     if shutil.which("unshare") is None or shutil.which("ip") is None:
         return "unshare or ip is missing: PX4 must run in a private network namespace"
     probe = subprocess.run(["unshare", "-n", "true"], capture_output=True, text=True)
@@ -42,7 +44,7 @@ def px4_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, An
             pytest.fail(f"the real-firmware tests must run in CI: {reason}")
         pytest.skip(reason)
     out = tmp_path_factory.mktemp("px4") / "runs.json"
-    proc = subprocess.run(["unshare", "-n", sys.executable, str(HERE / "px4_scenarios.py"), str(out), *SCENARIOS],
+    proc = subprocess.run(["unshare", "-n", sys.executable, str(HERE / "px4_scenarios.py"), str(out), *TEST_SCENARIOS],
                           capture_output=True, text=True, timeout=900)
     assert out.is_file(), f"the scenarios wrote nothing (exit {proc.returncode}): {proc.stderr[-3000:]}"
     results = json.loads(out.read_text())

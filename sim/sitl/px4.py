@@ -772,7 +772,9 @@ class Commander:
             self._event(now, "Takeoff denied: vehicle disarmed", Severity.CRITICAL)
             return Result.DENIED
         spec = self.params.spec("MIS_TAKEOFF_ALT")
-        if altitude_m is None or not math.isfinite(altitude_m):
+        if altitude_m is None or not math.isfinite(altitude_m) or altitude_m <= 0.0:
+            # PX4 takes a take-off altitude at or below the vehicle (MAVProxy's "takeoff 1.5" is 1.5 m AMSL) as
+            # "the default": MIS_TAKEOFF_ALT above home
             alt = self.params.get("MIS_TAKEOFF_ALT")
         else:
             alt = _clamp(float(altitude_m), spec.minimum, spec.maximum)

@@ -221,6 +221,13 @@ _EARTH_RADIUS_M = 6378137.0
 _UINT16_MAX = 0xFFFF
 
 
+FTP_NAK = 129
+FTP_OPEN_OPCODES = (4, 6, 7)
+"""MAVLink FTP OpenFileRO, CreateFile, OpenFileWO."""
+FTP_ERR_UNKNOWN_COMMAND = 7
+FTP_ERR_FILE_NOT_FOUND = 10
+
+
 @dataclass(frozen=True)
 class SitlConfig:
     """Everything that defines one SITL vehicle.  Ports: see the :mod:`module docstring <sim.sitl.vehicle>`."""
@@ -911,6 +918,9 @@ class SitlVehicle:
                 result = self._set_mode(m.base_mode, m.custom_mode >> 16 & 0xFF, m.custom_mode >> 24 & 0xFF)
                 self._after_change()
                 self._ack(link, M.MAVLINK_MSG_ID_SET_MODE, result, m)
+        elif mid == M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL:
+            if self._for_us(m.target_system, m.target_component):
+                self._ftp_nak(link, m)
         elif mid == M.MAVLINK_MSG_ID_PARAM_REQUEST_LIST:
             if self._for_us(m.target_system, m.target_component):
                 for i in range(len(self._params)):
@@ -920,6 +930,21 @@ class SitlVehicle:
                 self._param_read(link, m)
         elif mid == M.MAVLINK_MSG_ID_PARAM_SET and self._for_us(m.target_system, m.target_component):
             self._param_set(link, m)
+
+    def _ftp_nak(self, link: _Link, m: Any) -> None:
+        """MAVLink FTP is not served: every request gets a NAK at once (FileNotFound for an open, as PX4
+        answers for a file it lacks; UnknownCommand otherwise), so a ground station falls back to
+        PARAM_REQUEST_LIST at once instead of waiting ~11 s for replies that never come."""
+        req = bytes(m.payload)
+        seq = int.from_bytes(req[0:2], "little")
+        session, opcode = req[2], req[3]
+        error = FTP_ERR_FILE_NOT_FOUND if opcode in FTP_OPEN_OPCODES else FTP_ERR_UNKNOWN_COMMAND
+        reply = bytearray(251)
+        reply[0:2] = ((seq + 1) & 0xFFFF).to_bytes(2, "little")
+        reply[2], reply[3], reply[4], reply[5] = session, FTP_NAK, 1, opcode
+        reply[12] = error
+        link.send(link.mav.file_transfer_protocol_encode(0, m.get_srcSystem() & 0xFF, m.get_srcComponent() & 0xFF,
+                                                          list(reply)))
 
     # ---- commands -------------------------------------------------------------------------
     def _ack(self, link: _Link, command: int, result: Result, m: Any) -> None:
@@ -952,7 +977,8 @@ class SitlVehicle:
                     M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
                     M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
                 )
-                alt = float(p7) if relative else float(p7) - self.config.origin_alt_m
+                # COMMAND_LONG's param7 is AMSL (PX4): height above home = AMSL - (floor AMSL + home's height)
+                alt = float(p7) if relative else float(p7) - self.config.origin_alt_m - c.home[2]
             result = c.takeoff(now, alt)
         elif cmd == M.MAV_CMD_NAV_LAND:
             result = c.land(now)
