@@ -133,6 +133,13 @@ def _human(result: dict[str, Any]) -> str:
     if rp:
         agree = "n/a" if rp["agreement_pct"] is None else f"{rp['agreement_pct']:.1f} %"
         lines.append(f"replay {rp['controller']}: agreement {agree} over {rp['compared']} decisions")
+    sv = result.get("salvage")
+    if sv and sv["expected"] is None:
+        lines.append(f"salvaged: {sv['read']} messages read, the total is unknown")
+    elif sv:
+        lines.append(f"salvaged: {sv['read']} of {sv['expected']} messages read, {sv['lost']} lost "
+                     f"(total from the {sv['source_of_expected']})")
+    lines += [f"warning: {w}" for w in result.get("warnings", [])]
     lines += [f"skipped: {s}" for s in result["skipped"]]
     return "\n".join(lines)
 
@@ -152,12 +159,14 @@ def _main(args: argparse.Namespace) -> int:
 
     overrides = parse_topic_overrides(args.topic)
     if args.list:
-        def lst(bag: FlightBag) -> tuple[str, list[str]]:
+        def lst(bag: FlightBag) -> tuple[str, list[str], list[str]]:
             text = report.listing(bag.name, bag.summaries(), bag.start_ns, bag.end_ns)
-            return text, bag.finish()
+            return text, bag.finish(), list(bag.warnings)
 
-        text, skipped = read_bag(args.bags, lst)
+        text, skipped, warnings = read_bag(args.bags, lst)
         print(text)
+        for line in warnings:
+            print(f"warning: {line}")
         for line in skipped:
             print(f"skipped: {line}")
         return 0

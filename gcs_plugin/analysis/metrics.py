@@ -13,7 +13,8 @@ uses). Everything is ``None`` where the bag cannot tell (no odometry, no battery
   ``gap_factor`` x the median interval (and at least ``min_gap_s``);
 * path length: horizontal polyline of the positions (odometry, else pose); ``path_length_3d_m`` the 3-D one;
 * speed: horizontal norm of the world-frame velocity (3-D norm of a body-frame one), else from
-  differentiated positions;
+  differentiated positions taken at least ``speed_window_s`` (0.1 s) apart, so bursts of samples
+  microseconds apart (motion capture) do not turn position noise into hundreds of m/s;
 * yaw rate: differentiated unwrapped yaw (the histogram's unit is deg/s; ROS sign: positive = left);
 * actions: our action topic, else inferred from the commands' yaw rate
   (:func:`~gcs_plugin.analysis.series.action_from_twist`); the wobble count takes the position at
@@ -54,6 +55,8 @@ class MetricsConfig:
     """Bin edges of the yaw-rate histogram (deg/s); rates outside go to the outer bins."""
     wobble: WobbleConfig = field(default_factory=WobbleConfig)
     """The wobble definition of :mod:`flight.metrics`."""
+    speed_window_s: float = 0.1
+    """Speed from positions: the shortest time between the two positions of one difference (s)."""
 
 
 @dataclass(frozen=True)
@@ -129,18 +132,31 @@ def camera_gaps(data: FlightData, config: MetricsConfig) -> tuple[Gap, ...]:
     return tuple(Gap(float(rel[i]), float(dt[i])) for i in np.flatnonzero(dt > limit))
 
 
-def speeds(data: FlightData) -> tuple[I64, F64]:
-    """(times, horizontal speed m/s) as described in the module docstring."""
+def speeds(data: FlightData, window_s: float = 0.1) -> tuple[I64, F64]:
+    """(times, horizontal speed m/s) as described in the module docstring (positions over >= ``window_s``)."""
     if data.velocity_t.size:
         v = data.velocity
         s = np.linalg.norm(v[:, :2] if data.velocity_world else v, axis=1)
         return data.velocity_t, s
     if data.position_t.size >= 2:
-        dt = np.diff(data.position_t).astype(np.float64) * 1e-9
-        d = np.linalg.norm(np.diff(data.position[:, :2], axis=0), axis=1)
+        keep = _spaced(data.position_t, round(window_s * 1e9))
+        t, p = data.position_t[keep], data.position[keep, :2]
+        dt = np.diff(t).astype(np.float64) * 1e-9
+        d = np.linalg.norm(np.diff(p, axis=0), axis=1)
         ok = dt > 0
-        return data.position_t[1:][ok], d[ok] / dt[ok]
+        return t[1:][ok], d[ok] / dt[ok]
     return np.zeros(0, np.int64), np.zeros(0)
+
+
+def _spaced(t: I64, spacing_ns: int) -> I64:
+    """Indices of samples at least ``spacing_ns`` apart (greedy from the first): positions a few microseconds
+    apart (motion capture bursts) divide their noise by almost nothing, so speed is taken over a window."""
+    keep = [0]
+    while True:
+        j = int(np.searchsorted(t, t[keep[-1]] + spacing_ns, side="left"))
+        if j >= t.size:
+            return np.asarray(keep, np.int64)
+        keep.append(j)
 
 
 def yaw_rates(data: FlightData) -> tuple[I64, F64]:
@@ -260,7 +276,7 @@ def compute(data: FlightData, config: MetricsConfig | None = None) -> BagMetrics
     data, window = in_flight_window(data)
     length = _path_in(data, intervals, 2) if data.position_t.size else None
     length_3d = _path_in(data, intervals, 3) if data.position_t.size else None
-    _, spd = speeds(data)
+    _, spd = speeds(data, cfg.speed_window_s)
     _, rates = yaw_rates(data)
     yaw_hist = None
     if rates.size:

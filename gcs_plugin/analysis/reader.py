@@ -29,6 +29,7 @@ overrides (:func:`assign_kinds`).
 from __future__ import annotations
 
 import contextlib
+import itertools
 import sqlite3
 import tempfile
 from collections.abc import Iterator, Mapping, Sequence
@@ -41,11 +42,12 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag1 import ReaderError as Reader1Error
 from rosbags.rosbag2 import ReaderError as Reader2Error
 from rosbags.typesys import Stores, get_typestore
+from ruamel.yaml import YAML
 
 from gcs_plugin import topics
 from gcs_plugin.analysis.errors import AnalysisError
 from gcs_plugin.analysis.names import KINDS
-from gcs_plugin.analysis.salvage import salvage
+from gcs_plugin.analysis.salvage import SalvageResult, salvage
 
 KIND_TYPES: dict[str, tuple[str, ...]] = {
     "camera": ("sensor_msgs/Image", "sensor_msgs/CompressedImage"),
@@ -75,6 +77,19 @@ STORAGE_ERRORS: tuple[type[BaseException], ...] = (
     AssertionError, IndexError,
 )
 """What rosbags' storage layer raises on a damaged file (it asserts on some malformed records)."""
+
+
+def _is_decompression_error(err: BaseException) -> bool:
+    """lz4.frame raises a bare RuntimeError (``LZ4F_decompress failed ...``) on a damaged chunk: storage
+    damage like the others, but only that RuntimeError (not every one) is treated as such."""
+    return isinstance(err, RuntimeError) and "decompress" in str(err).lower()
+
+
+READ_ERRORS: tuple[type[BaseException], ...] = (*STORAGE_ERRORS, RuntimeError)
+"""Caught while reading messages; a RuntimeError other than a decompression error is re-raised."""
+
+APART_NS = 86_400 * 1_000_000_000
+"""Parts of one recording more than a day apart are taken for unrelated bags (a warning)."""
 
 
 def normalize_type(msgtype: str) -> str:
@@ -177,10 +192,15 @@ class FlightBag:
         self.reason = reason
         """Why the bag is read from salvaged copies (rosbags' own error)."""
         self.skipped: list[str] = []
+        self.warnings: list[str] = []
+        """Doubts about the input that do not lose data (metadata vs messages, unrelated bags)."""
         self._reader: AnyReader | None = None
         self._tmp: tempfile.TemporaryDirectory[str] | None = None
         self._undefined: set[str] = set()
         self._bad_messages: dict[str, int] = {}
+        self._scan: dict[str, tuple[int, int, int]] | None = None
+        self.salvage_counts: dict[str, Any] | None = None
+        """``{read, expected, lost, source_of_expected}`` over the salvaged files; None when nothing was salvaged."""
 
     @property
     def ros_version(self) -> int:
@@ -210,9 +230,28 @@ class FlightBag:
         except Exception as err:  # best effort: whatever stops a salvage, the file is reported as lost
             self.skipped.append(f"{file}: {why}; salvage failed: {err}")
             return None
-        lost = "; ".join(result.problems) or "nothing lost"
-        self.skipped.append(f"{file}: {why}; salvaged {result.messages} messages ({lost})")
+        if result.expected is None:
+            result.expected = _metadata_count(file)
+            result.expected_source = None if result.expected is None else "metadata.yaml"
+        problems = "".join(f"; {p}" for p in result.problems)
+        self.skipped.append(f"{file}: {why}; salvaged: {result.counts_text()}{problems}")
+        self._count_salvage(result)
         return result.output
+
+    def _count_salvage(self, result: SalvageResult) -> None:
+        """Add one salvaged file to :attr:`salvage_counts` (the total stays unknown if one file's is)."""
+        info = self.salvage_counts or {"read": 0, "expected": 0, "lost": 0, "source_of_expected": None}
+        info["read"] += result.messages
+        if info["expected"] is None or result.expected is None:
+            info["expected"] = info["lost"] = None
+        else:
+            info["expected"] += result.expected
+            info["lost"] = max(info["expected"] - info["read"], 0)
+            sources = {s for s in (info["source_of_expected"], result.expected_source) if s}
+            info["source_of_expected"] = ", ".join(sorted(sources)) or None
+        if info["expected"] is None:
+            info["source_of_expected"] = None
+        self.salvage_counts = info
 
     def _open(self) -> None:
         paths: list[Path] = list(self.source.paths)
@@ -234,7 +273,14 @@ class FlightBag:
                 paths.append(out)
         for folder in self.source.empty_partials:
             self.skipped.append(f"{folder}: unfinished segment (the recorder was killed) held no data")
+        info = self.salvage_counts
+        only_salvaged = self.salvage_all and not any(f.suffix == ".db3" for f in self.source.storage_files)
+        if only_salvaged and info is not None and info["read"] == 0:  # damaged, not empty: say so
+            details = "; ".join(line for line in self.skipped if not line.endswith("read from salvaged copies"))
+            raise AnalysisError(f"{self.name}: unreadable (damaged, not empty): no message could be salvaged: "
+                                f"{details}")
         self._reader = self._any_reader(paths)
+        self._check_apart()
         if self._reader.message_count == 0 and not any(c.msgcount for c in self._reader.connections):
             self.skipped.append(f"{self.name}: the bag holds no messages")
         store = self._reader.typestore
@@ -243,6 +289,19 @@ class FlightBag:
                 self._undefined.add(conn.msgtype)
                 self.skipped.append(
                     f"topic {conn.topic}: message type {conn.msgtype} has no definition in the bag; not read"
+                )
+
+    def _check_apart(self) -> None:
+        """Warn where the parts given together are far apart in time: parts of one recording follow each
+        other, so a gap of more than :data:`APART_NS` means unrelated bags (and a meaningless duration)."""
+        spans = sorted(
+            (r.start_time, r.end_time, str(r.path)) for r in self.reader.readers if r.message_count
+        )
+        for (_, end, a), (start, _, b) in itertools.pairwise(spans):
+            if start - end > APART_NS:
+                self.warnings.append(
+                    f"{a} and {b} are {(start - end) * 1e-9 / 86400:.1f} days apart: they look like unrelated "
+                    "recordings, not parts of one; the duration and rates span the gap (analyse them one at a time)"
                 )
 
     def _any_reader(self, paths: list[Path]) -> AnyReader:
@@ -302,13 +361,51 @@ class FlightBag:
 
     @property
     def start_ns(self) -> int | None:
-        """Earliest log time, or None for an empty bag."""
+        """Earliest log time, or None for an empty bag (ROS 2: of the messages themselves, see :meth:`scan`)."""
+        if self.ros_version == 2:
+            firsts = [first for _, first, _ in self.scan().values()]
+            return min(firsts) if firsts else None
         return self.reader.start_time if self.reader.message_count else None
 
     @property
     def end_ns(self) -> int | None:
-        """Latest log time, or None for an empty bag."""
+        """Latest log time, or None for an empty bag (ROS 2: of the messages themselves)."""
+        if self.ros_version == 2:
+            lasts = [last for _, _, last in self.scan().values()]
+            return max(lasts) if lasts else None
         return self.reader.end_time - 1 if self.reader.message_count else None
+
+    def scan(self) -> dict[str, tuple[int, int, int]]:
+        """Topic -> (count, first, last log time) of the messages as read (one pass, nothing decoded; cached).
+
+        A ROS 2 bag's counts and time span come from metadata.yaml (or the MCAP summary), which a tool or a
+        killed recorder can leave wrong; the messages themselves are the truth, and every disagreement is
+        one line of :attr:`warnings`.
+        """
+        if self._scan is not None:
+            return self._scan
+        found: dict[str, tuple[int, int, int]] = {}
+        for topic, ts, _ in self._raw(self.reader.connections):
+            n, first, last = found.get(topic, (0, ts, ts))
+            found[topic] = (n + 1, min(first, ts), max(last, ts))
+        self._scan = found
+        self._check_index(found)
+        return found
+
+    def _check_index(self, found: dict[str, tuple[int, int, int]]) -> None:
+        index = "metadata.yaml" if any(p.is_dir() for p in self.source.paths) else "the bag's index"
+        for topic, listed in sorted(self._index_counts().items()):
+            read = found.get(topic, (0, 0, 0))[0]
+            if read != listed:
+                self.warnings.append(
+                    f"topic {topic}: {index} says {listed} messages, {read} were read; the read count is used")
+        if self.reader.message_count and found:
+            meta = (self.reader.start_time, self.reader.end_time - 1)
+            msgs = (min(f for _, f, _ in found.values()), max(last for _, _, last in found.values()))
+            if abs(meta[0] - msgs[0]) > 1_000_000 or abs(meta[1] - msgs[1]) > 1_000_000:  # > 1 ms apart
+                self.warnings.append(
+                    f"{index} says the bag spans {(meta[1] - meta[0]) * 1e-9:.3f} s, its messages span "
+                    f"{(msgs[1] - msgs[0]) * 1e-9:.3f} s (first to last log time); the messages' span is used")
 
     def topic_types(self) -> dict[str, str]:
         """Topic name -> message type (as stored; ROS 2 spelling ``pkg/msg/Type``)."""
@@ -318,25 +415,26 @@ class FlightBag:
         """Topics whose message type has no definition (they are not read)."""
         return {c.topic for c in self.reader.connections if c.msgtype in self._undefined}
 
-    def topic_counts(self) -> dict[str, int]:
-        """Topic name -> message count from the index (no scan)."""
+    def _index_counts(self) -> dict[str, int]:
         counts: dict[str, int] = {}
         for c in self.reader.connections:
             counts[c.topic] = counts.get(c.topic, 0) + c.msgcount
         return counts
 
+    def topic_counts(self) -> dict[str, int]:
+        """Topic name -> message count: ROS 1 from the index (rebuilt from the chunks, no scan), ROS 2 as read
+        (:meth:`scan`: metadata.yaml may be wrong), so ``--list`` and ``--json`` agree."""
+        if self.ros_version == 2:
+            found = self.scan()
+            return {topic: found.get(topic, (0, 0, 0))[0] for topic in self._index_counts()}
+        return self._index_counts()
+
     def summaries(self) -> list[TopicSummary]:
         """Every topic with count and time span (one pass over the raw messages, nothing decoded)."""
-        first: dict[str, int] = {}
-        last: dict[str, int] = {}
-        count: dict[str, int] = {}
-        for topic, ts, _ in self._raw(self.reader.connections):
-            first.setdefault(topic, ts)
-            last[topic] = max(last.get(topic, ts), ts)
-            count[topic] = count.get(topic, 0) + 1
+        found = self.scan()
         types = self.topic_types()
         return [
-            TopicSummary(name, types[name], count.get(name, 0), first.get(name), last.get(name))
+            TopicSummary(name, types[name], *found.get(name, (0, None, None)))
             for name in sorted(types)
         ]
 
@@ -350,7 +448,9 @@ class FlightBag:
                 conn, ts, raw = next(it)
             except StopIteration:
                 return
-            except STORAGE_ERRORS as err:
+            except READ_ERRORS as err:
+                if not isinstance(err, STORAGE_ERRORS) and not _is_decompression_error(err):
+                    raise
                 if not self.salvage_all and any(f.suffix in (".mcap", ".bag") for f in self.source.storage_files):
                     # salvage reads .mcap and .bag files
                     raise _SalvageRetryError(err) from err
@@ -385,6 +485,21 @@ class FlightBag:
         for _, msg in self.messages(topic):
             return msg
         return None
+
+
+def _metadata_count(file: Path) -> int | None:
+    """The message count metadata.yaml lists for one storage file of a rosbag2 folder, or None."""
+    meta = file.parent / "metadata.yaml"
+    if not meta.is_file():
+        return None
+    try:
+        info = YAML(typ="safe").load(meta.read_text())["rosbag2_bagfile_information"]
+        for entry in info.get("files") or ():
+            if entry.get("path") == file.name:
+                return int(entry["message_count"])
+    except Exception:  # a damaged metadata.yaml only means the total is unknown
+        return None
+    return None
 
 
 def _describe(err: BaseException) -> str:

@@ -2,7 +2,10 @@
 
 JSON keys (``null`` where the bag cannot tell): ``bag``, ``ros_version``, ``duration_s``, ``messages``,
 ``topics`` (kind -> topic used), ``bag_topics`` (topic -> ``{type, count}``), ``skipped`` (list of
-strings: what could not be read or was assumed), then every field of
+strings: what could not be read or was assumed), ``warnings`` (list of strings: doubts about the input, e.g.
+metadata that disagrees with the messages or bags far apart in time), ``salvage`` (``null`` unless the bag was
+salvaged, else ``{read, expected, lost, source_of_expected}``; ``expected``/``lost`` ``null`` where the total
+is unknown), then every field of
 :class:`~gcs_plugin.analysis.metrics.BagMetrics` (``path_length_m``, ``wobble_count``, ``energy_wh``,
 ``energy_wh_per_m``, ``camera_fps``, ``camera_gaps``, ``command_rate_hz``, ``speed_*``, ``altitude_*``,
 ``yaw_rate_histogram``, ``action_histogram``, ``min_clearance_m``, ``collisions``, ``failsafes``,
@@ -48,6 +51,8 @@ def summary(
             for name in sorted(data.topic_types)
         },
         "skipped": list(data.skipped),
+        "warnings": list(data.warnings),
+        "salvage": None if data.salvage is None else dict(data.salvage),
     }
     out.update(metrics.to_dict())
     out["replay"] = None if replay is None else replay.to_dict()

@@ -41,6 +41,17 @@ class SalvageResult:
     problems: list[str] = field(default_factory=list)
     """One line per thing lost: corrupt chunks, the truncated tail."""
     last_time_ns: int | None = None
+    expected: int | None = None
+    """Messages the file says it holds (ROS 1 chunk infos, MCAP summary statistics); None where unknown."""
+    expected_source: str | None = None
+    """Where :attr:`expected` comes from."""
+
+    def counts_text(self) -> str:
+        """``N of M messages read, K lost`` where the total is known, else ``N read, the total is unknown``."""
+        if self.expected is None:
+            return f"{self.messages} messages read, the total is unknown"
+        lost = max(self.expected - self.messages, 0)
+        return f"{self.messages} of {self.expected} messages read, {lost} lost"
 
 
 class SalvageError(Exception):
@@ -129,6 +140,12 @@ def salvage_mcap(src: Path, dst: Path) -> SalvageResult:
             ended = True
             break
     result.bytes_read = pos
+    if ended:  # the summary section (after DataEnd) may hold a Statistics record with the message count
+        for op, _rec, body, _end in _mcap_records(buf, pos, len(buf)):
+            if op == 0x0B:
+                result.expected = struct.unpack_from("<Q", buf, body)[0]
+                result.expected_source = "MCAP summary statistics"
+                break
     if header is None:
         raise SalvageError(f"{src}: no complete MCAP header record")
     if not ended and pos < len(buf):
@@ -212,6 +229,11 @@ def salvage_ros1(src: Path, dst: Path) -> SalvageResult:
             cid = struct.unpack("<I", header["conn"])[0]
             sec, nsec = struct.unpack("<II", header["time"])
             messages.append((sec * 1_000_000_000 + nsec, len(messages), cid, inner[data:end]))
+        elif op == 0x06:  # chunk info: (connection, message count) pairs of one chunk
+            pairs = struct.unpack_from("<I", header["count"])[0]
+            counted = sum(struct.unpack_from("<II", inner, data + 8 * k)[1] for k in range(pairs))
+            result.expected = (result.expected or 0) + counted
+            result.expected_source = "ROS 1 chunk infos"
 
     pos = len(ROS1_MAGIC)
     try:

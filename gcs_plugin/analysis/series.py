@@ -101,6 +101,10 @@ class FlightData:
     armed_source: str | None = None
     ground_z_m: float | None = None
     """The take-off point's height (ENU z) in the odometry's frame, where the bag records it."""
+    salvage: dict[str, Any] | None = None
+    """``{read, expected, lost, source_of_expected}`` where the bag was salvaged (see the reader)."""
+    warnings: list[str] = field(default_factory=list)
+    """Notes on doubtful input (metadata that disagrees with the messages, unrelated bags together)."""
 
     def rel(self, t_ns: npt.ArrayLike) -> F64:
         """Log times as seconds since the start of the bag."""
@@ -274,6 +278,8 @@ def load_flight(bag: FlightBag, overrides: dict[str, str] | None = None) -> Flig
                 data.events.append(Event(ts, kind, str(status.message), int(status.level), values))
     _load_arming(bag, kinds, data)
     data.skipped = bag.finish()
+    data.salvage = None if bag.salvage_counts is None else dict(bag.salvage_counts)
+    data.warnings = list(bag.warnings)
     return data
 
 
