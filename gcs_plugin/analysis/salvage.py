@@ -4,7 +4,10 @@ rosbags reads a bag through its index: an MCAP file without its footer (the writ
 bag that was never indexed (``rosbag record`` killed), or one corrupt chunk makes the whole file
 unreadable. These functions scan the file record by record from the start, keep every complete,
 decodable record, skip chunks that do not decompress or parse, stop at the first incomplete record,
-and write the result as a new, valid file that rosbags opens:
+and write the result as a new, valid file that rosbags opens. Inside a chunk they go record by record
+too: a chunk cut off with the file (uncompressed, or ROS 1 bz2 / lz4 as far as it decompresses) or one
+with a damaged record keeps its whole records before the damage. A ROS 1 total (chunk infos) counts only
+when the index holds every chunk info the bag header announces.
 
 * MCAP: schemas, channels and messages (sorted by log time) as top-level records, closed by a
   DataEnd and a footer without summary, which rosbags reads by scanning;
@@ -78,6 +81,26 @@ def _decompress(data: bytes, compression: str, size: int) -> bytes:
     return bytes(out)
 
 
+def _partial_decompress(data: bytes, compression: str) -> bytes:
+    """As much of a cut or damaged compressed stream as decompresses, from its start (b"" if nothing)."""
+    if compression in ("", "none"):
+        return data
+    out = bytearray()
+    try:
+        if compression == "bz2":
+            dec: Any = bz2.BZ2Decompressor()
+        elif compression == "lz4":
+            dec = importlib.import_module("lz4.frame").LZ4FrameDecompressor()
+        else:
+            return b""
+        step = 4096  # in small pieces, so the output before the damage survives the error
+        for k in range(0, len(data), step):
+            out += dec.decompress(data[k : k + step])
+    except (ValueError, OSError, RuntimeError, EOFError):
+        pass
+    return bytes(out)
+
+
 # ---- MCAP -----------------------------------------------------------------------------------------
 def _mcap_records(buf: bytes, start: int, end: int) -> Iterator[tuple[int, int, int, int]]:
     """(opcode, record start, body start, body end) of complete records in ``buf[start:end]``."""
@@ -140,6 +163,26 @@ def salvage_mcap(src: Path, dst: Path) -> SalvageResult:
             ended = True
             break
     result.bytes_read = pos
+    if not ended and pos + 9 + 40 <= len(buf) and buf[pos] == 0x06:  # the file ends inside a chunk
+        body = pos + 9
+        try:
+            (slen,) = struct.unpack_from("<I", buf, body + 28)
+            compression = buf[body + 32 : body + 32 + slen].decode()
+        except (struct.error, UnicodeDecodeError):
+            compression = "?"
+        if compression == "":  # uncompressed: its whole records before the cut are good
+            inner = buf[body + 40 + slen :]
+            kept_before = len(messages)
+            for iop, irec, ibody, iend in _mcap_records(inner, 0, len(inner)):
+                if iop == 0x03:
+                    schemas.setdefault(struct.unpack_from("<H", inner, ibody)[0], inner[irec:iend])
+                elif iop == 0x04:
+                    channels.setdefault(struct.unpack_from("<H", inner, ibody)[0], inner[irec:iend])
+                elif iop == 0x05:
+                    (ts,) = struct.unpack_from("<Q", inner, ibody + 6)
+                    messages.append((ts, len(messages), inner[irec:iend]))
+            result.problems.append(f"chunk at byte {pos} cut off with the file: "
+                                   f"{len(messages) - kept_before} whole messages of it kept")
     if ended:  # the summary section (after DataEnd) may hold a Statistics record with the message count
         for op, _rec, body, _end in _mcap_records(buf, pos, len(buf)):
             if op == 0x0B:
@@ -217,6 +260,7 @@ def salvage_ros1(src: Path, dst: Path) -> SalvageResult:
         raise SalvageError(f"{src} is not a ROS 1 bag (bad magic)")
     conns: dict[int, dict[str, bytes]] = {}
     messages: list[tuple[int, int, int, bytes]] = []  # (time, order, conn, data)
+    index = {"chunk_infos": 0, "chunk_count": -1}
 
     def take(header: dict[str, bytes], inner: bytes, data: int, end: int) -> None:
         op = header.get("op", b"\x00")[0]
@@ -234,27 +278,63 @@ def salvage_ros1(src: Path, dst: Path) -> SalvageResult:
             counted = sum(struct.unpack_from("<II", inner, data + 8 * k)[1] for k in range(pairs))
             result.expected = (result.expected or 0) + counted
             result.expected_source = "ROS 1 chunk infos"
+            index["chunk_infos"] += 1
+        elif op == 0x03:  # the bag header: how many chunk infos the index holds
+            index["chunk_count"] = struct.unpack("<I", header["chunk_count"])[0]
+
+    def take_chunk(inner: bytes, rec: int, cut: str = "") -> None:
+        """Every whole record of a chunk's (possibly partial) data, up to the first damaged one."""
+        ipos = 0
+        try:
+            for iheader, _irec, idata, iend in _ros1_records(inner, 0, len(inner)):
+                take(iheader, inner, idata, iend)
+                ipos = iend
+        except (KeyError, ValueError, struct.error, IndexError) as err:
+            result.problems.append(f"chunk at byte {rec}: damaged record at chunk offset {ipos} ({err}); "
+                                   "the rest of the chunk is lost")
+            return
+        if ipos < len(inner):
+            why = cut or "an incomplete record"
+            result.problems.append(f"chunk at byte {rec}: its last {len(inner) - ipos} bytes are {why} (lost)")
 
     pos = len(ROS1_MAGIC)
     try:
-        for header, rec, data, end in _ros1_records(buf, pos, len(buf)):
-            pos = end
+        while pos + 4 <= len(buf):
+            (hlen,) = struct.unpack_from("<I", buf, pos)
+            if pos + 8 + hlen > len(buf):
+                break  # truncated inside a record header
+            header = _ros1_header(buf[pos + 4 : pos + 4 + hlen])
+            (dlen,) = struct.unpack_from("<I", buf, pos + 4 + hlen)
+            rec, data, end = pos, pos + 8 + hlen, pos + 8 + hlen + dlen
             op = header.get("op", b"\x00")[0]
+            if end > len(buf):
+                if op == 0x05:  # the file ends inside a chunk: keep its whole records
+                    inner = _partial_decompress(buf[data:], header.get("compression", b"none").decode())
+                    if inner:
+                        take_chunk(inner, rec, "cut off with the file")
+                break
+            pos = end
             if op == 0x05:
                 try:
                     compression = header["compression"].decode()
                     (size,) = struct.unpack("<I", header["size"])
                     inner = _decompress(buf[data:end], compression, size)
-                    for iheader, _irec, idata, iend in _ros1_records(inner, 0, len(inner)):
-                        take(iheader, inner, idata, iend)
-                except (KeyError, ValueError, struct.error, OSError, RuntimeError) as err:
-                    result.problems.append(f"corrupt chunk at byte {rec} skipped ({err})")
+                except (KeyError, ValueError, struct.error, OSError, RuntimeError, UnicodeDecodeError) as err:
+                    inner = _partial_decompress(buf[data:end], header.get("compression", b"").decode("latin-1"))
+                    result.problems.append(f"corrupt chunk at byte {rec} ({err}): "
+                                           + ("its records before the damage kept" if inner else "skipped"))
+                if inner:
+                    take_chunk(inner, rec)
             else:
                 take(header, buf, data, end)
-    except (ValueError, struct.error, KeyError) as err:
+    except (ValueError, struct.error, KeyError, IndexError) as err:
         result.problems.append(f"unreadable record at byte {pos}: {err}; the rest is lost")
     result.bytes_read = pos
-    if pos < len(buf) and not result.problems:
+    if result.expected is not None and index["chunk_infos"] != index["chunk_count"]:
+        result.problems.append(f"the index is incomplete ({index['chunk_infos']} of {index['chunk_count']} chunk "
+                               "infos): the total is unknown")
+        result.expected = result.expected_source = None
+    if pos < len(buf) and not any("the rest is lost" in p for p in result.problems):
         result.problems.append(f"file truncated: the last {len(buf) - pos} of {len(buf)} bytes are incomplete (lost)")
     if not conns:
         raise SalvageError(f"{src}: no complete connection record")
