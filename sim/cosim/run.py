@@ -40,6 +40,8 @@ POSE_GAP_S = 0.2
 PATH_STEP_M = 0.05
 """``true_path_m`` grows in steps of at least this (m)."""
 FLOOR_HIT_SPEED_M_S = 1.0
+VZ_WINDOW_S = 0.25
+"""The descent speed of the floor test is taken over this long."""
 """Touching the floor faster than this is a collision, not a landing."""
 
 
@@ -99,7 +101,7 @@ class Cosim:
         self._world_pose = WorldPose(self.spawn[0], self.spawn[1], self.rest_z, 0.0, 0.0, self.spawn[2])
         self._pose_time = time.monotonic()
         self._path_anchor: tuple[float, float] | None = None
-        self._last_z: tuple[float, float] | None = None
+        self._heights: deque[tuple[float, float]] = deque()
         self._in_contact: str | None = None
         self._clear_since: float | None = None
         self._armed = False
@@ -186,10 +188,12 @@ class Cosim:
 
     def _check_collision(self, wp: WorldPose, now: float, armed: bool) -> None:
         world = self.sim.world
-        vz = 0.0
-        if self._last_z is not None and now > self._last_z[1]:
-            vz = (wp.z - self._last_z[0]) / (now - self._last_z[1])
-        self._last_z = (wp.z, now)
+        heights = self._heights
+        heights.append((now, wp.z))
+        while len(heights) > 2 and now - heights[1][0] >= VZ_WINDOW_S:
+            heights.popleft()
+        t0, z0 = heights[0]
+        vz = (wp.z - z0) / (now - t0) if now - t0 >= 0.5 * VZ_WINDOW_S else 0.0  # over 0.25 s: 50 Hz jitter is no speed
         surface = None
         airborne = wp.z > self.rest_z + 0.1
         if armed and airborne and self.sim.distance_to_obstacle((wp.x, wp.y, wp.z)) <= DRONE_RADIUS_M:
