@@ -349,3 +349,24 @@ def our_flight(path: Path, depth_fn: Callable[[np.ndarray], np.ndarray], control
             if i == 120:
                 rec.record_event("failsafe", "stale frame: hover", {"age_s": 0.4}, log_time_ns=t)
     return actions
+
+
+def analyze(argv: list[str], capsys: Any) -> tuple[int, str, str]:
+    """``uav-oa analyze ARGV`` in process: (exit code, stdout, stderr) captured by pytest's ``capsys``."""
+    import argparse
+
+    from gcs_plugin.analysis.cli import add_analyze_parser, main_analyze
+
+    parser = argparse.ArgumentParser(prog="uav-oa")
+    add_analyze_parser(parser.add_subparsers(dest="command", required=True))
+    rc = main_analyze(parser.parse_args(["analyze", *argv]))
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def last_json(out: str) -> dict[str, Any]:
+    """The JSON object on the last line of a command's stdout."""
+    import json
+
+    result: dict[str, Any] = json.loads(out.strip().splitlines()[-1])
+    return result

@@ -4,13 +4,10 @@ data; a ROS 1 chunk cut in its middle (record by record salvage); MCAP bags with
 
 from __future__ import annotations
 
-import argparse
-import json
 import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import analysis_bags as ab
 import lz4.frame
@@ -18,24 +15,12 @@ import numpy as np
 import pytest
 from rosbags.rosbag1 import Writer as Writer1
 
-from gcs_plugin.analysis.cli import add_analyze_parser, main_analyze
-
 N = 100
 """Odometry messages of every corpus bag (one every 0.1 s)."""
 ROS1_MAGIC = b"#ROSBAG V2.0\n"
 
 
-def analyze(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    parser = argparse.ArgumentParser(prog="uav-oa")
-    add_analyze_parser(parser.add_subparsers(dest="command", required=True))
-    rc = main_analyze(parser.parse_args(["analyze", *argv]))
-    out, err = capsys.readouterr()
-    return rc, out, err
-
-
-def last_json(out: str) -> dict[str, Any]:
-    result: dict[str, Any] = json.loads(out.strip().splitlines()[-1])
-    return result
+analyze, last_json = ab.analyze, ab.last_json
 
 
 def odom_streams(ros1: bool, n: int = N) -> list[ab.Stream]:

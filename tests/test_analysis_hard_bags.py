@@ -3,12 +3,9 @@
 
 from __future__ import annotations
 
-import argparse
-import json
 import sqlite3
 import struct
 from pathlib import Path
-from typing import Any
 
 import analysis_bags as ab
 import lz4.frame
@@ -16,22 +13,10 @@ import numpy as np
 import pytest
 from rosbags.rosbag1 import Writer as Writer1
 
-from gcs_plugin.analysis.cli import add_analyze_parser, main_analyze
 from gcs_plugin.analysis.metrics import compute
 from gcs_plugin.analysis.series import FlightData
 
-
-def analyze(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    parser = argparse.ArgumentParser(prog="uav-oa")
-    add_analyze_parser(parser.add_subparsers(dest="command", required=True))
-    rc = main_analyze(parser.parse_args(["analyze", *argv]))
-    out, err = capsys.readouterr()
-    return rc, out, err
-
-
-def last_json(out: str) -> dict[str, Any]:
-    result: dict[str, Any] = json.loads(out.strip().splitlines()[-1])
-    return result
+analyze, last_json = ab.analyze, ab.last_json
 
 
 def big_streams(ros1: bool = True) -> list[ab.Stream]:

@@ -97,7 +97,7 @@ def _partial_decompress(data: bytes, compression: str) -> bytes:
         for k in range(0, len(data), step):
             out += dec.decompress(data[k : k + step])
     except (ValueError, OSError, RuntimeError, EOFError):
-        pass
+        return bytes(out)  # the damage: what decompressed before it is the salvage
     return bytes(out)
 
 
