@@ -10,7 +10,7 @@ DARQN of the shipped shape stands in (same compute; ``control_weights`` says whi
   and :meth:`DecisionLoop.step` (History, controller, action -> :class:`~flight.VelocityCommand` at the gate), with
   no transport and no waiting: the pure compute of frame -> command. ``perception_hz`` is the rate the perception
   stage alone keeps back to back (what its thread can sustain).
-* Glass-to-command over RTP (``glass_to_command_ms_*``, ``rtp``): :mod:`sim.stream.bench`'s sender process renders
+* Glass-to-command over RTP (``glass_to_command_ms_*``, ``rtp``): :mod:`sim.stream.stamped`'s sender process renders
   the SITL camera, draws the render time into the frame and streams RTP/H.264 through ffmpeg on loopback; the
   pipeline's real threads take it from :class:`~gcs_plugin.video.FrameSource` (Perception at frame rate,
   DecisionLoop at the trained 0.2 s period). Render -> command therefore includes the wait for the next decision
@@ -167,7 +167,7 @@ def measure_in_process(
 
 def _since_render(frame: Frame, wall: float) -> float | None:
     """``wall`` minus the render time drawn into the frame (s); None when the barcode did not survive."""
-    from sim.stream.bench import read_timestamp
+    from sim.stream.stamped import read_timestamp
 
     stamp = read_timestamp(frame.image)
     return None if stamp is None else ((int(wall * 1000.0) - stamp) & 0xFFFFFFFF) / 1000.0
@@ -177,9 +177,9 @@ def measure_glass_to_command(
     depth_fn: DepthFn, controller: Controller, camera: CameraModel, duration_s: float, port: int, fps: float = 30.0
 ) -> dict[str, Any]:
     """The SITL camera over RTP/H.264 (loopback) into the pipeline's threads; render -> command latency."""
-    from sim.stream.bench import stamped_sender, stop_sender  # the stream benchmark's stamped-RTP sender process
     from sim.stream.errors import StreamError
     from sim.stream.rtp import find_ffmpeg
+    from sim.stream.stamped import stamped_sender, stop_sender  # the stream benchmark's stamped-RTP sender process
 
     find_ffmpeg()
     os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "8")  # joining mid-GOP: no "non-existing PPS" flood

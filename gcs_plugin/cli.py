@@ -406,7 +406,7 @@ def _dispatch(args: argparse.Namespace) -> int:
     if args.command == "bench" and args.bench_command == "stream":
         import json
 
-        from sim.stream.bench import measure_transports
+        from gcs_plugin.bench_stream import measure_transports
 
         result = measure_transports(duration_s=args.duration, cpu_load=max(0, args.load))
         if args.json:

@@ -16,6 +16,7 @@ from flight.actions import Action
 from flight.policy import make_baseline
 from gcs_plugin.errors import PluginError
 from models.onnx_runtime import DEFAULT_BACKEND
+from models.shipped import shipped_weights
 
 POLICIES = ("darqn", "drqn", "d3qn", "dqn", "straight", "random")
 """Values of ``--policy``."""
@@ -52,11 +53,6 @@ class BaselineController:
 
     def decide(self, frames: npt.NDArray[np.float32], mask: npt.NDArray[np.bool_]) -> Decision:
         return Decision(self._policy.act(frames[-1]), None, None)
-
-
-def shipped_weights(name: str) -> Path:
-    """Where the shipped weights of a network policy live (``models/weights/<name>.pt``)."""
-    return Path(__file__).resolve().parent.parent / "models" / "weights" / f"{name}.pt"
 
 
 class NetworkController:

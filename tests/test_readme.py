@@ -73,7 +73,7 @@ def test_ci_runs_in_a_fresh_virtual_environment() -> None:
 def test_checkers_are_pinned_to_one_version() -> None:
     """A fresh resolve of an open range (mypy 2.5 over 1.10) once broke the README's test command."""
     extras = (ROOT / "setup.cfg").read_text().split("test =", 1)[1].split("\n[", 1)[0]
-    for tool in ("ruff", "mypy"):
+    for tool in ("ruff", "mypy", "import-linter"):
         assert re.search(rf"^\s*{tool}==\d", extras, flags=re.M), f"{tool} must be pinned with =="
     assert re.search(r"^\s*pytest>=[\d.]+,<[\d.]+", extras, flags=re.M)
 
@@ -86,3 +86,12 @@ def test_the_readme_is_a_manual_and_nothing_reads_like_a_diary() -> None:
              for f in files for i, line in enumerate(f.read_text().splitlines())
              if re.search(r"\bsessions?[ -]\d|\bsession (one|two|three|four|five)\b", line, flags=re.I)]
     assert not diary, f"diary wording (name the date or the commit instead): {diary[:5]}"
+
+
+def test_the_import_layers_are_checked() -> None:
+    """The README's test command runs import-linter on the layers flight <- sim <- models <- gcs_plugin."""
+    assert "lint-imports" in _setup_commands()[1]
+    cfg = (ROOT / "setup.cfg").read_text()
+    layers = cfg.split("[importlinter:contract:layers]", 1)[1].split("layers =", 1)[1].split("\n[", 1)[0].split()
+    assert layers == ["gcs_plugin", "models", "sim", "flight"], layers
+    assert "ignore_imports" not in cfg, "a wrong-way import is fixed by moving code, not by an exception"

@@ -1,7 +1,7 @@
 """Camera streams end to end over real loopback UDP: RTP/H.264 through Debian's ffmpeg, MPEG-TS, JPEG/UDP, depth.
 
 Frames are rendered by the simulated world; received frames are matched to the rendered ones by an index
-drawn into the picture (``sim.stream.bench.embed_timestamp``) and compared by PSNR.
+drawn into the picture (``sim.stream.stamped.embed_timestamp``) and compared by PSNR.
 """
 
 from __future__ import annotations
@@ -41,7 +41,6 @@ from gcs_plugin.video import (
     source_kind,
     to_camera_model,
 )
-from sim.stream.bench import embed_timestamp, read_timestamp
 from sim.stream.errors import StreamError
 from sim.stream.jpeg_udp import (
     HEADER_FORMAT,
@@ -57,6 +56,7 @@ from sim.stream.jpeg_udp import (
     parse_frame_url,
 )
 from sim.stream.rtp import RtpH264Streamer
+from sim.stream.stamped import embed_timestamp, read_timestamp
 
 ROOT = Path(__file__).resolve().parents[1]
 needs_ffmpeg = pytest.mark.skipif(shutil.which("ffmpeg") is None, reason="Debian's ffmpeg (with libx264) not installed")

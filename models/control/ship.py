@@ -12,8 +12,7 @@ from pathlib import Path
 
 from models.control.errors import CheckpointError
 from models.control.trainer import checkpoint_dirs, export_policy, load_checkpoint, load_policy
-
-WEIGHTS_DIR = Path(__file__).resolve().parent.parent / "weights"
+from models.shipped import WEIGHTS_DIR
 
 
 def ship_policy(source: Path, algo: str | None = None, dest: Path | None = None, half: bool = True) -> Path:

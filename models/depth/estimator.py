@@ -13,7 +13,6 @@ in the valid range 0.3-10 m (far/unknown reads as 10 m, as in the controller's o
 from __future__ import annotations
 
 import os
-from importlib.resources import files
 from pathlib import Path
 from typing import Any
 
@@ -27,13 +26,14 @@ from models.depth.checkpoint import generator_from_checkpoint, load_checkpoint
 from models.depth.errors import DepthCheckpointError, DepthInputError
 from models.depth.networks import UNetGenerator, denormalize_depth
 from models.onnx_runtime import DEFAULT_BACKEND, OnnxModule, check_backend
+from models.shipped import DEPTH_NAME, shipped_weights
 
 F32 = npt.NDArray[np.float32]
 
 
 def default_weights_path() -> Path:
     """The shipped generator, ``models/weights/depth_g.pt``."""
-    return Path(str(files("models") / "weights" / "depth_g.pt"))
+    return shipped_weights(DEPTH_NAME)
 
 
 class DepthEstimator:

@@ -93,10 +93,10 @@ def find_moment(checkpoint: Path | None = None, world: str = "Env-6", seed: int 
     person crosses in front."""
     import torch
 
-    from gcs_plugin.controllers import shipped_weights
     from models.control.incremental import IncrementalPolicy
     from models.control.trainer import load_policy
     from models.onnx_runtime import DEFAULT_BACKEND
+    from models.shipped import shipped_weights
     from sim.env import EnvConfig, UavOAEnv
     from sim.episodes import evaluation_episode_seed
     from sim.wrappers import DepthNoise

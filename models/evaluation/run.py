@@ -91,10 +91,10 @@ class _Agent:
             self._baseline: Any = make_baseline(name, seed)
             self._net: Any = None
         else:
-            from gcs_plugin.controllers import shipped_weights
             from models.control.incremental import IncrementalPolicy
             from models.control.trainer import load_policy
             from models.onnx_runtime import DEFAULT_BACKEND
+            from models.shipped import shipped_weights
 
             path = checkpoint or shipped_weights(name)
             if not path.exists():
@@ -159,13 +159,13 @@ def fingerprint(policy: str, cfg: EvalConfig) -> dict[str, str | None]:
     do not change a single step they fly and their shards stay valid."""
     if policy in BASELINES:
         return {"weights": None, "depth_weights": None}
-    from gcs_plugin.controllers import shipped_weights
+    from models.shipped import DEPTH_NAME, shipped_weights
 
     path = cfg.checkpoints.get(policy) or shipped_weights(policy)
     weights = _file_id(path) if path.exists() else None
     depth = None
     if cfg.predicted_depth:
-        depth_path = cfg.depth_checkpoint or shipped_weights("depth_g")
+        depth_path = cfg.depth_checkpoint or shipped_weights(DEPTH_NAME)
         depth = _file_id(depth_path) if depth_path.exists() else None
     return {"weights": weights, "depth_weights": depth}
 

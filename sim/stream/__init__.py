@@ -1,6 +1,7 @@
 """Camera streams of the SITL: RTP/H.264 through ffmpeg (PX4 convention) and JPEG / true depth over UDP.
 
-The receivers live in :mod:`gcs_plugin.video`; ``python -m sim.stream.bench`` measures both transports.
+The receivers live in :mod:`gcs_plugin.video`; ``uav-oa bench stream`` (:mod:`gcs_plugin.bench_stream`)
+measures both transports.
 """
 
 from sim.stream.errors import StreamError
