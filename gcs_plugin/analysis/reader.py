@@ -16,9 +16,12 @@ Damaged input: a file that rosbags cannot open or stops reading (truncated MCAP 
 chunk) is salvaged (:mod:`gcs_plugin.analysis.salvage`) into a temporary copy and read from there; the
 unfinished segment a killed recorder leaves (``.open_<i>/``) is salvaged and read too. A bag without
 message definitions (e.g. ROS 2 Foxy/Galactic sqlite3) is read with the standard definitions (Humble or
-Noetic), and a topic whose type has no definition at all is skipped. Everything lost or assumed is one
-line of :attr:`FlightBag.skipped`; what cannot be read at all raises :class:`AnalysisError` naming the
-bag and the problem.
+Noetic), and a topic whose type has no definition at all is skipped. AnyReader refuses a whole bag over
+one stored definition that does not parse or match its hash (``ros2 bag record`` stores a service event
+topic's ``srv/..._Event`` definition as the service's .srv text); such a bag is opened with rosbags'
+per-format readers and a typestore built connection by connection, and only the refused topics are
+skipped. Everything lost or assumed is one line of :attr:`FlightBag.skipped`; what cannot be read at all
+raises :class:`AnalysisError` naming the bag and the problem.
 
 Topic kinds (:data:`KINDS`) are found by message type, then by name (our topics of
 :mod:`gcs_plugin.topics` first, then MAVROS names such as ``/mavros/local_position/pose``,
@@ -29,25 +32,35 @@ overrides (:func:`assign_kinds`).
 from __future__ import annotations
 
 import contextlib
+import heapq
 import itertools
+import operator
+import re
 import sqlite3
 import tempfile
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple, NoReturn
 
 from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.interfaces import Connection, MessageDefinition, MessageDefinitionFormat
+from rosbags.rosbag1 import Reader as Reader1
 from rosbags.rosbag1 import ReaderError as Reader1Error
+from rosbags.rosbag2 import Reader as Reader2
 from rosbags.rosbag2 import ReaderError as Reader2Error
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 from ruamel.yaml import YAML
 
 from gcs_plugin import topics
 from gcs_plugin.analysis.errors import AnalysisError
 from gcs_plugin.analysis.names import KINDS
 from gcs_plugin.analysis.salvage import SalvageResult, salvage
+
+if TYPE_CHECKING:
+    from rosbags.interfaces.typing import Typesdict
+    from rosbags.typesys.store import Typestore
 
 KIND_TYPES: dict[str, tuple[str, ...]] = {
     "camera": ("sensor_msgs/Image", "sensor_msgs/CompressedImage"),
@@ -170,6 +183,132 @@ def _resolve(paths: Sequence[Path | str]) -> _Source:
     return _Source(tuple(resolved), versions.pop(), tuple(partials), tuple(files), tuple(empty))
 
 
+IDL_HEADER = re.compile(r"^={80}\nIDL: [^\n]*\n", re.MULTILINE)
+"""rosbag2 stores an IDL type with its dependencies as one text: each IDL after a line of ``=`` and ``IDL: name``."""
+
+
+def _parse_definition(msgdef: MessageDefinition, msgtype: str) -> Typesdict:
+    """The types one connection's stored definition declares (rosbags' public parsers)."""
+    if msgdef.format == MessageDefinitionFormat.MSG:
+        return get_types_from_msg(msgdef.data, msgtype)
+    types: Typesdict = {}
+    for idl in IDL_HEADER.split(msgdef.data):
+        if idl.strip():
+            types.update(get_types_from_idl(idl))
+    return types
+
+
+def _first_line(err: BaseException) -> str:
+    """rosbags' parse errors quote the whole definition; its first line is enough for a skipped line."""
+    lines = [line.strip() for line in str(err).splitlines() if line.strip()]
+    return (lines[0].rstrip(":") if lines else type(err).__name__)[:200]
+
+
+def _unparsable(conn: Connection, err: BaseException) -> str:
+    """Why a topic's stored definition is refused, for :attr:`FlightBag.skipped`."""
+    why = f"the definition of {conn.msgtype} stored in the bag does not parse (rosbags: {_first_line(err)})"
+    if "\nSRV: " in f"\n{conn.msgdef.data}":
+        why += ": it is the service's .srv text (ros2 bag record stores that for a service event), not a message"
+    return why
+
+
+class _TopicByTopicReader:
+    """A bag read with a typestore built connection by connection (rosbags' per-format readers).
+
+    AnyReader refuses a whole bag when one stored definition does not parse (ROS 2 records a service
+    event's ``srv/..._Event`` with the service's .srv text) or does not match its hash; this reader
+    leaves such a connection's type out of :attr:`typestore` and says why in :attr:`refused`, so the
+    other topics are read. It offers what :class:`FlightBag` uses of an AnyReader.
+    """
+
+    def __init__(self, paths: Sequence[Path]) -> None:
+        self.paths = list(paths)
+        self.is2 = any(p.suffix != ".bag" for p in self.paths)
+        self.readers: list[Reader1 | Reader2] = []
+        self.connections: list[Connection] = []
+        self.typestore: Typestore = get_typestore(Stores.EMPTY)
+        self.refused: dict[str, str] = {}
+        """Topic -> why its stored definition was not used."""
+        self._owned: dict[int, set[int]] = {}
+        """Part -> its connections (by id: a connection's ``owner`` is rosbags' inner storage reader)."""
+        self._stack = contextlib.ExitStack()
+
+    def open(self) -> None:
+        """Open every part and register each connection's definition that parses and matches its hash."""
+        for path in self.paths:
+            reader: Reader1 | Reader2 = Reader2(path) if self.is2 else Reader1(path)
+            self._stack.enter_context(reader)
+            self.readers.append(reader)
+            self._owned[id(reader)] = {id(conn) for conn in reader.connections}
+        self.connections = [conn for reader in self.readers for conn in reader.connections]
+        for conn in self.connections:
+            if conn.msgdef.format != MessageDefinitionFormat.NONE:
+                self._define(conn)
+
+    def _define(self, conn: Connection) -> None:
+        try:
+            types = _parse_definition(conn.msgdef, conn.msgtype)
+            alone = get_typestore(Stores.EMPTY)
+            alone.register(types)
+        except Exception as err:  # rosbags' parsers raise more than TypesysError on bad text: refuse this topic
+            self.refused.setdefault(conn.topic, _unparsable(conn, err))
+            return
+        if conn.digest and self._digest(alone, conn.msgtype) != conn.digest:
+            self.refused.setdefault(
+                conn.topic, f"the definition of {conn.msgtype} stored in the bag does not match its hash")
+            return
+        try:
+            self.typestore.register(types)
+        except Exception as err:  # the same type defined differently by an earlier connection
+            self.refused.setdefault(
+                conn.topic, f"the definition of {conn.msgtype} stored in the bag conflicts with another topic's "
+                            f"(rosbags: {_first_line(err)})")
+
+    def _digest(self, store: Typestore, msgtype: str) -> str | None:
+        """The hash the bag stores for a type: RIHS01 (ROS 2) or the MD5 sum (ROS 1)."""
+        try:
+            return store.hash_rihs01(msgtype) if self.is2 else store.generate_msgdef(msgtype)[1]
+        except Exception:  # a definition that lacks a dependency cannot be hashed: it does not match
+            return None
+
+    @property
+    def message_count(self) -> int:
+        return sum(r.message_count for r in self.readers)
+
+    @property
+    def start_time(self) -> int:
+        return min(r.start_time for r in self.readers)
+
+    @property
+    def end_time(self) -> int:
+        return max(r.end_time for r in self.readers)
+
+    def messages(self, connections: Sequence[Connection] = ()) -> Iterator[tuple[Connection, int, bytes]]:
+        """``(connection, log time, raw)`` of ``connections`` (all when empty) across the parts, in time order."""
+        chosen = list(connections) or self.connections
+        streams = [
+            reader.messages(connections=mine)
+            for reader in self.readers
+            if (mine := [c for c in chosen if id(c) in self._owned[id(reader)]])
+        ]
+        return heapq.merge(*streams, key=operator.itemgetter(1))
+
+    def deserialize(self, raw: bytes, msgtype: str) -> Any:
+        if self.is2:
+            return self.typestore.deserialize_cdr(raw, msgtype)
+        return self.typestore.deserialize_ros1(raw, msgtype)
+
+    def close(self) -> None:
+        """Close every part; idempotent."""
+        self._stack.close()
+        self.readers.clear()
+        self._owned.clear()
+
+
+BagReader = AnyReader | _TopicByTopicReader
+"""What :class:`FlightBag` reads through."""
+
+
 class _SalvageRetryError(Exception):
     """A storage error while reading: the bag is to be reopened from salvaged copies."""
 
@@ -194,9 +333,12 @@ class FlightBag:
         self.skipped: list[str] = []
         self.warnings: list[str] = []
         """Doubts about the input that do not lose data (metadata vs messages, unrelated bags)."""
-        self._reader: AnyReader | None = None
+        self._reader: BagReader | None = None
         self._tmp: tempfile.TemporaryDirectory[str] | None = None
-        self._undefined: set[str] = set()
+        self._unread: set[str] = set()
+        """Topics without a usable definition (not read)."""
+        self._refused: dict[str, str] = {}
+        """Topic -> why its stored definition was refused (read topic by topic, see :meth:`_by_topic`)."""
         self._bad_messages: dict[str, int] = {}
         self._scan: dict[str, tuple[int, int, int]] | None = None
         self.salvage_counts: dict[str, Any] | None = None
@@ -283,13 +425,19 @@ class FlightBag:
         self._check_apart()
         if self._reader.message_count == 0 and not any(c.msgcount for c in self._reader.connections):
             self.skipped.append(f"{self.name}: the bag holds no messages")
-        store = self._reader.typestore
-        for conn in self._reader.connections:
-            if conn.msgtype not in store.fielddefs and conn.msgtype not in self._undefined:
-                self._undefined.add(conn.msgtype)
-                self.skipped.append(
-                    f"topic {conn.topic}: message type {conn.msgtype} has no definition in the bag; not read"
-                )
+        self._skip_undefined()
+
+    def _skip_undefined(self) -> None:
+        """One line of :attr:`skipped` per topic that is not read: its type has no definition, or its own
+        stored definition was refused (even where another topic defines the type: the bag's hash or text
+        says this topic's messages may not match it)."""
+        store = self.reader.typestore
+        for conn in self.reader.connections:
+            if conn.topic in self._unread or (conn.msgtype in store.fielddefs and conn.topic not in self._refused):
+                continue
+            self._unread.add(conn.topic)
+            why = self._refused.get(conn.topic, f"message type {conn.msgtype} has no definition in the bag")
+            self.skipped.append(f"topic {conn.topic}: {why}; not read")
 
     def _check_apart(self) -> None:
         """Warn where the parts given together are far apart in time: parts of one recording follow each
@@ -304,7 +452,7 @@ class FlightBag:
                     "recordings, not parts of one; the duration and rates span the gap (analyse them one at a time)"
                 )
 
-    def _any_reader(self, paths: list[Path]) -> AnyReader:
+    def _any_reader(self, paths: list[Path]) -> BagReader:
         try:
             reader = AnyReader(paths)
         except (AnyReaderError, FileNotFoundError) as err:
@@ -314,7 +462,7 @@ class FlightBag:
             return reader
         except AnyReaderError as err:
             if "no type definitions" not in str(err):
-                return self._open_damaged(paths, err)
+                return self._by_topic(paths, err)
         except STORAGE_ERRORS as err:
             return self._open_damaged(paths, err)
         store = get_typestore(Stores.ROS2_HUMBLE if self.ros_version == 2 else Stores.ROS1_NOETIC)
@@ -327,7 +475,23 @@ class FlightBag:
         self.skipped.append(f"{self.name}: the bag stores no message definitions; standard {distro} ones assumed")
         return reader
 
-    def _open_damaged(self, paths: list[Path], err: BaseException) -> AnyReader:
+    def _by_topic(self, paths: list[Path], err: AnyReaderError) -> BagReader:
+        """AnyReader refuses a whole bag over one stored definition it cannot parse (a service event's) or
+        whose hash differs: read the other topics (:class:`_TopicByTopicReader`). Where no definition is at
+        fault, the bag is damaged."""
+        reader = _TopicByTopicReader(paths)
+        try:
+            reader.open()
+        except STORAGE_ERRORS:
+            reader.close()
+            return self._open_damaged(paths, err)
+        if not reader.refused:
+            reader.close()
+            return self._open_damaged(paths, err)
+        self._refused = dict(reader.refused)
+        return reader
+
+    def _open_damaged(self, paths: list[Path], err: BaseException) -> NoReturn:
         if self.salvage_all:
             raise AnalysisError(f"{self.name}: unreadable even after salvage: {err}") from err
         if not any(f.suffix in (".mcap", ".bag") for f in self.source.storage_files):
@@ -354,7 +518,7 @@ class FlightBag:
 
     # -- contents ----------------------------------------------------------------------------------
     @property
-    def reader(self) -> AnyReader:
+    def reader(self) -> BagReader:
         if self._reader is None:
             raise AnalysisError(f"{self.name}: the bag is not open")
         return self._reader
@@ -412,8 +576,8 @@ class FlightBag:
         return {c.topic: c.msgtype for c in self.reader.connections}
 
     def undefined_topics(self) -> set[str]:
-        """Topics whose message type has no definition (they are not read)."""
-        return {c.topic for c in self.reader.connections if c.msgtype in self._undefined}
+        """Topics that are not read: their type has no definition, or their stored one was refused."""
+        return set(self._unread)
 
     def _index_counts(self) -> dict[str, int]:
         counts: dict[str, int] = {}
@@ -463,7 +627,9 @@ class FlightBag:
     def messages(self, topic: str) -> Iterator[tuple[int, Any]]:
         """``(log_time_ns, message)`` of one topic in time order; undecodable messages are counted in
         :attr:`skipped` (one line per topic, added by :meth:`finish`)."""
-        conns = [c for c in self.reader.connections if c.topic == topic and c.msgtype not in self._undefined]
+        if topic in self._unread:
+            return
+        conns = [c for c in self.reader.connections if c.topic == topic]
         for name, ts, raw in self._raw(conns):
             msgtype = next(c.msgtype for c in conns if c.topic == name)
             try:
