@@ -31,6 +31,7 @@ import jsbsim
 
 from flight.actions import VelocityCommand
 from flight.errors import ConfigError
+from flight.frames import wrap_pi
 from sim.errors import SimError
 
 __all__ = [
@@ -164,14 +165,6 @@ class VehicleState:
     def speed_m_s(self) -> float:
         """Norm of the velocity (m/s)."""
         return math.sqrt(sum(v * v for v in self.velocity))
-
-
-def _wrap_pi(angle: float) -> float:
-    """Angle wrapped into (-pi, pi]."""
-    a = math.fmod(angle + math.pi, 2.0 * math.pi)
-    if a <= 0.0:
-        a += 2.0 * math.pi
-    return a - math.pi
 
 
 def _clamp(value: float, lo: float, hi: float) -> float:
@@ -474,7 +467,7 @@ class QuadrotorDynamics:
             body_velocity=(self._g_u() * _FT, self._g_v() * _FT, self._g_w() * _FT),
             roll=phi,
             pitch=theta,
-            yaw=_wrap_pi(math.pi / 2.0 - psi),
+            yaw=wrap_pi(math.pi / 2.0 - psi),
             body_rates=(self._g_p(), self._g_q(), self._g_r()),
             on_ground=bool(w[0]() or w[1]() or w[2]() or w[3]()),
             armed=self._armed,

@@ -16,8 +16,9 @@ import numpy as np
 import pytest
 from test_fly import fly_config, open_hall
 
+from flight.frames import Quaternion, euler_from_quaternion, ned_yaw_to_enu
 from gcs_plugin.fly import PILOT_TOOK_OVER, run_flight
-from sim.cosim.alignment import FrameAlignment, euler_from_quaternion, ned_yaw_to_enu
+from sim.cosim.alignment import FrameAlignment
 from sim.cosim.follower import CosimError, pymavlink_url
 from sim.cosim.run import Cosim, CosimConfig, parse_spawn
 from sim.scene import Box, Region, World
@@ -33,7 +34,7 @@ def test_alignment_maps_the_arming_pose_onto_the_spawn() -> None:
     ahead = a.to_world((11.0, -3.0, -0.3), 0.0, 0.0, 0.0)
     assert (ahead.x, ahead.y, ahead.z) == pytest.approx((2.0, 2.0, 1.12))
     assert ned_yaw_to_enu(math.pi / 2) == pytest.approx(0.0)
-    assert euler_from_quaternion(1.0, 0.0, 0.0, 0.0) == pytest.approx((0.0, 0.0, 0.0))
+    assert euler_from_quaternion(Quaternion(1.0, 0.0, 0.0, 0.0)) == pytest.approx((0.0, 0.0, 0.0))
 
 
 def test_bad_options_are_one_clear_error() -> None:

@@ -20,6 +20,7 @@ import numpy as np
 import numpy.typing as npt
 
 from flight.actions import Action
+from flight.frames import Quaternion, rotate, yaw_from_quaternion
 from gcs_plugin import topics
 from gcs_plugin.analysis.reader import FlightBag, find_kinds
 
@@ -119,20 +120,6 @@ def stamp_ns(msg: Any) -> int:
     if header is None:
         return 0
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
-
-
-def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
-    """ENU yaw (rad) of an orientation quaternion."""
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
-def rotate(q: tuple[float, float, float, float], v: tuple[float, float, float]) -> tuple[float, float, float]:
-    """Vector ``v`` rotated by unit quaternion ``q = (x, y, z, w)`` (body -> world)."""
-    x, y, z, w = q
-    vx, vy, vz = v
-    # t = 2 q_vec x v ; v' = v + w t + q_vec x t
-    tx, ty, tz = 2 * (y * vz - z * vy), 2 * (z * vx - x * vz), 2 * (x * vy - y * vx)
-    return (vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz), vz + w * tz + (x * ty - y * tx))
 
 
 def decode_image(msg: Any) -> U8:
@@ -320,12 +307,12 @@ def _load_motion(bag: FlightBag, kinds: dict[str, str], data: FlightData) -> Non
     if "odometry" in kinds:
         for ts, msg in bag.messages(kinds["odometry"]):
             p, q = msg.pose.pose.position, msg.pose.pose.orientation
-            quat = (float(q.x), float(q.y), float(q.z), float(q.w))
+            quat = Quaternion(float(q.w), float(q.x), float(q.y), float(q.z))
             if not any(quat):
-                quat = (0.0, 0.0, 0.0, 1.0)
+                quat = Quaternion(1.0, 0.0, 0.0, 0.0)
             t.append(ts)
             pos.append((float(p.x), float(p.y), float(p.z)))
-            yaw.append(yaw_from_quaternion(*quat))
+            yaw.append(yaw_from_quaternion(quat))
             lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
             vt.append(ts)
             vel.append(rotate(quat, (float(lin.x), float(lin.y), float(lin.z))))
@@ -336,7 +323,7 @@ def _load_motion(bag: FlightBag, kinds: dict[str, str], data: FlightData) -> Non
             p, q = pose.position, pose.orientation
             t.append(ts)
             pos.append((float(p.x), float(p.y), float(p.z)))
-            yaw.append(yaw_from_quaternion(float(q.x), float(q.y), float(q.z), float(q.w)))
+            yaw.append(yaw_from_quaternion(Quaternion(float(q.w), float(q.x), float(q.y), float(q.z))))
     if "velocity" in kinds and not vt:
         world = "body" not in kinds["velocity"].lower()
         for ts, msg in bag.messages(kinds["velocity"]):

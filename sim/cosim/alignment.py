@@ -11,19 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-
-def ned_yaw_to_enu(yaw_ned_rad: float) -> float:
-    """Heading from north clockwise -> yaw from east counter-clockwise, wrapped to (-pi, pi]."""
-    y = math.pi / 2.0 - yaw_ned_rad
-    return math.atan2(math.sin(y), math.cos(y))
-
-
-def euler_from_quaternion(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
-    """(roll, pitch, yaw) in radians of a unit quaternion (ZYX, MAVLink's ATTITUDE_QUATERNION convention)."""
-    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return roll, pitch, yaw
+from flight.frames import ned_yaw_to_enu
 
 
 @dataclass(frozen=True)

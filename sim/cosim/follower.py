@@ -16,7 +16,7 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
-from sim.cosim.alignment import euler_from_quaternion
+from flight.frames import Quaternion, euler_from_quaternion
 from sim.errors import SimError
 
 log = logging.getLogger(__name__)
@@ -173,7 +173,8 @@ class PoseFollower:
                 self.position_times.append(now)
                 self._notify()
             elif kind == "ATTITUDE_QUATERNION":
-                roll, pitch, yaw = euler_from_quaternion(float(msg.q1), float(msg.q2), float(msg.q3), float(msg.q4))
+                roll, pitch, yaw = euler_from_quaternion(
+                    Quaternion(float(msg.q1), float(msg.q2), float(msg.q3), float(msg.q4)))
                 if all(math.isfinite(v) for v in (roll, pitch, yaw)):
                     with self._lock:
                         self._att = (roll, pitch, yaw)
