@@ -249,11 +249,13 @@ DESCRIPTION = (
     "trains and evaluates the networks, and analyses recorded flights. Start with 'uav-oa demo'."
 )
 """What ``uav-oa --help`` says, in plain words."""
+VERBOSE_HELP = "on an error, also print what caused it (the underlying errors and where they came from)"
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The whole command line."""
     parser = argparse.ArgumentParser(prog="uav-oa", description=DESCRIPTION)
+    parser.add_argument("--verbose", action="store_true", help=VERBOSE_HELP)
     sub = parser.add_subparsers(dest="command", required=True)
     _add_sim(sub)
     bench_sub = _add_bench(sub)
@@ -280,7 +282,18 @@ def build_parser() -> argparse.ArgumentParser:
     from gcs_plugin.analysis.cli import add_analyze_parser
 
     add_analyze_parser(sub)
+    _accept_verbose_anywhere(parser)
     return parser
+
+
+def _accept_verbose_anywhere(parser: argparse.ArgumentParser) -> None:
+    """``--verbose`` after any subcommand too (``uav-oa fly ... --verbose``); SUPPRESS keeps the top-level value
+    when a subcommand does not repeat it."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for child in action.choices.values():
+                child.add_argument("--verbose", action="store_true", default=argparse.SUPPRESS, help=VERBOSE_HELP)
+                _accept_verbose_anywhere(child)
 
 
 def _positive(name: str, value: int) -> int:
@@ -559,6 +572,14 @@ def _user_error(err: BaseException) -> bool:
                             FileNotFoundError))
 
 
+def _print_causes(err: BaseException) -> None:
+    """The error's traceback with its chained causes (a library's own message, e.g. PyTorch's), for ``--verbose``."""
+    import traceback
+
+    print("uav-oa: the error in full (--verbose):", file=sys.stderr)
+    traceback.print_exception(err, file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Console-script entry point."""
     parser = build_parser()
@@ -569,6 +590,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not _user_error(err):
             raise
         print(f"uav-oa: error: {err}", file=sys.stderr)
+        if args.verbose:
+            _print_causes(err)
         return 2
     except KeyboardInterrupt:
         print("uav-oa: interrupted", file=sys.stderr)

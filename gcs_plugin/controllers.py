@@ -62,6 +62,7 @@ class NetworkController:
                  backend: str = DEFAULT_BACKEND) -> None:
         """``backend``: ``onnxruntime`` (the whole step traced into one ONNX Runtime call) or ``torch``; with
         ``int8`` the network stays in torch (its quantised layer does not trace)."""
+        from models.control.errors import CheckpointError
         from models.control.incremental import IncrementalPolicy
         from models.control.quantize import quantize_for_inference
         from models.control.trainer import load_policy
@@ -73,7 +74,9 @@ class NetworkController:
                               f"--algo {name}` or pass --checkpoint)")
         try:
             network = load_policy(path, algo=name)
-        except Exception as err:  # CheckpointError and torch's own: name the file
+        except CheckpointError as err:  # its message names the file
+            raise PluginError(f"policy {name!r}: {err}") from err
+        except Exception as err:  # torch's own: name the file
             raise PluginError(f"policy {name!r}: cannot load {path}: {err}") from err
         if int8:
             try:

@@ -22,6 +22,13 @@ round-off puts in the neighbouring cell) is still found by the traversal."""
 MAX_CELLS = 1 << 20
 """Upper bound on nx * ny; the cell size grows to respect it (huge outdoor worlds)."""
 
+MAX_ITEMS = 1 << 21
+"""Upper bound on the listed (cell, primitive) pairs; the cell size grows to respect it, so the grid's
+memory does not depend on how large the primitives are. Each pair keeps 52 bytes (an int32 row and its
+6-float AABB) and needs ~90 more while binning: 2**21 pairs bin in 0.9 s and ~290 MB on this 2-core
+machine. The largest shipped world lists 392 pairs (125 primitives), 20,000 crates ~60,000; 2,000 boxes
+of 400 m would list 3.2e8 over 1 m cells (tens of GB) and list 1.4e6 over the 16 m cells this picks."""
+
 
 class GridCells(NamedTuple):
     """The binned footprints: cell (ix, iy) is ``iy * nx + ix`` and holds
@@ -39,8 +46,23 @@ class GridCells(NamedTuple):
     list so the ray pre-test reads memory in order."""
 
 
+def _spans(
+    lo: npt.NDArray[np.float64], hi: npt.NDArray[np.float64], x0: float, y0: float, cs: float, nx: int, ny: int
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """First column, first row, width and height (in cells) of every footprint."""
+    ix0 = np.clip(np.floor((lo[:, 0] - x0) / cs).astype(np.int64), 0, nx - 1)
+    ix1 = np.clip(np.floor((hi[:, 0] - x0) / cs).astype(np.int64), 0, nx - 1)
+    iy0 = np.clip(np.floor((lo[:, 1] - y0) / cs).astype(np.int64), 0, ny - 1)
+    iy1 = np.clip(np.floor((hi[:, 1] - y0) / cs).astype(np.int64), 0, ny - 1)
+    return ix0, iy0, ix1 - ix0 + 1, iy1 - iy0 + 1
+
+
 def build_cells(prims: npt.NDArray[np.float64], cell_size_m: float = 1.0) -> GridCells:
-    """Bin every primitive's x-y bounding box into a grid that just covers them all."""
+    """Bin every primitive's x-y bounding box into a grid that just covers them all.
+
+    The cell size starts at ``cell_size_m`` and doubles until the grid respects :data:`MAX_CELLS` and
+    :data:`MAX_ITEMS`, so the grid's memory is bounded whatever the primitives' sizes.
+    """
     if not cell_size_m > 0.0 or not math.isfinite(cell_size_m):
         raise ValueError(f"cell_size_m must be a positive finite number, got {cell_size_m}")
     n = prims.shape[0]
@@ -59,25 +81,21 @@ def build_cells(prims: npt.NDArray[np.float64], cell_size_m: float = 1.0) -> Gri
         nx = max(1, math.ceil((x1 - x0) / cs))
         ny = max(1, math.ceil((y1 - y0) / cs))
         if nx * ny <= MAX_CELLS:
-            break
+            ix0, iy0, w, h = _spans(lo, hi, x0, y0, cs, nx, ny)
+            per_prim = w * h
+            if int(per_prim.sum()) <= MAX_ITEMS or nx * ny == 1:
+                break
         cs *= 2.0
-    ix0 = np.clip(np.floor((lo[:, 0] - x0) / cs).astype(np.int64), 0, nx - 1)
-    ix1 = np.clip(np.floor((hi[:, 0] - x0) / cs).astype(np.int64), 0, nx - 1)
-    iy0 = np.clip(np.floor((lo[:, 1] - y0) / cs).astype(np.int64), 0, ny - 1)
-    iy1 = np.clip(np.floor((hi[:, 1] - y0) / cs).astype(np.int64), 0, ny - 1)
-    counts = np.zeros(nx * ny, dtype=np.int64)
-    for k in range(n):
-        counts.reshape(ny, nx)[iy0[k] : iy1[k] + 1, ix0[k] : ix1[k] + 1] += 1
+    # Every (primitive, covered cell) pair, primitives in ascending order; a stable sort by cell then lists
+    # each cell's primitives in row order.
+    rows = np.repeat(np.arange(n, dtype=np.int64), per_prim)
+    first = np.cumsum(per_prim) - per_prim
+    local = np.arange(rows.size, dtype=np.int64) - first[rows]
+    cell = (iy0[rows] + local // w[rows]) * nx + ix0[rows] + local % w[rows]
+    order = np.argsort(cell, kind="stable")
+    items = rows[order].astype(np.int32)
     start = np.zeros(nx * ny + 1, dtype=np.int64)
-    np.cumsum(counts, out=start[1:])
-    items = np.empty(int(start[-1]), dtype=np.int32)
-    fill = start[:-1].copy()
-    for k in range(n):  # ascending k, so every cell lists its primitives in row order
-        for iy in range(int(iy0[k]), int(iy1[k]) + 1):
-            for ix in range(int(ix0[k]), int(ix1[k]) + 1):
-                cell = iy * nx + ix
-                items[fill[cell]] = k
-                fill[cell] += 1
+    np.cumsum(np.bincount(cell, minlength=nx * ny), out=start[1:])
     box = np.ascontiguousarray(
         np.concatenate([prims[items, C_AABB_MIN : C_AABB_MIN + 3], prims[items, C_AABB_MAX : C_AABB_MAX + 3]], axis=1)
     )

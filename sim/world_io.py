@@ -79,8 +79,14 @@ Errors
 Every problem raises :class:`sim.errors.WorldFileError`; its message names the file, the entry
 (``(top level)``, ``floor``, ``spawn``, ``boxes[3]`` with entries numbered from 0 in file order) and the
 field (``size``, ``material.texture``) and says what is wrong: missing, wrong type, wrong length,
-out of range (negative size, ...), unknown texture name, unknown key, ``z_min >= z_max``, or a TOML
-syntax error with its line and column.
+out of range (negative size, ...), unknown texture name, unknown key, ``z_min >= z_max``, a TOML
+syntax error with its line and column, or a world too large to load (:data:`MAX_FILE_BYTES`,
+:data:`MAX_PRIMITIVES`: checked before parsing and before building, so a huge file fails at once).
+
+Progress
+--------
+Large worlds (:data:`PROGRESS_MIN_BYTES`, :data:`PROGRESS_MIN_PRIMITIVES`) take a second or more; their
+parse and check report to a :class:`sim.progress.Progress` callback, by default a bar on stderr.
 """
 
 from __future__ import annotations
@@ -88,11 +94,12 @@ from __future__ import annotations
 import math
 import os
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any, NoReturn, TypeVar
 
 from sim.errors import WorldFileError
+from sim.progress import Progress, StderrProgress
 from sim.scene import Box, Cylinder, Goal, Human, Lighting, Material, Region, Sphere, Texture, World
 
 FORMAT_VERSION = 1
@@ -101,6 +108,31 @@ TOP = "(top level)"
 _TEXTURE_BY_NAME = {t.name.lower(): t for t in Texture}
 _MATERIAL_KEYS = ("color", "texture", "scale_m")
 _INT64_MAX = 2**63 - 1
+
+MAX_FILE_BYTES = 8 << 20
+"""Largest world file read, checked before the file is read whole and before it is parsed. The largest
+shipped file is 23 KB (Depth-10); the writer spends ~200 bytes per box, so 8 MiB holds
+:data:`MAX_PRIMITIVES` twice over in long-hand tables with comments. tomllib parses ~2 MB/s on this 2-core
+machine, so the largest allowed file parses in ~4 s (7.7 MB: 4.1 s); a 40 MB file (200,000 boxes) took
+22 s to parse and 31 s to load, and one of 10**6 boxes was reported at 400 s and 4.4 GB without a line."""
+
+MAX_PRIMITIVES = 20_000
+"""Most ``[[boxes]]``, ``[[cylinders]]``, ``[[spheres]]`` and ``[[humans]]`` entries in one world, counted
+right after parsing, before any entry is checked or built. The largest shipped world (Depth-10) has 125:
+this is 160 times that. Measured here, 20,000 boxes (4 MB) load in 2.2 s (1.6 s parse, 0.4 s check and
+build, 0.2 s compile and grid) and add 37 MB; 200,000 took 31 s and 330 MB."""
+
+PROGRESS_MIN_BYTES = 2 << 20
+"""Text at least this large reports its parse (~1 s here, the slowest step of a load); below it a load
+takes well under a second and stays quiet."""
+
+PROGRESS_MIN_PRIMITIVES = 10_000
+"""A world with at least this many entries reports their check and build (~0.3 s more, after a parse of
+~1 s), one update per :data:`_PROGRESS_EVERY` entries."""
+
+_PROGRESS_EVERY = 1000
+
+_T = TypeVar("_T")
 
 
 # ---- reading ---------------------------------------------------------------------------------
@@ -375,11 +407,71 @@ def _lighting_from(e: _Entry | None) -> Lighting:
     )
 
 
-def world_from_dict(data: Mapping[str, Any], source: str = "<data>") -> World:
+_PRIMITIVE_KEYS = ("boxes", "cylinders", "spheres", "humans")
+
+
+def _count_primitives(source: str, data: Mapping[str, Any]) -> int:
+    """The entries of the primitive arrays; more than :data:`MAX_PRIMITIVES` fails before any is built."""
+    counts = {key: len(data[key]) for key in _PRIMITIVE_KEYS if isinstance(data.get(key), list)}
+    total = sum(counts.values())
+    if total > MAX_PRIMITIVES:
+        detail = ", ".join(f"{n} {key}" for key, n in counts.items() if n)
+        raise WorldFileError(source, TOP, "", f"too many primitives: {total} ({detail}); a world may hold "
+                             f"at most {MAX_PRIMITIVES}")
+    return total
+
+
+class _Ticker:
+    """Counts built entries and reports every :data:`_PROGRESS_EVERY` of them (``progress`` None: silent)."""
+
+    def __init__(self, progress: Progress | None, stage: str, total: int) -> None:
+        self.progress = progress
+        self.stage = stage
+        self.total = total
+        self.done = 0
+        if progress is not None:
+            progress(stage, 0, total)
+
+    def tick(self) -> None:
+        self.done += 1
+        if self.progress is not None and (self.done % _PROGRESS_EVERY == 0 or self.done == self.total):
+            self.progress(self.stage, self.done, self.total)
+
+
+def _built(
+    source: str, top: dict[str, Any], key: str, allowed: tuple[str, ...], build: Callable[[_Entry], _T],
+    ticker: _Ticker,
+) -> tuple[_T, ...]:
+    """Every entry of the array of tables ``key``, checked and built in file order."""
+    out = []
+    for e in _array_of_tables(source, top, key, allowed):
+        out.append(build(e))
+        ticker.tick()
+    return tuple(out)
+
+
+def _stage(source: str, what: str) -> str:
+    return f"{Path(source).name}: {what}"
+
+
+def world_from_dict(data: Mapping[str, Any], source: str = "<data>", progress: Progress | None = None) -> World:
     """Build a :class:`World` from parsed TOML data, checking it against the schema above.
 
-    ``source`` names the file in error messages.
+    ``source`` names the file in error messages. A world of :data:`PROGRESS_MIN_PRIMITIVES` or more
+    reports its check to ``progress`` (default: a bar on stderr); more than :data:`MAX_PRIMITIVES` fails.
     """
+    total = _count_primitives(source, data)
+    reporter = None
+    if total >= PROGRESS_MIN_PRIMITIVES:
+        reporter = progress if progress is not None else StderrProgress()
+    try:
+        return _world_from(source, data, _Ticker(reporter, _stage(source, "checking entries"), total))
+    finally:
+        if isinstance(reporter, StderrProgress):
+            reporter.close()
+
+
+def _world_from(source: str, data: Mapping[str, Any], ticker: _Ticker) -> World:
     top = _Entry(source, TOP, dict(data), _TOP_KEYS)
     version = top.integer("format_version", FORMAT_VERSION)
     if version != FORMAT_VERSION:
@@ -417,12 +509,10 @@ def world_from_dict(data: Mapping[str, Any], source: str = "<data>") -> World:
 
     return World(
         name=name,
-        boxes=tuple(_box_from(e) for e in _array_of_tables(source, top.data, "boxes", _BOX_KEYS)),
-        cylinders=tuple(
-            _cylinder_from(e) for e in _array_of_tables(source, top.data, "cylinders", _CYLINDER_KEYS)
-        ),
-        spheres=tuple(_sphere_from(e) for e in _array_of_tables(source, top.data, "spheres", _SPHERE_KEYS)),
-        humans=tuple(_human_from(e) for e in _array_of_tables(source, top.data, "humans", _HUMAN_KEYS)),
+        boxes=_built(source, top.data, "boxes", _BOX_KEYS, _box_from, ticker),
+        cylinders=_built(source, top.data, "cylinders", _CYLINDER_KEYS, _cylinder_from, ticker),
+        spheres=_built(source, top.data, "spheres", _SPHERE_KEYS, _sphere_from, ticker),
+        humans=_built(source, top.data, "humans", _HUMAN_KEYS, _human_from, ticker),
         spawn=spawn,
         goal=goal,
         floor_z=floor_z,
@@ -436,27 +526,66 @@ def world_from_dict(data: Mapping[str, Any], source: str = "<data>") -> World:
     )
 
 
-def loads_world(text: str, source: str = "<string>") -> World:
-    """Parse a world from TOML text; ``source`` names it in error messages."""
+def _too_large(source: str, size: str) -> WorldFileError:
+    return WorldFileError(source, "", "", f"too large: {size}; a world file may hold at most "
+                          f"{MAX_FILE_BYTES >> 20} MiB")
+
+
+def _mib(n: int) -> str:
+    return f"{n / (1 << 20):.1f} MiB"
+
+
+def loads_world(text: str, source: str = "<string>", progress: Progress | None = None) -> World:
+    """Parse a world from TOML text; ``source`` names it in error messages.
+
+    Text over :data:`MAX_FILE_BYTES` fails before parsing; from :data:`PROGRESS_MIN_BYTES` on the parse
+    is reported to ``progress`` (default: a bar on stderr), as is the check of a large world.
+    """
+    size = len(text) if len(text) > MAX_FILE_BYTES else len(text.encode("utf-8"))
+    if size > MAX_FILE_BYTES:
+        raise _too_large(source, _mib(size))
+    reporter = None
+    if size >= PROGRESS_MIN_BYTES:
+        reporter = progress if progress is not None else StderrProgress()
+        reporter(_stage(source, "parsing TOML"), 0, size)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise WorldFileError(source, "", "", f"TOML syntax error: {err}") from err
-    return world_from_dict(data, source)
+    finally:
+        if reporter is not None:
+            reporter(_stage(source, "parsing TOML"), size, size)
+    return world_from_dict(data, source, progress)
 
 
-def load_world(path: str | os.PathLike[str]) -> World:
-    """Read a world file. Raises :class:`WorldFileError` naming the file, entry and field on any problem."""
-    source = os.fspath(path)
+def _read_bounded(path: str | os.PathLike[str], source: str) -> bytes:
+    """The file's bytes; over :data:`MAX_FILE_BYTES` fails without reading it (or past the cap, when its
+    size is unknown: a pipe, ``/dev/zero``)."""
     try:
-        raw = Path(path).read_bytes()
+        size = os.stat(path).st_size
+        if size > MAX_FILE_BYTES:
+            raise _too_large(source, _mib(size))
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_FILE_BYTES + 1)
     except OSError as err:
         raise WorldFileError(source, "", "", f"cannot read the file: {err.strerror or err}") from err
+    if len(raw) > MAX_FILE_BYTES:
+        raise _too_large(source, f"more than {MAX_FILE_BYTES >> 20} MiB")
+    return raw
+
+
+def load_world(path: str | os.PathLike[str], progress: Progress | None = None) -> World:
+    """Read a world file. Raises :class:`WorldFileError` naming the file, entry and field on any problem.
+
+    A large file reports its parse and check to ``progress`` (default: a bar on stderr).
+    """
+    source = os.fspath(path)
+    raw = _read_bounded(path, source)
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as err:
         raise WorldFileError(source, "", "", f"not UTF-8 text (byte {err.start})") from err
-    return loads_world(text, source)
+    return loads_world(text, source, progress)
 
 
 # ---- writing ---------------------------------------------------------------------------------

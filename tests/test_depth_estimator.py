@@ -57,7 +57,7 @@ def test_wrong_checkpoint_is_a_clear_error(ckpt: Path, tmp_path: Path) -> None:
         DepthEstimator.load(tmp_path / "missing.pt")
     junk = tmp_path / "junk.pt"
     junk.write_bytes(b"not a checkpoint")
-    with pytest.raises(DepthCheckpointError, match="not a readable torch checkpoint"):
+    with pytest.raises(DepthCheckpointError, match=r"not a uav-oa depth checkpoint \(not a PyTorch file\)"):
         DepthEstimator.load(junk)
     other = tmp_path / "control.pt"
     torch.save({"network": {"w": torch.zeros(2)}, "config": {"lstm": 512}}, other)  # e.g. a controller's file

@@ -88,6 +88,7 @@ import torch
 from torch import Tensor
 
 from flight.reward import MAX_EPISODE_STEPS
+from models.checkpoint_io import load_file
 from models.control.errors import CheckpointError
 from models.control.incremental import IncrementalPolicy
 from models.control.networks import (
@@ -450,16 +451,21 @@ def _atomic_torch_save(obj: Any, path: Path) -> None:
 
 def _load(path: Path) -> dict[str, Any]:
     try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
+        data: dict[str, Any] = load_file(path, CheckpointError, formats=(CHECKPOINT_FORMAT, POLICY_FORMAT),
+                                         what="control")
     except FileNotFoundError:
         raise CheckpointError(f"no checkpoint at {path}") from None
-    except Exception as err:  # unpickling errors of every kind: the file is not a checkpoint of ours
-        raise CheckpointError(f"{path} is not a readable checkpoint: {err}") from err
-    if not isinstance(data, dict) or data.get("format") not in (CHECKPOINT_FORMAT, POLICY_FORMAT):
-        raise CheckpointError(f"{path} is not a uav-oa control checkpoint (no format tag)")
     if data.get("version") != FORMAT_VERSION:
         raise CheckpointError(f"{path} has format version {data.get('version')}, this code reads {FORMAT_VERSION}")
     return data
+
+
+def _load_replay(path: Path) -> dict[str, Any]:
+    try:
+        state: dict[str, Any] = load_file(path, CheckpointError)
+    except FileNotFoundError:
+        raise CheckpointError(f"no replay buffer at {path} (the checkpoint names it)") from None
+    return state
 
 
 def load_network_state(network: QNetwork, state: dict[str, Tensor], source: str, algo: str | None = None) -> None:
@@ -793,7 +799,7 @@ def _train(config: TrainConfig, run_dir: Path, init_from: Path | None = None) ->
                             CurriculumState(**p["curriculum"]))
         _restore_rng(rng, ckpt["rng"])
         if ckpt["replay"] is not None:
-            replay.load_state_dict(torch.load(found[-1] / str(ckpt["replay"]), weights_only=True))
+            replay.load_state_dict(_load_replay(found[-1] / str(ckpt["replay"])))
         else:
             learning_from = progress.env_step + config.learning_starts
         replay_how = "restored" if ckpt["replay"] is not None else "refill"

@@ -1,5 +1,5 @@
 """Depth checkpoints: plain dicts of state dicts, configs and primitives, safe to load with
-``torch.load(..., weights_only=True)``.
+``torch.load(..., weights_only=True)`` (:func:`models.checkpoint_io.load_file`).
 
 Two kinds, both with ``format = "uav-oa-depth"`` and ``version = 1``:
 
@@ -24,6 +24,7 @@ from typing import Any, TypeVar
 
 import torch
 
+from models.checkpoint_io import load_file
 from models.depth.errors import DepthCheckpointError
 from models.depth.networks import GeneratorConfig, UNetGenerator
 
@@ -95,16 +96,7 @@ def load_checkpoint(path: str | os.PathLike[str], kinds: tuple[str, ...] = ("tra
     p = Path(path)
     if not p.is_file():
         raise DepthCheckpointError(f"depth checkpoint {p} does not exist")
-    try:
-        ckpt = torch.load(p, map_location="cpu", weights_only=True)
-    except Exception as err:  # torch raises pickle, zip and runtime errors alike
-        raise DepthCheckpointError(f"{p} is not a readable torch checkpoint: {err}") from err
-    if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
-        keys = sorted(ckpt)[:8] if isinstance(ckpt, dict) else type(ckpt).__name__
-        raise DepthCheckpointError(
-            f"{p} is not a uav-oa depth checkpoint (no format={FORMAT!r}; found {keys}); "
-            "expected one written by `uav-oa train depth` or shipped as models/weights/depth_g.pt"
-        )
+    ckpt: dict[str, Any] = load_file(p, DepthCheckpointError, formats=(FORMAT,), what="depth")
     if ckpt.get("version") != VERSION:
         raise DepthCheckpointError(f"{p}: depth checkpoint version {ckpt.get('version')!r}, this code reads {VERSION}")
     if ckpt.get("kind") not in kinds:
