@@ -114,8 +114,8 @@ def control_for_bench(checkpoint: Path | None, scratch: Path, seed: int = 0) -> 
         return make_controller("darqn", path), str(path)
     import torch
 
+    from models.control.checkpoints import export_policy
     from models.control.networks import default_config, make_network
-    from models.control.trainer import export_policy
 
     torch.manual_seed(seed)
     stand_in = scratch / "darqn-untrained.pt"

@@ -62,10 +62,10 @@ class NetworkController:
                  backend: str = DEFAULT_BACKEND) -> None:
         """``backend``: ``onnxruntime`` (the whole step traced into one ONNX Runtime call) or ``torch``; with
         ``int8`` the network stays in torch (its quantised layer does not trace)."""
+        from models.control.checkpoints import load_policy
         from models.control.errors import CheckpointError
         from models.control.incremental import IncrementalPolicy
         from models.control.quantize import quantize_for_inference
-        from models.control.trainer import load_policy
         from models.onnx_runtime import OnnxRuntimeError
 
         path = checkpoint if checkpoint is not None else shipped_weights(name)

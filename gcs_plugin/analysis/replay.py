@@ -315,7 +315,8 @@ class NetworkController:
 
 def load_controller(name: str, checkpoint: Path | None = None, seed: int = 0) -> Controller:
     """A controller by name: ``straight``/``random`` baselines, or ``dqn``/``d3qn``/``drqn``/``darqn``
-    from ``checkpoint`` (``models.control.trainer.load_policy``, imported only now)."""
+    from ``checkpoint`` (:func:`models.control.checkpoints.load_policy`, imported only here: ``analyze`` without
+    ``--policy`` needs no torch)."""
     if name in BASELINES:
         if checkpoint is not None:
             raise AnalysisError(f"--policy {name} is a baseline and takes no --checkpoint")
@@ -327,12 +328,14 @@ def load_controller(name: str, checkpoint: Path | None = None, seed: int = 0) ->
         raise AnalysisError(f"--policy {name} needs --checkpoint PATH (a policy file or checkpoint of that network)")
     if not checkpoint.exists():
         raise AnalysisError(f"--checkpoint {checkpoint}: no such file or folder")
+    from models.control.checkpoints import load_policy
+    from models.control.errors import CheckpointError
+
     try:
-        trainer = importlib.import_module("models.control.trainer")
-        network = trainer.load_policy(checkpoint, algo=name)
-    except ImportError as err:
-        raise AnalysisError(f"the control networks are not available ({err})") from err
-    except Exception as err:  # CheckpointError and friends: a bad checkpoint is a user error
+        network = load_policy(checkpoint, algo=name)
+    except CheckpointError as err:  # its message names the file
+        raise AnalysisError(f"cannot load a {name} network: {err}") from err
+    except Exception as err:  # torch's own: a bad checkpoint is a user error
         raise AnalysisError(f"cannot load a {name} network from {checkpoint}: {err}") from err
     network.eval()
     return NetworkController(network)

@@ -3,15 +3,15 @@
 The shipped file holds the online network alone (no optimiser, no replay) in fp16, about a tenth of a
 checkpoint without its replay, and records where it came from (run, env steps, updates, seed) so
 ``models/weights/README.md`` can say exactly how it was made. It loads back as fp32 through
-:func:`models.control.trainer.load_policy` with ``weights_only=True``.
+:func:`models.control.checkpoints.load_policy` with ``weights_only=True``.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
+from models.control.checkpoints import checkpoint_dirs, export_policy, load_checkpoint, load_policy
 from models.control.errors import CheckpointError
-from models.control.trainer import checkpoint_dirs, export_policy, load_checkpoint, load_policy
 from models.shipped import WEIGHTS_DIR
 
 

@@ -93,8 +93,8 @@ def find_moment(checkpoint: Path | None = None, world: str = "Env-6", seed: int 
     person crosses in front."""
     import torch
 
+    from models.control.checkpoints import load_policy
     from models.control.incremental import IncrementalPolicy
-    from models.control.trainer import load_policy
     from models.onnx_runtime import DEFAULT_BACKEND
     from models.shipped import shipped_weights
     from sim.env import EnvConfig, UavOAEnv

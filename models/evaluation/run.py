@@ -91,8 +91,8 @@ class _Agent:
             self._baseline: Any = make_baseline(name, seed)
             self._net: Any = None
         else:
+            from models.control.checkpoints import load_policy
             from models.control.incremental import IncrementalPolicy
-            from models.control.trainer import load_policy
             from models.onnx_runtime import DEFAULT_BACKEND
             from models.shipped import shipped_weights
 
