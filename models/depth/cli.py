@@ -94,12 +94,22 @@ def main_predict(args: argparse.Namespace) -> int:
 
 
 def main_evaluate(args: argparse.Namespace) -> int:
-    """``depth evaluate``: the paper's table and the test-world metrics (Markdown + JSON)."""
+    """``depth evaluate``: the paper's table and the test-world metrics (Markdown + JSON); with ``--real``, the
+    real RGB-D sources only (no simulated data needed)."""
+    if args.real:
+        from models.depth.real.evaluate import RealEvalConfig
+        from models.depth.real.evaluate import main as real_main
+
+        rcfg = RealEvalConfig(sources=tuple(args.real), checkpoint=str(args.checkpoint) if args.checkpoint else None,
+                              out_dir=str(args.out or "runs/depth/real-eval"), threads=args.threads,
+                              view=args.real_view, fill=args.real_fill)
+        return real_main(rcfg, as_json=args.json)
     from models.depth.evaluate import EvalConfig
     from models.depth.evaluate import main as eval_main
 
-    cfg = EvalConfig(checkpoint=str(args.checkpoint), finetuned=str(args.finetuned) if args.finetuned else None,
-                     data_dir=str(args.data), out_dir=str(args.out), limit=args.limit, threads=args.threads)
+    cfg = EvalConfig(checkpoint=str(args.checkpoint or "runs/depth/best.pt"),
+                     finetuned=str(args.finetuned) if args.finetuned else None, data_dir=str(args.data),
+                     out_dir=str(args.out or "runs/depth/eval"), limit=args.limit, threads=args.threads)
     return eval_main(cfg, as_json=args.json)
 
 
@@ -202,10 +212,20 @@ def add_depth_group(sub: _Sub) -> None:
     pr.add_argument("--json", action="store_true")
     pr.set_defaults(depth_main=main_predict)
     ev = sub.add_parser("evaluate", help="the paper's depth table + metrics on Env-1..6 (Markdown + JSON)")
-    ev.add_argument("--checkpoint", type=Path, default=Path("runs/depth/best.pt"))
+    ev.add_argument("--checkpoint", type=Path, default=None,
+                    help="default runs/depth/best.pt; with --real the shipped models/weights/depth_g.pt")
     ev.add_argument("--finetuned", type=Path, default=Path("runs/depth-ft/best.pt"))
     ev.add_argument("--data", type=Path, default=Path("runs/depth-data"))
-    ev.add_argument("--out", type=Path, default=Path("runs/depth/eval"))
+    ev.add_argument("--out", type=Path, default=None, help="default runs/depth/eval (with --real runs/depth/real-eval)")
+    ev.add_argument("--real", nargs="+", metavar="SOURCE", default=None,
+                    help="score real RGB-D pairs instead: [KIND:]PATH[,KEY=VALUE]..., e.g. "
+                         "tum:DIR,scale=1000,intrinsics=615,615,319.5,239.5 or pairs:DIR,intrinsics=... "
+                         "(docs/depth.md#real-images)")
+    ev.add_argument("--real-view", choices=("embed", "squash"), default="embed",
+                    help="--real: map each image into the network's camera with its intrinsics (embed, default) or "
+                         "squash it to the input as depth predict does")
+    ev.add_argument("--real-fill", choices=("edge", "black", "grey"), default="edge",
+                    help="--real-view embed: what the network's frame shows around the real image (default edge)")
     ev.add_argument("--limit", type=int, default=None, help="score only the first N pairs of each split")
     ev.add_argument("--threads", type=int, default=1)
     ev.add_argument("--json", action="store_true")

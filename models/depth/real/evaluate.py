@@ -1,0 +1,129 @@
+"""``uav-oa depth evaluate --real SOURCE...``: the depth network on real RGB-D pairs.
+
+Each pair's image is mapped into the network's camera (``embed``, :mod:`models.depth.real.mapping`;
+or ``squash``: the whole image squashed to the square input, as ``depth predict`` does, which keeps
+no metric scale for a camera other than the training one), predicted, and the depth mapped back to
+the truth's pixels, where it is scored (:mod:`models.depth.real.protocol`): raw, median-scaled and the
+constant baseline, per source and over all. Writes ``real_report.md``, ``real_report.json`` (the
+``--json`` object: ``sources.<name>.{raw,median_scaled,constant}.{abs_rel,rmse,delta1}``, the same
+under ``all``, and ``pairs``) and ``real_samples.png`` to the output folder.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from models.depth.dataset import spread_indices
+from models.depth.estimator import DepthEstimator
+from models.depth.real.kinds import open_sources
+from models.depth.real.mapping import FILLS, embed_image, unembed_depth
+from models.depth.real.protocol import RealScores
+from models.depth.real.report import Sample, markdown, sample_grid
+from models.depth.real.source import RealPair, RealSource
+
+VIEWS = ("embed", "squash")
+F32 = npt.NDArray[np.float32]
+
+
+@dataclass(frozen=True)
+class RealEvalConfig:
+    """What ``depth evaluate --real`` scores."""
+
+    sources: tuple[str, ...]
+    """Source texts, ``[KIND:]PATH[,KEY=VALUE]...``."""
+    checkpoint: str | None = None
+    """None: the shipped generator."""
+    out_dir: str = "runs/depth/real-eval"
+    threads: int = 1
+    view: str = "embed"
+    fill: str = "edge"
+    """What ``embed`` shows around the real image (:data:`~models.depth.real.mapping.FILLS`)."""
+    samples_per_source: int = 2
+
+
+def predict_on_truth(est: DepthEstimator, pair: RealPair, view: str = "embed", fill: str = "edge") -> F32:
+    """The network's depth of ``pair`` on the truth's pixels (NaN where the network's camera does not see)."""
+    h, w = pair.rgb.shape[:2]
+    if view == "squash":
+        return est.predict_image(pair.rgb)
+    if view != "embed":
+        raise ValueError(f"view must be one of {VIEWS}, got {view!r}")
+    frame = embed_image(pair.rgb, pair.intrinsics, est.camera, fill)
+    return unembed_depth(est.predict(frame), pair.intrinsics, w, h, est.camera)
+
+
+def evaluate_sources(
+    sources: Sequence[RealSource], est: DepthEstimator, view: str = "embed", fill: str = "edge",
+    samples_per_source: int = 2, progress: bool = True,
+) -> tuple[dict[str, Any], list[Sample]]:
+    """The ``--json`` object and the sample pairs (evenly spread over each source)."""
+    overall = RealScores()
+    per_source: dict[str, RealScores] = {}
+    samples: list[Sample] = []
+    for src in sources:
+        if progress:
+            print(f"evaluating {src.kind}:{src.root} ({len(src)} pairs) ...", file=sys.stderr)
+        scores = per_source[src.name] = RealScores()
+        count = min(samples_per_source, len(src))
+        show = set(spread_indices(len(src), count).tolist()) if count > 0 else set()
+        for i in range(len(src)):
+            pair = src.read(i)
+            pred = predict_on_truth(est, pair, view, fill)
+            scores.add(pred, pair.depth_m, pair.valid)
+            overall.add(pred, pair.depth_m, pair.valid)
+            if i in show:
+                samples.append(Sample(f"{src.name}: {pair.name}", pair.rgb, pred, pair.depth_m))
+    result = {"sources": {name: s.result() for name, s in per_source.items()}, "all": overall.result(),
+              "pairs": overall.pairs}
+    return result, samples
+
+
+def _notes(cfg: RealEvalConfig, est: DepthEstimator, sources: Sequence[RealSource]) -> list[str]:
+    cam = est.camera
+    mapping = (f"each image embedded in the network's {cam.hfov_deg:g} x {cam.vfov_deg:.0f} deg camera (fill: "
+               f"{cfg.fill})" if cfg.view == "embed" else "each image squashed to the network's input (no metric "
+               "scale for a camera other than the training one)")
+    lines = [f"Checkpoint {cfg.checkpoint or 'models/weights/depth_g.pt (shipped)'}; {mapping}. Scored: pixels "
+             "whose true depth is valid and 0.3-10 m, pixel-weighted; median scaling and the constant (the "
+             "image's true median) per image, on the same pixels.", ""]
+    for src in sources:
+        intr = src.options.intrinsics
+        lines.append(f"- {src.name}: {src.kind}:{src.root}, {len(src)} pairs, depth {src.options.units_per_m:g} "
+                     f"units/m, fx={intr.fx:g} fy={intr.fy:g} cx={intr.cx:g} cy={intr.cy:g} ({intr.origin})")
+    return lines
+
+
+def main(cfg: RealEvalConfig, as_json: bool = False) -> int:
+    """Entry point of ``uav-oa depth evaluate --real``."""
+    if cfg.view not in VIEWS:
+        raise ValueError(f"view must be one of {VIEWS}, got {cfg.view!r}")
+    if cfg.fill not in FILLS:
+        raise ValueError(f"fill must be one of {FILLS}, got {cfg.fill!r}")
+    sources = open_sources(cfg.sources)  # every layout checked before the network loads
+    est = DepthEstimator.load(cfg.checkpoint, threads=cfg.threads)
+    result, samples = evaluate_sources(sources, est, cfg.view, cfg.fill, cfg.samples_per_source)
+    out = Path(cfg.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    text = markdown(result, {s.name: len(s) for s in sources}, _notes(cfg, est, sources))
+    (out / "real_report.md").write_text(text + "\n")
+    (out / "real_report.json").write_text(json.dumps(result, indent=1) + "\n")
+    written = [out / "real_report.md", out / "real_report.json"]
+    if samples:
+        png = out / "real_samples.png"
+        if not cv2.imwrite(str(png), cv2.cvtColor(sample_grid(samples), cv2.COLOR_RGB2BGR)):
+            raise OSError(f"could not write {png}")
+        written.append(png)
+    print(text, file=sys.stderr if as_json else sys.stdout)
+    print(f"wrote {', '.join(map(str, written))}", file=sys.stderr)
+    if as_json:
+        print(json.dumps(result))
+    return 0

@@ -1,0 +1,157 @@
+"""What every real RGB-D source gives: pairs of an RGB image, metric depth with a validity mask, and the camera.
+
+A kind of source (:class:`SourceKind`: ``tum``, ``pairs``; :mod:`models.depth.real.kinds` holds the
+registry) turns a folder and its options into a :class:`RealSource`, which reads its pairs lazily, one
+at a time, in a fixed order. The options every kind shares are parsed here (:func:`parse_options`).
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from models.depth.errors import DepthDatasetError, DepthInputError
+from models.depth.real.calib import load_calib
+from models.depth.real.camera import Intrinsics, parse_intrinsics
+from models.depth.real.depth import DEFAULT_RANGE_M, decode_depth
+from models.depth.real.images import check_same_size, read_color, read_depth
+from models.depth.real.spec import SourceSpec, parse_floats
+
+COMMON_OPTIONS = ("name", "scale", "intrinsics", "calib", "range")
+
+
+@dataclass(frozen=True)
+class RealPair:
+    """One colour image with its depth, on the colour image's pixel grid."""
+
+    name: str
+    """The pair within its source (e.g. the colour file's path relative to the folder)."""
+    rgb: npt.NDArray[np.uint8]
+    """(H, W, 3) uint8 RGB."""
+    depth_m: npt.NDArray[np.float32]
+    """(H, W) float32 planar depth in metres, NaN where masked."""
+    valid: npt.NDArray[np.bool_]
+    """(H, W) True where the sensor measured a depth within its range."""
+    intrinsics: Intrinsics
+
+
+@dataclass(frozen=True)
+class SourceOptions:
+    """The options every kind accepts (``name=``, ``scale=``, ``intrinsics=`` or ``calib=``, ``range=``)."""
+
+    name: str
+    units_per_m: float
+    intrinsics: Intrinsics
+    range_m: tuple[float, float] = DEFAULT_RANGE_M
+    extra: tuple[tuple[str, str], ...] = ()
+    """A kind's own options, still as text."""
+
+    def get(self, key: str) -> str | None:
+        """A kind's own option, or None."""
+        return dict(self.extra).get(key)
+
+
+def parse_options(spec: SourceSpec, kind: str, allowed: Sequence[str], default_scale: float) -> SourceOptions:
+    """Check and parse ``spec``'s options for ``kind`` (which accepts ``allowed`` besides the common ones)."""
+    where = f"source {spec.text!r}"
+    known = (*COMMON_OPTIONS, *allowed)
+    for key in spec.options:
+        if key not in known:
+            raise DepthInputError(f"{where}: {kind} sources take no {key}= option (options: {', '.join(known)})")
+    o = spec.options
+    units = default_scale
+    if "scale" in o:
+        (units,) = parse_floats(o["scale"], 1, f"{where}: scale=")
+        if not (math.isfinite(units) and units > 0):
+            raise DepthInputError(f"{where}: scale= (depth units per metre) must be > 0, got {o['scale']!r}")
+    if ("intrinsics" in o) == ("calib" in o):
+        raise DepthInputError(f"{where}: give the camera as intrinsics=fx,fy,cx,cy or calib=FILE "
+                              f"({'not both' if 'calib' in o else 'neither was given'})")
+    intr = parse_intrinsics(o["intrinsics"], f"{where}: ") if "intrinsics" in o else load_calib(o["calib"])
+    range_m = DEFAULT_RANGE_M
+    if "range" in o:
+        lo, hi = parse_floats(o["range"], 2, f"{where}: range=MIN,MAX")
+        if not 0 <= lo < hi:
+            raise DepthInputError(f"{where}: range= must satisfy 0 <= MIN < MAX (metres), got {o['range']!r}")
+        range_m = (lo, hi)
+    name = o.get("name") or Path(spec.path).resolve().name or spec.path
+    extra = tuple((k, v) for k, v in o.items() if k in allowed)
+    return SourceOptions(name, units, intr, range_m, extra)
+
+
+class RealSource(ABC):
+    """A sequence of :class:`RealPair` (read lazily, in a fixed order)."""
+
+    kind: str
+    root: Path
+    options: SourceOptions
+
+    @property
+    def name(self) -> str:
+        """The source's name in reports (``name=``, default the folder's name)."""
+        return self.options.name
+
+    @abstractmethod
+    def __len__(self) -> int:
+        """Number of pairs."""
+
+    @abstractmethod
+    def read(self, index: int) -> RealPair:
+        """Pair ``index`` (``0 <= index < len(self)``)."""
+
+    def __iter__(self) -> Iterator[RealPair]:
+        return (self.read(i) for i in range(len(self)))
+
+
+@dataclass(frozen=True)
+class PairFiles:
+    """The two image files of one pair."""
+
+    name: str
+    rgb: Path
+    depth: Path
+
+
+class FileSource(RealSource):
+    """A source whose pairs are colour and depth image files (``tum``, ``pairs``)."""
+
+    def __init__(self, kind: str, root: Path, options: SourceOptions, files: Sequence[PairFiles]) -> None:
+        if not files:
+            raise DepthDatasetError(f"{kind}:{root}: no pairs")
+        self.kind, self.root, self.options, self.files = kind, root, options, list(files)
+
+    def __len__(self) -> int:
+        return len(self.files)
+
+    def read(self, index: int) -> RealPair:
+        """Read, check and decode pair ``index``."""
+        f = self.files[index]
+        rgb = read_color(f.rgb)
+        raw = read_depth(f.depth)
+        check_same_size(rgb, raw, f.rgb, f.depth)
+        self.options.intrinsics.check_image(rgb.shape[1], rgb.shape[0], str(f.rgb))
+        depth_m, valid = decode_depth(raw, self.options.units_per_m, self.options.range_m)
+        return RealPair(f.name, rgb, depth_m, valid, self.options.intrinsics)
+
+
+@dataclass(frozen=True)
+class SourceKind:
+    """One kind of source, as registered in :data:`models.depth.real.kinds.KINDS`."""
+
+    name: str
+    summary: str
+    """One line for help texts: the layout it reads."""
+    options: tuple[str, ...]
+    """Options besides :data:`COMMON_OPTIONS`."""
+    default_scale: float
+    """Depth units per metre unless ``scale=`` says otherwise."""
+    detect: Callable[[Path], bool]
+    """Whether a folder looks like this kind (for ``PATH`` without ``KIND:``)."""
+    open: Callable[[Path, SourceOptions], RealSource]
+    """The folder and its parsed options -> the source (checks the layout, reads no image yet)."""
