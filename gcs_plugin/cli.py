@@ -11,6 +11,10 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from sim.sitl.vehicle import SitlConfig
 
 
 def _add_sim(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -82,6 +86,11 @@ def _add_sitl(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--gcs-port", type=int, default=14550, help="ground-station link remote port (0: none)")
     p.add_argument("--arming-delay-s", type=float, default=2.0,
                    help="arming is refused this long after boot, with PX4's preflight text (a stock PX4: ~35 s)")
+    p.add_argument("--battery-capacity-ah", type=float, default=None,
+                   help="capacity of the simulated 4S pack, Ah (default 5; a bigger pack lasts proportionally longer)")
+    p.add_argument("--on-collision", choices=("crash", "respawn"), default="crash",
+                   help="crash: motors off until a reboot, as PX4; respawn: put the armed vehicle back in the air at "
+                        "its start and fly on (a simulation feature for long flights)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="a PX4 parameter at start, over PX4's defaults (repeatable), e.g. COM_RCL_EXCEPT=4")
     _add_camera_options(p)
@@ -144,6 +153,9 @@ def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--depth-checkpoint", type=Path, default=None, help="depth weights (default: shipped)")
     _add_backend_option(p)
     p.add_argument("--duration", type=float, default=60.0, help="seconds of avoidance before landing")
+    p.add_argument("--max-flight-time", type=float, default=300.0,
+                   help="the supervisor's limit: it lands after this many seconds of avoidance (raise it with "
+                        "--duration for longer flights)")
     p.add_argument("--altitude", type=float, default=1.2, help="avoidance altitude (m)")
     p.add_argument("--stop-file", type=Path, default=None, help="land when this file appears")
     p.add_argument("--seed", type=int, default=None, help="seed of the random policy")
@@ -456,18 +468,21 @@ def _run_fly(args: argparse.Namespace) -> int:
     import threading
 
     from flight.commands import CommandConfig
+    from flight.safety import SupervisorConfig
     from gcs_plugin.console import FlightConsole
     from gcs_plugin.fly import PILOT_TOOK_OVER, FlyConfig, install_signal_stop, run_flight
     from gcs_plugin.link import LinkConfig
 
     if not (args.duration > 0 and args.duration < 1e6):
         raise ValueError(f"--duration must be > 0 seconds, got {args.duration}")
+    if not (args.max_flight_time > 0 and args.max_flight_time < 1e6):
+        raise ValueError(f"--max-flight-time must be > 0 seconds, got {args.max_flight_time}")
     cfg = FlyConfig(
         link=LinkConfig(url=args.url, sysid=args.sysid), video_url=args.video, depth_source=args.depth_source,
         depth_url=args.depth_url, policy=args.policy, checkpoint=args.checkpoint, int8=args.int8,
         depth_checkpoint=args.depth_checkpoint, backend=args.backend, duration_s=args.duration,
         commands=CommandConfig(altitude_m=args.altitude), stop_file=args.stop_file, seed=args.seed,
-        bag=_flight_bag(args),
+        bag=_flight_bag(args), supervisor=SupervisorConfig(max_flight_time_s=args.max_flight_time),
     )
     stop = threading.Event()
     restore = install_signal_stop(stop)
@@ -502,16 +517,30 @@ def _param(item: str) -> tuple[str, float]:
         raise ValueError(f"--param {item!r}: expected NAME=VALUE with a number, e.g. COM_RCL_EXCEPT=4") from None
 
 
-def _run_sitl(args: argparse.Namespace) -> int:
+def sitl_config(args: argparse.Namespace) -> SitlConfig:
+    """The vehicle ``uav-oa sitl ARGS`` runs (the camera stream aside)."""
+    import math
+
+    from sim.battery import BatteryConfig
     from sim.sitl.px4 import CommanderConfig
-    from sim.sitl.runner import run_sitl
     from sim.sitl.vehicle import SitlConfig
+
+    capacity = args.battery_capacity_ah
+    if capacity is not None and not (math.isfinite(capacity) and 1e-3 <= capacity <= 1000.0):
+        raise ValueError(f"--battery-capacity-ah must be a number of Ah in [0.001, 1000], got {capacity}")
+    return SitlConfig(world=args.world, seed=args.seed, speedup=args.speedup, api_port=args.api_port,
+                      api_local_port=args.api_local_port, bind_host=args.bind_host, gcs_port=args.gcs_port or None,
+                      params=tuple(_param(item) for item in args.param),
+                      commander=CommanderConfig(arming_delay_s=args.arming_delay_s),
+                      battery=BatteryConfig() if capacity is None else BatteryConfig(capacity_ah=capacity),
+                      on_collision=args.on_collision)
+
+
+def _run_sitl(args: argparse.Namespace) -> int:
+    from sim.sitl.runner import run_sitl
     from sim.stream.service import CameraStreamConfig, CameraStreamer, camera_service
 
-    cfg = SitlConfig(world=args.world, seed=args.seed, speedup=args.speedup, api_port=args.api_port,
-                     api_local_port=args.api_local_port, bind_host=args.bind_host, gcs_port=args.gcs_port or None,
-                     params=tuple(_param(item) for item in args.param),
-                     commander=CommanderConfig(arming_delay_s=args.arming_delay_s))
+    cfg = sitl_config(args)
     services = []
     if not args.no_video:
         cam = CameraStreamConfig(

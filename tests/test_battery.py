@@ -93,6 +93,28 @@ def test_depletion_and_reset() -> None:
     assert b.voltage_v == pytest.approx(16.8)
 
 
+def _seconds_to(remaining: float, config: BatteryConfig, power_w: float) -> int:
+    b = Battery(config)
+    seconds = 0
+    while b.remaining > remaining:
+        b.draw(power_w, 1.0)
+        seconds += 1
+    return seconds
+
+
+def test_sitl_battery_capacity_option_makes_the_pack_last_proportionally_longer() -> None:
+    """``uav-oa sitl --battery-capacity-ah 12.5``: the SITL's pack is 2.5 times the default 5 Ah, so at the same
+    (hover-class) power it reaches the plugin's 20 % floor 2.5 times later; the default stays the 5 Ah pack."""
+    from gcs_plugin.cli import build_parser, sitl_config
+
+    default = sitl_config(build_parser().parse_args(["sitl"])).battery
+    big = sitl_config(build_parser().parse_args(["sitl", "--battery-capacity-ah", "12.5"])).battery
+    assert default == BatteryConfig() and big == BatteryConfig(capacity_ah=12.5)
+    small_s, big_s = _seconds_to(0.2, default, 165.0), _seconds_to(0.2, big, 165.0)
+    assert 15 * 60 < small_s < 30 * 60  # the 5 Ah pack at hover power
+    assert big_s / small_s == pytest.approx(2.5, rel=0.002)
+
+
 def test_partial_initial_charge() -> None:
     b = Battery(BatteryConfig(initial_soc=0.5))
     assert b.remaining == 0.5

@@ -24,19 +24,24 @@ from sim.sitl.vehicle import SitlConfig, SitlVehicle
 from sim.stream.service import CameraStreamConfig, CameraStreamer
 
 
-def open_hall() -> World:
-    walls = (
+def open_hall(wall_ahead_m: float | None = None) -> World:
+    """A 40 x 40 m hall, the start facing east; with ``wall_ahead_m`` a wall across that far east of the origin."""
+    walls = [
         Box((0.0, 20.0, 1.5), (40.4, 0.4, 3.0), kind="wall"),
         Box((0.0, -20.0, 1.5), (40.4, 0.4, 3.0), kind="wall"),
         Box((20.0, 0.0, 1.5), (0.4, 40.4, 3.0), kind="wall"),
         Box((-20.0, 0.0, 1.5), (0.4, 40.4, 3.0), kind="wall"),
-    )
-    return World(name="Hall", boxes=walls, spawn=Region((-1.0, 1.0), (-1.0, 1.0), (0.0, 0.0)))
+    ]
+    if wall_ahead_m is not None:
+        walls.append(Box((wall_ahead_m + 0.2, 0.0, 1.5), (0.4, 8.0, 3.0), kind="wall"))
+    return World(name="Hall", boxes=tuple(walls), spawn=Region((-1.0, 1.0), (-1.0, 1.0), (0.0, 0.0)))
 
 
 @contextmanager
-def sitl(port: int, video_port: int) -> Iterator[tuple[SitlVehicle, CameraStreamer]]:
-    cfg = SitlConfig(world=open_hall(), api_port=port, api_local_port=0, gcs_port=None)
+def sitl(port: int, video_port: int, world: World | None = None,
+         on_collision: str = "crash") -> Iterator[tuple[SitlVehicle, CameraStreamer]]:
+    cfg = SitlConfig(world=world or open_hall(), api_port=port, api_local_port=0, gcs_port=None,
+                     on_collision=on_collision)
     with SitlVehicle(cfg) as vehicle:
         cam = CameraStreamConfig(rtp_port=None, jpeg_url=None, depth_url=f"depth+udp://127.0.0.1:{video_port}",
                                  width=160, height=120, fps=20)
@@ -84,6 +89,24 @@ def test_flies_forward_then_lands_and_disarms(tmp_path: Path) -> None:
         assert counts.get(topic.name, 0) > 0, (topic.name, counts)
     assert counts[topics.CMD_VEL.name] >= summary.steps - 1
     assert summary.energy_wh is not None and summary.energy_wh_per_m is not None and summary.energy_wh_per_m > 0
+
+
+@pytest.mark.parametrize("on_collision", ["crash", "respawn"])
+def test_a_crash_ends_the_flight_and_a_simulated_respawn_does_not(on_collision: str) -> None:
+    """Straight into a wall: the autopilot's crash text lands the flight at once (the plugin's safety); a SITL that
+    respawns the vehicle instead sends no crash text, so the flight runs its whole duration and lands."""
+    port, vport = {"crash": (14790, 5790), "respawn": (14792, 5792)}[on_collision]
+    with sitl(port, vport, open_hall(wall_ahead_m=2.5), on_collision) as (vehicle, _stream):
+        summary = asyncio.run(run_flight(fly_config(port, vport, duration_s=8.0)))
+        respawns, crashed = vehicle.respawns, vehicle.crashed
+    if on_collision == "crash":
+        assert summary.end_reason == "vehicle: collision reported by the vehicle", summary.end_reason
+        assert summary.collisions == 1 and crashed and respawns == 0
+    else:
+        assert summary.end_reason == "duration", summary.end_reason
+        assert summary.collisions == 0 and not crashed and respawns >= 1
+        assert summary.steps >= 35  # 8 s of decisions at 0.2 s
+    assert summary.landed and not vehicle.armed
 
 
 def _first_zero_after(run: FlightRun, t0: float) -> float | None:

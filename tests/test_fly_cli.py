@@ -235,6 +235,7 @@ BAD_INPUT = {
     "frames too small": (("--video", "jpeg+udp://127.0.0.1:{jpeg}"), r"frames of 32x24 are too small"),
     "colour frames as true depth": (("--depth-source", "true", "--depth-url", "jpeg+udp://127.0.0.1:{jpeg}"),
                                     r"true depth needs \(H, W\) uint16"),
+    "no flight-time limit": (("--max-flight-time", "0"), r"--max-flight-time must be > 0 seconds, got 0\.0"),
 }
 
 

@@ -114,3 +114,12 @@ def test_sitl_bad_speedup(speedup: str) -> None:
     bad = subprocess.run([sys.executable, "-m", "gcs_plugin.cli", "sitl", "--speedup", speedup, "--no-video",
                           "--duration", "1"], capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "speedup" in bad.stderr and "Traceback" not in bad.stderr
+
+
+@pytest.mark.parametrize("capacity", ["0", "-5", "nan", "inf"])
+def test_sitl_bad_battery_capacity_is_a_one_line_error(capacity: str) -> None:
+    bad = subprocess.run([sys.executable, "-m", "gcs_plugin.cli", "sitl", "--battery-capacity-ah", capacity,
+                          "--no-video", "--duration", "1"], capture_output=True, text=True, timeout=60)
+    lines = bad.stderr.strip().splitlines()
+    assert bad.returncode == 2 and len(lines) == 1, bad.stderr
+    assert lines[0].startswith("uav-oa: error: --battery-capacity-ah") and capacity in lines[0]

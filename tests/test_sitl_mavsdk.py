@@ -32,9 +32,9 @@ from flight.actions import VelocityCommand
 from sim.env import UavOAEnv
 from sim.scene import Box, Region, World
 from sim.sitl.estimator import EstimatorConfig
-from sim.sitl.px4 import COLLISION_TEXT, PARAMS, CommanderConfig, FlightMode, LandedState
+from sim.sitl.px4 import COLLISION_TEXT, PARAMS, CommanderConfig, FlightMode, LandedState, respawn_text
 from sim.sitl.runner import run_sitl
-from sim.sitl.vehicle import SitlConfig, SitlVehicle
+from sim.sitl.vehicle import SitlConfig, SitlVehicle, VehicleSnapshot
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -508,6 +508,60 @@ def test_collision_is_reported_once_and_blocks_arming_until_reboot() -> None:
     with SitlVehicle(cfg) as vehicle:
         asyncio.run(scenario(vehicle))
         assert vehicle.event_texts().count(COLLISION_TEXT) == 1
+
+
+def test_respawn_puts_the_vehicle_back_at_the_start_armed_in_offboard_with_its_battery() -> None:
+    """``on_collision = "respawn"``: flown into a wall twice, the vehicle is put back at its start each time, at
+    the height it hit at, at rest, and flies the streamed setpoint on; never the crash text, never disarmed."""
+    cfg = config(world=open_world(wall_at_x=2.5), start_pose=(0.0, 0.0, 0.0), speedup=2.0, on_collision="respawn")
+    respawned: list[tuple[VehicleSnapshot, VehicleSnapshot]] = []
+    previous: list[VehicleSnapshot] = []
+
+    def watch(snap: VehicleSnapshot) -> None:
+        if previous and snap.respawns > previous[-1].respawns:
+            respawned.append((previous[-1], snap))
+        previous[:] = [snap]
+
+    async def scenario(v: SitlVehicle) -> None:
+        async with mavsdk_client(cfg.api_port) as system:
+            tel, action, offboard = TelemetryAsync(system), ActionAsync(system), OffboardAsync(system)
+            texts: list[str] = []
+            armed: list[bool] = []
+
+            async def collect_texts() -> None:
+                async for st in tel.subscribe_status_text():
+                    texts.append(st.text)
+
+            async def collect_armed() -> None:
+                async for a in tel.subscribe_armed():
+                    armed.append(a)
+
+            tasks = [asyncio.create_task(collect_texts())]
+            await arm_and_take_off(v, action)
+            tasks.append(asyncio.create_task(collect_armed()))
+            await offboard.set_velocity_body(VelocityBodyYawspeed(1.0, 0.0, 0.0, 0.0))
+            await asyncio.sleep(0.6)
+            await offboard.start()
+            await until(lambda: v.respawns == 2, 20.0, "two respawns")
+            await until(lambda: respawn_text(2) in texts, 5.0, "the second respawn's status text")
+            await asyncio.sleep(0.5)  # and it flies on
+            assert texts.count(respawn_text(1)) == 1 and COLLISION_TEXT not in texts
+            assert armed and all(armed), armed
+            assert await first(tel.subscribe_flight_mode()) is TelFlightMode.OFFBOARD
+            for task in tasks:
+                task.cancel()
+
+    with SitlVehicle(cfg) as vehicle:
+        vehicle.add_listener(watch)
+        asyncio.run(scenario(vehicle))
+        assert vehicle.armed and vehicle.mode is FlightMode.OFFBOARD and not vehicle.crashed
+    assert vehicle.collisions == vehicle.respawns == len(respawned) >= 2  # it keeps flying into the wall
+    for before, after in respawned:
+        assert before.state.position[0] > 2.0  # at the wall
+        x, y, z = after.state.position
+        assert math.hypot(x, y) < 0.01 and z == pytest.approx(before.state.position[2], abs=0.01)
+        assert math.hypot(*after.state.velocity) < 0.01 and after.armed and after.mode is FlightMode.OFFBOARD
+        assert after.battery_energy_wh >= before.battery_energy_wh > 0.0  # the pack is not refilled
 
 
 # ---- fuzzing -------------------------------------------------------------------------------------

@@ -29,6 +29,7 @@ from sim.sitl.px4 import (
     body_to_world_velocity,
     decode_custom_mode,
     encode_custom_mode,
+    respawn_text,
     world_to_body_velocity,
 )
 
@@ -395,6 +396,27 @@ def test_collision_is_announced_once_and_blocks_arming_until_reboot() -> None:
     assert sim.cmd.reboot(sim.now) is Result.ACCEPTED
     sim.cmd.reset(sim.now, sim.vehicle.obs())
     assert sim.cmd.arm(sim.now) is Result.ACCEPTED and sim.cmd.collisions == 1
+
+
+def test_respawn_counts_the_collision_and_keeps_flying_offboard_from_the_new_pose() -> None:
+    sim = Sim()
+    sim.airborne()
+    sim.offboard(forward=1.0)
+    sim.run(1.0)
+    sim.vehicle.pos, sim.vehicle.vel = [-3.0, 2.0, 1.2], [0.0, 0.0, 0.0]  # the simulation put it back
+    sim.cmd.respawn(sim.now, sim.vehicle.obs())
+    sim.run(1.0)
+    assert sim.texts.count(respawn_text(1)) == 1 and COLLISION_TEXT not in sim.texts
+    assert respawn_text(1) != COLLISION_TEXT  # what uav-oa fly ends a flight on
+    assert sim.cmd.collisions == 1 and sim.cmd.respawns == 1
+    assert sim.cmd.armed and not sim.cmd.crashed and sim.cmd.mode is FlightMode.OFFBOARD
+    assert sim.vehicle.pos[0] == pytest.approx(-2.0, abs=0.05)  # 1 m/s forward (east) on from where it was put
+    assert sim.cmd.set_mode(sim.now, FlightMode.HOLD) is Result.ACCEPTED
+    sim.vehicle.pos, sim.vehicle.vel = [5.0, 5.0, 1.2], [0.0, 0.0, 0.0]
+    sim.cmd.respawn(sim.now, sim.vehicle.obs())
+    sim.run(2.0)
+    assert sim.texts.count(respawn_text(2)) == 1 and sim.cmd.collisions == 2
+    assert math.hypot(sim.vehicle.pos[0] - 5.0, sim.vehicle.pos[1] - 5.0) < 0.05  # Hold holds the new point
 
 
 def test_posctl_holds_like_hold() -> None:

@@ -38,7 +38,9 @@ Rules (PX4's, with the figures used here)
   ``action.reboot()``, or a restart), when falling disarmed, or in OFFBOARD without a stream.
   Disarming in the air is refused unless forced (``param2 = 21196``); a forced disarm cuts the motors.
 * **Collision** (:meth:`Commander.collision`): the vehicle announces :data:`COLLISION_TEXT`
-  once, cuts its motors (it falls to the floor) and stays crashed.
+  once, cuts its motors (it falls to the floor) and stays crashed.  A simulation can put the vehicle
+  back in the air instead (:meth:`Commander.respawn`, ``uav-oa sitl --on-collision respawn``): counted
+  as a collision, announced as :func:`respawn_text`, still armed and in its mode.
 
 Every event goes to :attr:`Commander.events` as an :class:`Event` that the vehicle sends as
 STATUSTEXT.
@@ -79,12 +81,20 @@ __all__ = [
     "body_to_world_velocity",
     "decode_custom_mode",
     "encode_custom_mode",
+    "respawn_text",
     "world_to_body_velocity",
     "wrap_pi",
 ]
 
 COLLISION_TEXT = "Collision detected: vehicle crashed"
 """The one STATUSTEXT a collision produces (the plugin counts collisions by this exact text)."""
+
+
+def respawn_text(collision: int) -> str:
+    """The STATUSTEXT of a respawn after the ``collision``-th collision: deliberately not :data:`COLLISION_TEXT`,
+    so a client that ends its flight on a crash (``uav-oa fly``) flies on; no real PX4 sends it."""
+    return f"Respawned after collision {collision} (simulation)"
+
 
 DISARM_FORCE_MAGIC = 21196
 """``COMPONENT_ARM_DISARM`` param2 that forces a disarm in the air (as in PX4)."""
@@ -656,6 +666,8 @@ class Commander:
         self.detector = LandDetector(land_time_s=self.config.land_detect_s)
         self.collisions = 0
         """Collisions since the vehicle started (a reboot does not clear the count)."""
+        self.respawns = 0
+        """Collisions the vehicle was put back in the air after (:meth:`respawn`), since it started."""
         self.reset(0.0, None)
 
     # ---- lifecycle ----------------------------------------------------------------------
@@ -878,6 +890,16 @@ class Commander:
         self.armed_at = None
         self.failsafe = None
         return True
+
+    def respawn(self, now: float, obs: Observation) -> None:
+        """The vehicle hit something and the simulation has put it back at ``obs`` (in the air, at rest): the
+        collision is counted and announced as :func:`respawn_text`; it stays armed, in its mode (offboard keeps
+        flying the streamed setpoints), with its home; Hold, Land and RTL re-capture their point there."""
+        self.collisions += 1
+        self.respawns += 1
+        self._last_obs = obs
+        self._capture_hold(obs)
+        self._event(now, respawn_text(self.collisions), Severity.WARNING)
 
     def reboot(self, now: float) -> Result:
         """PREFLIGHT_REBOOT: allowed only disarmed; the caller re-places the vehicle and calls :meth:`reset`."""

@@ -45,6 +45,7 @@ def connection_help(vehicle: SitlVehicle) -> list[str]:
     lines = [
         f"SITL vehicle up: world {world}, seed {cfg.seed}, speedup {cfg.speedup:g}x, "
         f"start ({x:.2f}, {y:.2f}) yaw {math.degrees(yaw):.0f} deg (ENU)",
+        f"  Battery {cfg.battery.cells}S {cfg.battery.capacity_ah:g} Ah; on collision: {cfg.on_collision}",
         f"  MAVSDK (offboard API): udpin://0.0.0.0:{cfg.api_port}"
         f"   (vehicle sends from :{ports.get('api')} to {cfg.remote_host}:{cfg.api_port})",
     ]

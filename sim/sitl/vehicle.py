@@ -72,6 +72,10 @@ The world steps at ``physics_rate_hz`` (50 Hz) of simulated time, paced by
 ``SimulatedWorld.advance(command, dt, rng)`` flies it: the same controller path as the gym
 environment.  A collision (``distance_to_obstacle(position) <= DRONE_RADIUS_M`` while airborne) is
 announced once with :data:`sim.sitl.px4.COLLISION_TEXT` and the motors stop (see :mod:`sim.sitl.px4`).
+With ``SitlConfig.on_collision = "respawn"`` an armed vehicle is put back instead, so a long flight outlives
+its crashes: at rest, at its height, at the start pose (else a clear pose drawn from the spawn region),
+still armed, in its mode, with its battery; announced as :func:`sim.sitl.px4.respawn_text` and counted
+(:attr:`SitlVehicle.respawns`).
 Which timers speed up and which of MAVSDK's stay wall-clock: :mod:`sim.sitl.clock`.
 
 Camera hook
@@ -107,7 +111,7 @@ from flight.reward import DRONE_RADIUS_M
 from sim.battery import Battery, BatteryConfig
 from sim.dynamics import DynamicsConfig, VehicleState
 from sim.raycast import render_rgbd
-from sim.scene import World
+from sim.scene import Region, World
 from sim.simworld import SimulatedWorld
 from sim.sitl.clock import SimClock
 from sim.sitl.estimator import EstimatorConfig, EstimatorOffset
@@ -171,6 +175,13 @@ GCS_LINK_RATES_HZ: tuple[tuple[str, float], ...] = (
     ("HOME_POSITION", 0.5),
 )
 """Default streams of the ground-station link (PX4 'normal'-like), Hz of wall time."""
+
+ON_COLLISION = ("crash", "respawn")
+"""What a collision does (:attr:`SitlConfig.on_collision`)."""
+RESPAWN_MIN_HEIGHT_M = 0.3
+"""A respawn puts the vehicle at least this high (CG above the floor): a crash low down still respawns airborne."""
+RESPAWN_DRAWS = 200
+"""Poses drawn from the spawn region when the start pose is not clear (a person standing on it)."""
 
 MAX_STREAM_RATE_HZ = 200.0
 """Fastest rate SET_MESSAGE_INTERVAL may ask for (faster requests are clamped)."""
@@ -284,6 +295,10 @@ class SitlConfig:
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     """How the local frame it reports differs from the world, as PX4's does (:mod:`sim.sitl.estimator`);
     ``EstimatorConfig.exact()`` for none."""
+    on_collision: str = "crash"
+    """``crash``: PX4's way, the motors stop and the vehicle stays down until a reboot.  ``respawn`` (a simulation
+    feature, for flights longer than the controller survives): an armed vehicle is put back in the air, clear of
+    obstacles, and flies on (see the module docstring)."""
 
     def __post_init__(self) -> None:
         if not (isinstance(self.speedup, int | float) and math.isfinite(self.speedup) and 0.01 <= self.speedup <= 100):
@@ -314,6 +329,8 @@ class SitlConfig:
                 raise ConfigError(f"SitlConfig.params: bad parameter {name}={value!r}")
         if self.start_pose is not None and not all(math.isfinite(v) for v in self.start_pose):
             raise ConfigError(f"SitlConfig.start_pose must be finite, got {self.start_pose!r}")
+        if self.on_collision not in ON_COLLISION:
+            raise ConfigError(f"SitlConfig.on_collision must be one of {ON_COLLISION}, got {self.on_collision!r}")
 
 
 @dataclass(frozen=True)
@@ -329,6 +346,8 @@ class VehicleSnapshot:
     landed_state: LandedState
     crashed: bool
     collisions: int
+    respawns: int
+    """Collisions the vehicle was put back in the air after (``on_collision = "respawn"``)."""
     battery_voltage_v: float
     battery_current_a: float
     battery_remaining: float
@@ -499,6 +518,7 @@ class SitlVehicle:
         self._sim_t = 0.0
         self._rng = np.random.default_rng(self.config.seed)
         self._start_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self._spawn: Region | None = None
         self._reboot_pending = False
         self._error: BaseException | None = None
         self.stats: dict[str, int] = {
@@ -534,6 +554,7 @@ class SitlVehicle:
             raise RuntimeError("a SitlVehicle starts once; make a new one to run again")
         cfg = self.config
         world = resolve_world(cfg.world)
+        self._spawn = world.spawn
         self._world = SimulatedWorld(world, cfg.camera, cfg.dynamics)
         try:
             self._world.reset_people(self._rng)
@@ -644,6 +665,11 @@ class SitlVehicle:
     def collisions(self) -> int:
         """Collisions since start (each announced once with :data:`COLLISION_TEXT`)."""
         return self.snapshot.collisions
+
+    @property
+    def respawns(self) -> int:
+        """Collisions since start that the vehicle was respawned after (each announced with ``respawn_text``)."""
+        return self.snapshot.respawns
 
     @property
     def sim_time(self) -> float:
@@ -807,7 +833,7 @@ class SitlVehicle:
         if not state.on_ground and not self._commander.crashed:
             d = world.distance_to_obstacle(state.position)
             if d <= DRONE_RADIUS_M:
-                self._commander.collision(self._sim_t)
+                state = self._collided(state)
         self._after_change(state)
         if self._listeners:
             snap = self._snapshot
@@ -830,6 +856,7 @@ class SitlVehicle:
             landed_state=c.landed_state,
             crashed=c.crashed,
             collisions=c.collisions,
+            respawns=c.respawns,
             battery_voltage_v=b.voltage_v,
             battery_current_a=b.current_a,
             battery_remaining=b.remaining,
@@ -844,6 +871,33 @@ class SitlVehicle:
             for link in self._links:
                 link.send(link.mav.statustext_encode(int(ev.severity), text))
             log.info("[%.2f] %s", ev.time_s, ev.text)
+
+    def _collided(self, state: VehicleState) -> VehicleState:
+        """A crash, or with ``on_collision = "respawn"`` an armed vehicle put back clear of obstacles (a disarmed
+        one, falling, would only fall again; no clear pose at all: a crash).  The state to fly on from."""
+        if self.config.on_collision == "respawn" and self._commander.armed:
+            height = max(state.position[2], RESPAWN_MIN_HEIGHT_M)
+            pose = self._respawn_pose(height)
+            if pose is not None:
+                assert self._world is not None
+                placed = self._world.place_drone(pose, height, airborne=True)
+                self._commander.respawn(self._sim_t, self._observation(placed))
+                return placed
+        self._commander.collision(self._sim_t)
+        return state
+
+    def _respawn_pose(self, height: float) -> tuple[float, float, float] | None:
+        """The start pose if it has ``spawn_clearance_m`` of room at ``height`` now, else the first clear draw from
+        the world's spawn region (deterministic in the seed), else None."""
+        world, region = self._world, self._spawn
+        assert world is not None and region is not None
+        x, y, yaw = self._start_pose
+        for _ in range(1 + RESPAWN_DRAWS):
+            if world.distance_to_obstacle((x, y, height)) >= self.config.spawn_clearance_m:
+                return x, y, yaw
+            x, y = float(self._rng.uniform(*region.x)), float(self._rng.uniform(*region.y))
+            yaw = float(self._rng.uniform(*region.yaw))
+        return None
 
     def _do_reboot(self) -> None:
         """Back to the start pose on the floor: disarmed, no crash, battery full (params kept)."""
