@@ -9,6 +9,7 @@ import struct
 import pytest
 
 from flight.actions import VelocityCommand
+from flight.frames import enu_to_level_frd, level_frd_to_enu
 from sim.sitl.clock import FakeClock, SimClock
 from sim.sitl.px4 import (
     COLLISION_TEXT,
@@ -26,11 +27,9 @@ from sim.sitl.px4 import (
     Result,
     SetpointKind,
     SetpointStream,
-    body_to_world_velocity,
     decode_custom_mode,
     encode_custom_mode,
     respawn_text,
-    world_to_body_velocity,
 )
 
 GROUND_Z = 0.12
@@ -56,7 +55,7 @@ class FakeVehicle:
     def step(self, control: Control, dt: float) -> None:
         if control.motors_armed:
             c = control.command
-            ve, vn, vu = body_to_world_velocity(c.forward_m_s, c.right_m_s, c.down_m_s, self.yaw)
+            ve, vn, vu = level_frd_to_enu(c.forward_m_s, c.right_m_s, c.down_m_s, self.yaw)
             self.yaw = math.remainder(self.yaw - math.radians(c.yawspeed_deg_s) * dt, 2 * math.pi)
         else:
             ve, vn, vu = 0.0, 0.0, (-2.0 if self.pos[2] > GROUND_Z else 0.0)
@@ -226,12 +225,12 @@ def test_land_detector_hysteresis() -> None:
 
 def test_frames_and_yaw_sign() -> None:
     # facing north (ENU yaw 90 deg): forward is +y, right is +x (east)
-    ve, vn, vu = body_to_world_velocity(1.0, 0.0, 0.0, math.pi / 2)
+    ve, vn, vu = level_frd_to_enu(1.0, 0.0, 0.0, math.pi / 2)
     assert (ve, vn, vu) == pytest.approx((0.0, 1.0, 0.0), abs=1e-12)
-    ve, vn, vu = body_to_world_velocity(0.0, 1.0, 0.5, math.pi / 2)
+    ve, vn, vu = level_frd_to_enu(0.0, 1.0, 0.5, math.pi / 2)
     assert (ve, vn, vu) == pytest.approx((1.0, 0.0, -0.5), abs=1e-12)
     for yaw in (-2.0, 0.3, 3.0):
-        assert world_to_body_velocity(*body_to_world_velocity(0.3, -0.7, 0.2, yaw), yaw) == pytest.approx(
+        assert enu_to_level_frd(*level_frd_to_enu(0.3, -0.7, 0.2, yaw), yaw) == pytest.approx(
             (0.3, -0.7, 0.2)
         )
 

@@ -55,6 +55,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 from flight.actions import VelocityCommand
+from flight.frames import enu_to_level_frd, wrap_pi
 
 __all__ = [
     "COLLISION_TEXT",
@@ -78,12 +79,9 @@ __all__ = [
     "SetpointKind",
     "SetpointStream",
     "Severity",
-    "body_to_world_velocity",
     "decode_custom_mode",
     "encode_custom_mode",
     "respawn_text",
-    "world_to_body_velocity",
-    "wrap_pi",
 ]
 
 COLLISION_TEXT = "Collision detected: vehicle crashed"
@@ -506,23 +504,6 @@ class OffboardSetpoint:
     """Yaw rate, positive clockwise seen from above (NED), or None."""
     yaw_ned_rad: float | None = None
     """Yaw (heading, NED) to hold, or None."""
-
-
-def wrap_pi(angle: float) -> float:
-    """Angle wrapped into [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
-
-
-def world_to_body_velocity(ve: float, vn: float, vu: float, yaw: float) -> tuple[float, float, float]:
-    """ENU velocity -> (forward, right, down) in the heading-aligned level frame of yaw ``yaw`` (ENU)."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    return ve * c + vn * s, ve * s - vn * c, -vu
-
-
-def body_to_world_velocity(forward: float, right: float, down: float, yaw: float) -> tuple[float, float, float]:
-    """Inverse of :func:`world_to_body_velocity`: (ve, vn, vu)."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    return forward * c + right * s, forward * s - right * c, -down
 
 
 def _clamp(v: float, lo: float, hi: float) -> float:
@@ -1064,7 +1045,7 @@ class Commander:
         ve, vn = _limit_norm(ve, vn, self._xy_limit(cfg.hold_max_xy_m_s if max_xy is None else max_xy))
         up_limit = cfg.hold_max_z_m_s if max_up is None else max_up
         vu = _clamp(cfg.hold_gain_z_per_s * (z - pz), -cfg.hold_max_z_m_s, up_limit)
-        fwd, right, down = world_to_body_velocity(ve, vn, vu, obs.yaw)
+        fwd, right, down = enu_to_level_frd(ve, vn, vu, obs.yaw)
         return VelocityCommand(fwd, right, down, self._yaw_hold(obs.yaw, yaw))
 
     def _yaw_hold(self, yaw_now: float, yaw_target: float | None) -> float:
@@ -1089,7 +1070,7 @@ class Commander:
         if sp.kind is SetpointKind.LOCAL_VELOCITY:
             vn, ve, vd = sp.values
             ve, vn = _limit_norm(ve, vn, vmax)
-            fwd, right, down = world_to_body_velocity(ve, vn, -vd, obs.yaw)
+            fwd, right, down = enu_to_level_frd(ve, vn, -vd, obs.yaw)
             return VelocityCommand(fwd, right, down, yawspeed)
         # LOCAL_POSITION: local NED position -> world ENU target
         n, e, d = sp.values

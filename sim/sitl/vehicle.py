@@ -107,6 +107,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from flight.camera import CameraModel
 from flight.errors import ConfigError
+from flight.frames import quaternion_from_euler
 from flight.reward import DRONE_RADIUS_M
 from sim.battery import Battery, BatteryConfig
 from sim.dynamics import DynamicsConfig, VehicleState
@@ -471,19 +472,6 @@ def _clip_int(v: float, lo: int, hi: int) -> int:
     if not math.isfinite(v):
         return 0
     return int(min(hi, max(lo, round(v))))
-
-
-def _quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
-    """(w, x, y, z) of the ZYX (yaw, pitch, roll) rotation body FRD -> NED."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return (
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-    )
 
 
 class SitlVehicle:
@@ -1294,7 +1282,7 @@ class SitlVehicle:
         if msg_id == M.MAVLINK_MSG_ID_ATTITUDE:
             return mav.attitude_encode(t_ms, s.roll, s.pitch, yaw_ned, p, q, r)
         if msg_id == M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
-            w, qx, qy, qz = _quaternion(s.roll, s.pitch, yaw_ned)
+            w, qx, qy, qz = quaternion_from_euler(s.roll, s.pitch, yaw_ned)  # body FRD -> NED
             return mav.attitude_quaternion_encode(t_ms, w, qx, qy, qz, p, q, r, [0.0, 0.0, 0.0, 0.0])
         if msg_id == M.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
             return mav.local_position_ned_encode(t_ms, y, x, -z, vn, ve, -vu)
