@@ -160,9 +160,12 @@ def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--stop-file", type=Path, default=None, help="land when this file appears")
     p.add_argument("--seed", type=int, default=None, help="seed of the random policy")
     p.add_argument("--bag", type=Path, default=None,
-                   help="the flight's ROS 2 bag (MCAP) folder, which must not exist yet "
-                        "(default: uav-oa-flights/<date>-<time>)")
+                   help="the flight's ROS 2 bag (MCAP) folder, which must not exist yet; it is created once the "
+                        "vehicle is connected (default: uav-oa-flights/<date>-<time>)")
     p.add_argument("--no-bag", action="store_true", help="record no bag")
+    from gcs_plugin.cli_options import add_record_argument
+
+    add_record_argument(p)
     p.add_argument("--json", action="store_true", help="print the flight summary as one JSON line")
     _add_console_options(p)
 
@@ -181,7 +184,14 @@ def _add_console_options(p: argparse.ArgumentParser) -> None:
 
 
 def _add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    from gcs_plugin.cli_options import DEMO_API_PORT, DEMO_DURATION_S, DEMO_OUT, DEMO_VIDEO_PORT, DEMO_WORLD
+    from gcs_plugin.cli_options import (
+        DEMO_API_PORT,
+        DEMO_DURATION_S,
+        DEMO_OUT,
+        DEMO_VIDEO_PORT,
+        DEMO_WORLD,
+        add_record_argument,
+    )
 
     p = sub.add_parser(
         "demo",
@@ -202,6 +212,7 @@ def _add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--api-port", type=int, default=DEMO_API_PORT, help="UDP port of the MAVSDK link")
     p.add_argument("--video-port", type=int, default=DEMO_VIDEO_PORT, help="UDP port of the JPEG camera stream")
     _add_backend_option(p)
+    add_record_argument(p)
     p.add_argument("--json", action="store_true", help="print the summary as one JSON line")
     _add_console_options(p)
 
@@ -369,7 +380,8 @@ def _dispatch(args: argparse.Namespace) -> int:
 
         dcfg = DemoConfig(world=args.world, policy=args.policy, checkpoint=args.checkpoint, duration_s=args.duration,
                           out=args.out, seed=args.seed, view=args.view, status=not args.quiet,
-                          api_port=args.api_port, video_port=args.video_port, backend=args.backend)
+                          api_port=args.api_port, video_port=args.video_port, backend=args.backend,
+                          record=args.record)
         return demo_main(dcfg, as_json=args.json)
     if args.command == "analyze":
         from gcs_plugin.analysis.cli import main_analyze
@@ -483,6 +495,7 @@ def _run_fly(args: argparse.Namespace) -> int:
         depth_checkpoint=args.depth_checkpoint, backend=args.backend, duration_s=args.duration,
         commands=CommandConfig(altitude_m=args.altitude), stop_file=args.stop_file, seed=args.seed,
         bag=_flight_bag(args), supervisor=SupervisorConfig(max_flight_time_s=args.max_flight_time),
+        record=args.record,
     )
     stop = threading.Event()
     restore = install_signal_stop(stop)
@@ -497,6 +510,9 @@ def _run_fly(args: argparse.Namespace) -> int:
     else:
         for key in ("steps", "collisions", "distance_m", "latency_ms_p50", "latency_ms_p99", "end_reason", "landed"):
             print(f"{key}: {result[key]}")
+        if summary.bag is not None:
+            print(f"bag: {summary.bag} ({summary.bag_mb} MB, {summary.bag_mb_per_min} MB per minute, "
+                  f"--record {summary.record})")
     if summary.end_reason == PILOT_TOOK_OVER:  # the pilot's flight now: nothing of ours failed
         if not summary.landed:
             print("uav-oa: the pilot has the vehicle; it was still armed when recording stopped", file=sys.stderr)

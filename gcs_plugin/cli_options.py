@@ -34,3 +34,18 @@ def add_bench_pipeline_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--reference-seconds", type=float, default=2.0, help="time spent timing the baseline")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", action="store_true", help="one JSON line")
+
+
+RECORD_CHOICES = ("full", "light", "no-images")
+"""``--record``'s profiles (:data:`gcs_plugin.flight_log.RECORD_PROFILES` defines them)."""
+RECORD_HELP = (
+    "what the bag keeps of the images; cost per minute of avoidance (docs/performance.md): full = every camera "
+    "frame (JPEG) and every decision's depth (float metres), ~105 MB/min; light = only the camera frames decided on "
+    "and one depth image a second (millimetres), ~12 MB/min, still read by uav-oa analyze and its --replay; "
+    "no-images = telemetry, commands and events only, ~1.5 MB/min (default: %(default)s)"
+)
+
+
+def add_record_argument(parser: argparse.ArgumentParser) -> None:
+    """``--record`` of ``uav-oa fly`` and ``uav-oa demo``."""
+    parser.add_argument("--record", choices=RECORD_CHOICES, default="full", help=RECORD_HELP)

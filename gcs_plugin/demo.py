@@ -24,9 +24,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from gcs_plugin.cli_options import DEMO_API_PORT, DEMO_DURATION_S, DEMO_OUT, DEMO_VIDEO_PORT, DEMO_WORLD
+from gcs_plugin.cli_options import (
+    DEMO_API_PORT,
+    DEMO_DURATION_S,
+    DEMO_OUT,
+    DEMO_VIDEO_PORT,
+    DEMO_WORLD,
+    RECORD_CHOICES,
+)
 from gcs_plugin.controllers import NETWORK_POLICIES, POLICIES, make_controller, shipped_weights
 from gcs_plugin.errors import PluginError
+from gcs_plugin.folders import folder_problem
 from gcs_plugin.sitl_child import SitlChild, sitl_command
 from models.onnx_runtime import DEFAULT_BACKEND
 
@@ -65,6 +73,8 @@ class DemoConfig:
     """UDP port on 127.0.0.1 of the SITL's JPEG camera stream."""
     backend: str = DEFAULT_BACKEND
     """Runtime of the depth and control networks (:attr:`gcs_plugin.fly.FlyConfig.backend`)."""
+    record: str = "full"
+    """What the bag keeps of the images (:attr:`gcs_plugin.fly.FlyConfig.record`)."""
     sitl_ready_timeout_s: float = 120.0
     """Longest wait for the SITL child to say it is up."""
 
@@ -124,6 +134,8 @@ def preflight(cfg: DemoConfig) -> World:
 
     world = resolve_world(cfg.world)
     make_controller(cfg.policy, cfg.checkpoint, cfg.seed, backend=cfg.backend)  # a bad file fails here, not mid-air
+    if cfg.record not in RECORD_CHOICES:
+        raise ValueError(f"--record must be one of {', '.join(RECORD_CHOICES)}, got {cfg.record!r}")
     if cfg.api_port == cfg.video_port:
         raise ValueError(f"--api-port and --video-port must differ, both are {cfg.api_port}")
     check_port_free(cfg.api_port, "--api-port")
@@ -140,7 +152,7 @@ def fly_config(cfg: DemoConfig, bag: Path) -> FlyConfig:
         link=LinkConfig(url=f"udpin://127.0.0.1:{cfg.api_port}", connect_timeout_s=30.0),
         video_url=f"jpeg+udp://127.0.0.1:{cfg.video_port}",
         depth_source="predicted", policy=cfg.policy, checkpoint=cfg.checkpoint, duration_s=cfg.duration_s,
-        seed=cfg.seed, bag=bag, video_open_timeout_s=30.0, backend=cfg.backend,
+        seed=cfg.seed, bag=bag, video_open_timeout_s=30.0, backend=cfg.backend, record=cfg.record,
     )
 
 
@@ -170,13 +182,12 @@ def run_demo(cfg: DemoConfig) -> DemoResult:
 
     world = preflight(cfg)
     out = cfg.out if cfg.out is not None else default_out()
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise PluginError(f"--out {out}: cannot create the folder: {err}") from err
     bag = out / "flight"
     if bag.exists():
         raise PluginError(f"--out {out}: it already holds a bag ({bag}); choose another folder")
+    problem = folder_problem(out)
+    if problem is not None:  # created with the bag, once the vehicle is connected: a failed demo leaves none
+        raise PluginError(f"--out {out}: cannot create the folder: {problem}")
     stop = threading.Event()
     restore = install_signal_stop(stop)
     console = FlightConsole(status=cfg.status, view_dir=cfg.view)
@@ -225,6 +236,8 @@ def human_summary(result: DemoResult) -> list[str]:
         " (frame received -> command)",
         f"  end reason:  {s.end_reason or 'error'}",
         f"  bag:         {s.bag}   (uav-oa analyze {s.bag})",
+        f"  recording:   {_fmt(s.bag_mb, '.1f', ' MB')}, {_fmt(s.bag_mb_per_min, '.1f', ' MB per minute')}"
+        f" (--record {s.record})",
         f"  trajectory:  {result.trajectory_png or 'not drawn (no odometry in the bag)'}",
     ]
     if result.view_pngs:

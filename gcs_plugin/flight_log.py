@@ -1,7 +1,7 @@
 """What a flight writes into its bag: the adapter between the plugin's parts and the recorder.
 
-Everything here is called from the plugin's threads and never raises into them: a recorder
-problem costs the bag, not the flight.
+Everything after :meth:`FlightLog.open` is called from the plugin's threads and never raises into
+them: a recorder problem costs the bag, not the flight.
 
 The images are nearly all of a bag (measured in docs/performance.md, "Recording cost"): a ``full``
 recording keeps every camera frame (JPEG) and every decision's depth (float metres, 300 KB at
@@ -111,11 +111,6 @@ class FlightLog:
         self._last_depth: float | None = None
         self._last_camera_frame: Frame | None = None
 
-    @property
-    def opened(self) -> bool:
-        """True once :meth:`open` created the bag."""
-        return self._opened_at is not None
-
     def open(self) -> FlightLog:
         """Create the bag folder and write the events logged so far."""
         self.recorder.open()
@@ -139,13 +134,19 @@ class FlightLog:
         self.bytes_written = folder_bytes(self.path)
         log.info("bag %s: %s (--record %s)", self.path, self.cost_text(), self.profile_name)
 
+    def cost(self) -> tuple[float, float] | None:
+        """(MB on disk, MB per minute of recording) of the closed bag; None before :meth:`close` of an opened log."""
+        if self.bytes_written is None or self.recorded_s is None:
+            return None
+        mb = self.bytes_written / 1e6
+        return mb, mb / max(self.recorded_s, 1e-3) * 60.0
+
     def cost_text(self) -> str:
         """``"36.8 MB in 32 s, 69.0 MB per minute"`` of a closed bag ("" before)."""
-        if self.bytes_written is None or self.recorded_s is None:
+        cost = self.cost()
+        if cost is None or self.recorded_s is None:
             return ""
-        mb = self.bytes_written / 1e6
-        per_min = mb / self.recorded_s * 60.0 if self.recorded_s > 0 else 0.0
-        return f"{mb:.1f} MB in {self.recorded_s:.0f} s, {per_min:.1f} MB per minute"
+        return f"{cost[0]:.1f} MB in {self.recorded_s:.0f} s, {cost[1]:.1f} MB per minute"
 
     def _safe(self, what: str, fn: object, *args: object, **kw: object) -> None:
         try:

@@ -97,7 +97,9 @@ class FlyConfig:
     seed: int | None = None
     """Seed of the random policy."""
     bag: Path | None = None
-    """Where the flight's ROS 2 bag (MCAP) is written; None: no bag."""
+    """Where the flight's ROS 2 bag (MCAP) is written, created once the vehicle is connected; None: no bag."""
+    record: str = "full"
+    """What the bag keeps of the images: a :data:`gcs_plugin.flight_log.RECORD_PROFILES` name."""
 
 
 @dataclass
@@ -119,6 +121,13 @@ class FlightSummary:
     transitions: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     bag: str | None = None
+    """The bag folder, once it was created (the vehicle was connected)."""
+    bag_mb: float | None = None
+    """Megabytes the bag takes on disk."""
+    bag_mb_per_min: float | None = None
+    """... per minute of recording (connect to disarm)."""
+    record: str | None = None
+    """The recording profile (``--record``)."""
 
     def as_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -276,8 +285,7 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
     """Fly once; every exit path leaves the vehicle landed (or landing) and the threads stopped."""
     hk = hooks or FlightHooks()
     summary = FlightSummary()
-    flight_log = FlightLog(config.bag).open() if config.bag is not None else None
-    summary.bag = None if config.bag is None else str(config.bag)
+    flight_log = FlightLog(config.bag, profile=config.record) if config.bag is not None else None
     feed = _LiveFeed(hk.on_progress)
 
     def status(msg: str) -> None:
@@ -312,6 +320,9 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
         feed.set_state("connecting")
         async with VehicleLink(config.link) as link:
             feed.link = link
+            if flight_log is not None:  # the bag appears with a vehicle: a flight that never connected leaves none
+                flight_log.open()
+                summary.bag, summary.record = str(config.bag), config.record
 
             def on_text(text: str) -> None:
                 nonlocal collisions
@@ -342,9 +353,17 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
         if flight_log is not None:
             flight_log.event("stop", summary.end_reason or "error", time.monotonic())
             flight_log.close()
+            _bag_cost(flight_log, summary)
         summary.collisions = collisions
         summary.duration_s = time.monotonic() - t_start
     return summary
+
+
+def _bag_cost(flight_log: FlightLog, summary: FlightSummary) -> None:
+    """What the closed bag cost on disk, into the summary (nothing for a bag never created)."""
+    cost = flight_log.cost()
+    if cost is not None:
+        summary.bag_mb, summary.bag_mb_per_min = round(cost[0], 2), round(cost[1], 2)
 
 
 async def _fly_from_arming(link: VehicleLink, config: FlyConfig, hk: FlightHooks, summary: FlightSummary,

@@ -73,6 +73,7 @@ from ruamel.yaml import YAML
 from flight.actions import Action, VelocityCommand
 from gcs_plugin import topics
 from gcs_plugin.errors import PluginError
+from gcs_plugin.folders import folder_problem
 
 ROS_DISTRO_TYPES = Stores.ROS2_HUMBLE
 """Message definitions the recorder writes (and stores in the bag)."""
@@ -200,6 +201,13 @@ def world_to_body(vector: Sequence[float], roll: float, pitch: float, yaw: float
     )
 
 
+def depth_to_millimetres(depth_m: npt.NDArray[np.float32]) -> npt.NDArray[np.uint16]:
+    """Metres -> ``16UC1`` millimetres (little-endian): no return (inf, NaN, <= 0) and nearer than 1 mm are
+    0, farther than 65.535 m is clipped there."""
+    mm = np.nan_to_num(np.asarray(depth_m, dtype=np.float64) * 1000.0, nan=0.0, posinf=0.0, neginf=0.0)
+    return np.clip(np.rint(mm), 0, 65535).astype("<u2")
+
+
 # ---- the recorder --------------------------------------------------------------------------------
 class BagRecorder:
     """Records one flight into a segmented ROS 2 bag folder ``path`` (which must not exist yet).
@@ -233,6 +241,16 @@ class BagRecorder:
         self._mono_offset_ns = time.time_ns() - time.monotonic_ns()
 
     # -- lifecycle ---------------------------------------------------------------------------------
+    @staticmethod
+    def check_path(path: Path) -> None:
+        """RecorderError unless :meth:`open` could create the bag folder ``path``; creates nothing, so a
+        flight can refuse a bad ``--bag`` before it starts and still make the folder only when it connects."""
+        if path.exists():
+            raise RecorderError(f"{path} exists already: a bag is never overwritten")
+        problem = folder_problem(path)
+        if problem is not None:
+            raise RecorderError(f"cannot create the bag folder {path}: {problem}")
+
     def open(self) -> BagRecorder:
         """Create the bag folder and start the writer thread; fails whole (nothing left behind)."""
         if self._opened:
@@ -334,18 +352,23 @@ class BagRecorder:
         self._put(topics.CAMERA, log, msg, int(data.size))
 
     def record_depth(
-        self, depth_m: npt.ArrayLike, stamp_ns: int | None = None, *, log_time_ns: int | None = None
+        self, depth_m: npt.ArrayLike, stamp_ns: int | None = None, *, log_time_ns: int | None = None,
+        encoding: Literal["32FC1", "16UC1"] = "32FC1",
     ) -> None:
-        """A (H, W) depth image in metres as ``32FC1`` (``inf`` = no return), little-endian."""
+        """A (H, W) depth image in metres, little-endian: ``32FC1`` metres (``inf`` = no return) or, at half
+        the bytes, ``16UC1`` millimetres (REP 118: 0 = no return; 1 mm steps, at most 65.5 m)."""
         log = self._log_time(log_time_ns)
         depth = np.ascontiguousarray(depth_m, dtype="<f4")
         if depth.ndim != 2:
             raise ValueError(f"record_depth expects a (H, W) depth image, got shape {depth.shape}")
+        if encoding not in ("32FC1", "16UC1"):
+            raise ValueError(f"record_depth: encoding must be '32FC1' or '16UC1', got {encoding!r}")
         h, w = depth.shape
-        data = np.frombuffer(depth.tobytes(), dtype=np.uint8)
+        pixels = depth if encoding == "32FC1" else depth_to_millimetres(depth)
+        data = np.frombuffer(pixels.tobytes(), dtype=np.uint8)
         msg = self._types[topics.DEPTH.msgtype](
-            header=self._header(stamp_ns, log, topics.CAMERA_FRAME), height=h, width=w, encoding="32FC1",
-            is_bigendian=0, step=4 * w, data=data,
+            header=self._header(stamp_ns, log, topics.CAMERA_FRAME), height=h, width=w, encoding=encoding,
+            is_bigendian=0, step=pixels.itemsize * w, data=data,
         )
         self._put(topics.DEPTH, log, msg, int(data.size))
 

@@ -21,6 +21,7 @@ import numpy.typing as npt
 
 from flight.actions import Action
 from gcs_plugin.errors import PluginError
+from gcs_plugin.folders import folder_problem
 
 if TYPE_CHECKING:
     from gcs_plugin.pipeline import DecisionRecord
@@ -191,11 +192,11 @@ class SnapshotWriter:
         self.errors = 0
 
     def start(self) -> SnapshotWriter:
-        """Create the folder (a clear error if it cannot be) and start the writer thread."""
-        try:
-            self.folder.mkdir(parents=True, exist_ok=True)
-        except OSError as err:
-            raise PluginError(f"--view {self.folder}: cannot create the folder: {err}") from err
+        """Check the folder could be created (a clear error if not) and start the writer thread; the folder
+        itself appears with the first snapshot, so a flight that never got to decide leaves none."""
+        problem = folder_problem(self.folder)
+        if problem is not None:
+            raise PluginError(f"--view {self.folder}: cannot create the folder: {problem}")
         self._thread = threading.Thread(target=self._loop, name="view-snapshots", daemon=True)
         self._thread.start()
         return self
@@ -240,6 +241,7 @@ class SnapshotWriter:
                 img = compose_view(r.frame.image, r.perceived.depth_m, r.decision.q_values, r.decision.attention,
                                    r.decision.action, f"t {job.elapsed_s:5.1f} s   frame {r.frame.seq}   "
                                    f"latency {r.latency_s * 1e3:.0f} ms")
+                self.folder.mkdir(parents=True, exist_ok=True)
                 if not cv2.imwrite(str(path), cv2.cvtColor(img, cv2.COLOR_RGB2BGR)):
                     raise OSError(f"cv2.imwrite could not write {path}")
                 self.written.append(path)

@@ -166,12 +166,12 @@ def run(cfg: ViewConfig) -> dict[str, Any]:
     import sim  # noqa: F401  (registers the ids)
     from sim.env import UavOAEnv
 
-    cfg.out.mkdir(parents=True, exist_ok=True)
     env = gymnasium.make("UavOA/World-v0", world=cfg.world)
     base: UavOAEnv = env.unwrapped  # type: ignore[assignment]
     try:
         flight = fly(env, cfg)
         files = []
+        cfg.out.mkdir(parents=True, exist_ok=True)  # only now: a world that fails to load leaves no folder
         map_path = cfg.out / "map.png"
         draw_map(base.world, flight, map_path, base.crowd.positions.copy())
         files.append(str(map_path))
