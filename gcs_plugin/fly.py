@@ -28,6 +28,7 @@ from flight.authority import Authority
 from flight.camera import CameraModel
 from flight.commands import CommandConfig
 from flight.metrics import energy_per_metre, path_length
+from flight.phases import FlightPhases, IllegalPhaseChangeError, Phase
 from flight.safety import Decision, SupervisorConfig, SupervisorInputs
 from gcs_plugin.controllers import Controller, make_controller
 from gcs_plugin.errors import LinkError, PilotTookOverError, PluginError
@@ -170,14 +171,27 @@ class _LiveFeed:
     def __init__(self, hook: Callable[[StatusFields], None] | None) -> None:
         self.hook = hook
         self.t0 = time.monotonic()
-        self.state = "starting"
+        self.phases = FlightPhases(Phase.VIDEO, self.t0)
         self.link: VehicleLink | None = None
         self.run: FlightRun | None = None
         self._fps = FpsMeter(window_s=1.0)
         self._failed = False
 
-    def set_state(self, state: str) -> None:
-        self.state = state
+    def go(self, phase: Phase) -> None:
+        """The flight moves to ``phase`` (checked against :data:`flight.phases.NEXT`). A move the table refuses
+        is a bug here, logged: bookkeeping never stands between the vehicle and its landing."""
+        try:
+            self.phases.go(phase, time.monotonic())
+        except IllegalPhaseChangeError as err:
+            log.error("%s", err)
+        self.push()
+
+    def end(self, *, pilot: bool, disarmed: bool) -> None:
+        """The flight's way out from the phase it stopped in (:meth:`FlightPhases.end`)."""
+        try:
+            self.phases.end(pilot=pilot, disarmed=disarmed, now=time.monotonic())
+        except IllegalPhaseChangeError as err:
+            log.error("%s", err)
         self.push()
 
     def push(self) -> None:
@@ -192,7 +206,7 @@ class _LiveFeed:
 
     def _fields(self) -> StatusFields:
         now = time.monotonic()
-        state, fps, latency, action, steps, battery = self.state, None, None, None, 0, None
+        state, fps, latency, action, steps, battery = self.phases.phase.value, None, None, None, 0, None
         if self.link is not None and self.link.snapshot.battery_remaining is not None:
             battery = 100.0 * self.link.snapshot.battery_remaining
         run = self.run
@@ -202,7 +216,7 @@ class _LiveFeed:
             if last is not None:
                 latency, action = last.latency_s * 1e3, last.decision.action.name
             steps = run.decisions.decisions
-            if state == "avoiding":
+            if self.phases.phase is Phase.AVOIDING:
                 state = _GATE_STATES.get(run.gate.decision, state)
         return StatusFields(state, now - self.t0, fps, latency, action, battery, steps)
 
@@ -305,7 +319,6 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
     fault: list[str] = []
     t_start = time.monotonic()
     try:
-        feed.set_state("video")
         status(f"video: waiting for the first frame from {source_url}")
         try:
             first = await asyncio.to_thread(source.wait_next, None, config.video_open_timeout_s)
@@ -317,7 +330,7 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
         except Exception as err:
             raise PluginError(f"video {source_url}: the first frame does not go through depth and observation: "
                               f"{err}") from err
-        feed.set_state("connecting")
+        feed.go(Phase.CONNECTING)
         async with VehicleLink(config.link) as link:
             feed.link = link
             if flight_log is not None:  # the bag appears with a vehicle: a flight that never connected leaves none
@@ -335,7 +348,7 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
             link.text_listeners.append(on_text)
             if flight_log is not None:  # odometry and battery from connect to disarm, landing included
                 link.telemetry_listeners.append(flight_log.on_telemetry)
-            feed.set_state("waiting")
+            feed.go(Phase.WAITING)
             status(f"connected to autopilot sysid {link.sysid}; waiting until healthy and armable")
             await link.wait_until(lambda s: s.health_ok and s.armable, config.ready_timeout_s,
                                   "health and armable", progress=status)
@@ -349,6 +362,8 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
             summary.landed = await _fly_from_arming(link, config, hk, summary, feed, status, controller, depth_fn,
                                                     source, flight_log, fault)
     finally:
+        if not feed.phases.phase.final:  # ended before arming (after it, _fly_from_arming ended the phases)
+            feed.end(pilot=False, disarmed=True)
         source.close()
         if flight_log is not None:
             flight_log.event("stop", summary.end_reason or "error", time.monotonic())
@@ -388,9 +403,9 @@ async def _fly_from_arming(link: VehicleLink, config: FlyConfig, hk: FlightHooks
         link.authority_listeners.append(lambda state, reason: flight_log.event(
             "state", reason, time.monotonic(), authority=state.value))
     try:
-        feed.set_state("arming")
+        feed.go(Phase.ARMING)
         await _arm_with_retries(link, config, status)
-        feed.set_state("taking off")
+        feed.go(Phase.TAKING_OFF)
         status(f"armed; taking off (take-off point at estimator z {link.snapshot.ground_z_m})")
         await link.takeoff()
         target = config.commands.altitude_m
@@ -457,6 +472,7 @@ async def _fly_from_arming(link: VehicleLink, config: FlyConfig, hk: FlightHooks
                                       on_transition=on_transition)
         run = FlightRun(link, perception, decisions, gate, supervisor)
         feed.run = run
+        feed.go(Phase.OFFBOARD)
         link.send_velocity(VelocityCommand.zero())
         await asyncio.sleep(0.7)  # PX4 wants a setpoint stream before OFFBOARD
         await link.start_offboard()
@@ -467,7 +483,7 @@ async def _fly_from_arming(link: VehicleLink, config: FlyConfig, hk: FlightHooks
         flight_start = time.monotonic()  # avoidance time counts once telemetry shows OFFBOARD
         if flight_log is not None:
             flight_log.measuring_energy = True  # Wh/m over the avoided path
-        feed.state = "avoiding"
+        feed.go(Phase.AVOIDING)
         status(f"offboard; avoiding with {controller.name} for {config.duration_s:g} s")
         decisions.start()
         supervisor.start()
@@ -494,17 +510,17 @@ async def _fly_from_arming(link: VehicleLink, config: FlyConfig, hk: FlightHooks
                 flight_log.setpoint(VelocityCommand.zero(), time.monotonic())  # _make_safe sends it now
         if pilot:
             summary.end_reason = PILOT_TOOK_OVER
-            feed.set_state("pilot")
+            feed.go(Phase.PILOT)
             status(f"{PILOT_TOOK_OVER}: {link.authority.reason}; the plugin sends nothing more and records "
                    "until the disarm")
             landed = await _record_until_disarm(link, hk.stop, status)
         else:
-            feed.set_state("landing")
+            feed.go(Phase.MAKING_SAFE)
             status(f"ending flight ({summary.end_reason or 'error'}): hold, land, disarm")
             landed = await _make_safe(link, offboard_started, config, status,
                                       already_landing=vehicle_told.is_set(),
                                       returning=returning.is_set() and vehicle_told.is_set())
-        feed.set_state("armed" if link.snapshot.armed else "landed")
+        feed.end(pilot=pilot, disarmed=not link.snapshot.armed)
         if decisions is not None:
             summary.steps = decisions.decisions
             lat = np.asarray(decisions.latencies) * 1e3

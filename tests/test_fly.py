@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from flight.actions import VelocityCommand
+from flight.phases import Phase
 from flight.safety import SupervisorConfig
 from gcs_plugin import topics
 from gcs_plugin.fly import FlightHooks, FlightRun, FlightSummary, FlyConfig, run_flight
@@ -70,9 +71,16 @@ def test_flies_forward_then_lands_and_disarms(tmp_path: Path) -> None:
     bag = tmp_path / "flight"
     with sitl(14780, 5780) as (vehicle, _stream):
         start = vehicle.state.position
-        summary = asyncio.run(run_flight(fly_config(14780, 5780, bag=bag)))
+        states: list[str] = []
+        hooks = FlightHooks(on_progress=lambda f: states.append(f.state) if f.state not in states[-1:] else None)
+        summary = asyncio.run(run_flight(fly_config(14780, 5780, bag=bag), hooks))
         end = vehicle.state.position
         assert summary.end_reason == "duration"
+        # the design's phases, in order (flight.phases), and the status line showed each; while avoiding it
+        # shows what the command gate does (hover until the first decision)
+        phases = [st for st in states if st in {p.value for p in Phase}]
+        assert phases == ["video", "connecting", "waiting", "arming", "taking off", "offboard", "avoiding",
+                          "landing", "landed"], states
         assert summary.steps >= 15  # 4 s at 0.2 s
         assert summary.collisions == 0
         assert not vehicle.armed and vehicle.state.on_ground
