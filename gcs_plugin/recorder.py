@@ -71,6 +71,7 @@ from rosbags.typesys import Stores, get_typestore
 from ruamel.yaml import YAML
 
 from flight.actions import Action, VelocityCommand
+from flight.frames import quaternion_from_euler, world_to_body
 from gcs_plugin import topics
 from gcs_plugin.errors import PluginError
 from gcs_plugin.folders import folder_problem
@@ -167,38 +168,6 @@ def command_to_flu(cmd: VelocityCommand) -> tuple[float, float, float, float]:
 def flu_to_command(vx: float, vy: float, vz: float, wz: float) -> VelocityCommand:
     """Inverse of :func:`command_to_flu`."""
     return VelocityCommand(float(vx), -float(vy), -float(vz), -math.degrees(float(wz)))
-
-
-def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
-    """``(x, y, z, w)`` of the FLU body in the ENU world for roll, pitch, yaw (rad, ZYX order)."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return (
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-        cr * cp * cy + sr * sp * sy,
-    )
-
-
-def world_to_body(vector: Sequence[float], roll: float, pitch: float, yaw: float) -> tuple[float, float, float]:
-    """An ENU world vector expressed in the FLU body frame (``R(roll, pitch, yaw)^T v``)."""
-    cr, sr = math.cos(roll), math.sin(roll)
-    cp, sp = math.cos(pitch), math.sin(pitch)
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    # R = Rz(yaw) Ry(pitch) Rx(roll); rows of R^T are the columns of R.
-    r = (
-        (cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr),
-        (sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr),
-        (-sp, cp * sr, cp * cr),
-    )
-    x, y, z = (float(v) for v in vector)
-    return (
-        r[0][0] * x + r[1][0] * y + r[2][0] * z,
-        r[0][1] * x + r[1][1] * y + r[2][1] * z,
-        r[0][2] * x + r[1][2] * y + r[2][2] * z,
-    )
 
 
 def depth_to_millimetres(depth_m: npt.NDArray[np.float32]) -> npt.NDArray[np.uint16]:
@@ -408,7 +377,7 @@ class BagRecorder:
         """
         log = self._log_time(log_time_ns)
         x, y, z = (float(v) for v in position_enu)
-        qx, qy, qz, qw = quaternion_from_euler(roll_rad, pitch_rad, yaw_rad)
+        qx, qy, qz, qw = quaternion_from_euler(roll_rad, pitch_rad, yaw_rad).xyzw()
         bvx, bvy, bvz = world_to_body(velocity_enu, roll_rad, pitch_rad, yaw_rad)
         wx, wy, wz = (float(v) for v in (angular_velocity_flu or (0.0, 0.0, 0.0)))
         ty = self._types

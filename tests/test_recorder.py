@@ -18,6 +18,7 @@ from cli_harness import read_bag
 from rosbags.highlevel import AnyReader
 
 from flight.actions import Action, VelocityCommand
+from flight.frames import quaternion_from_euler, world_to_body
 from gcs_plugin import topics
 from gcs_plugin.recorder import (
     BagRecorder,
@@ -25,8 +26,6 @@ from gcs_plugin.recorder import (
     RecorderError,
     command_to_flu,
     flu_to_command,
-    quaternion_from_euler,
-    world_to_body,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
