@@ -128,6 +128,20 @@ class _State:
     texts: deque[str] = field(default_factory=lambda: deque(maxlen=50))
 
 
+def _notify(listeners: list[Callable[..., None]], kind: str, *args: Any, failed: set[int] | None = None) -> None:
+    """Call every listener; one that raises is logged (once per listener where ``failed`` is kept) and never
+    reaches the telemetry stream or the flight that called it: a recorder problem costs the bag, not the link."""
+    for listener in list(listeners):
+        try:
+            listener(*args)
+        except Exception as err:
+            if failed is None or id(listener) not in failed:
+                if failed is not None:
+                    failed.add(id(listener))
+                log.warning("link: %s listener %r failed%s: %s", kind, listener,
+                            "" if failed is None else " (logged once)", err)
+
+
 class VehicleLink:
     """An async context manager: ``async with VehicleLink(cfg) as link: ...``."""
 
@@ -265,13 +279,7 @@ class VehicleLink:
             snap = self.snapshot
             if not snap.armed and math.isfinite(p.down_m):
                 self._ground.append((now, float(p.down_m)))
-            for listener in list(self.telemetry_listeners):
-                try:
-                    listener(snap)
-                except Exception as err:  # a recorder problem must not end the telemetry stream
-                    if id(listener) not in failed:
-                        failed.add(id(listener))
-                        log.warning("link: telemetry listener %r failed (logged once): %s", listener, err)
+            _notify(self.telemetry_listeners, "telemetry", snap, failed=failed)
 
         def battery(item: Any) -> None:
             pct = item.remaining_percent
@@ -288,8 +296,7 @@ class VehicleLink:
                 self._state.texts.append(msg)
                 self._state.snap = replace(self._state.snap, status_texts=tuple(self._state.texts))
             log.info("vehicle: %s", msg)
-            for listener in list(self.text_listeners):
-                listener(msg)
+            _notify(self.text_listeners, "status text", msg, failed=failed)
 
         subs: list[tuple[Callable[[], AsyncIterator[Any]], Callable[[Any], None]]] = [
             (t.subscribe_position_velocity_ned, pv),
@@ -327,11 +334,7 @@ class VehicleLink:
         z = recent[mid] if len(recent) % 2 else 0.5 * (recent[mid - 1] + recent[mid])
         self._update(ground_z_m=z)
         log.info("link: take-off point at estimator z %.2f m (median of %d samples)", z, len(recent))
-        for listener in list(self.ground_listeners):
-            try:
-                listener(z, len(recent))
-            except Exception as err:
-                log.warning("link: ground listener failed: %s", err)
+        _notify(self.ground_listeners, "ground", z, len(recent))
         return z
 
     # ---- authority ----------------------------------------------------------------------------
@@ -345,11 +348,7 @@ class VehicleLink:
             reason = self.authority.reason
         if after is not before:
             (log.warning if after in (Authority.TAKEN, Authority.REFUSED) else log.info)("link: %s", reason)
-            for listener in list(self.authority_listeners):
-                try:
-                    listener(after, reason)
-                except Exception as err:
-                    log.warning("link: authority listener failed: %s", err)
+            _notify(self.authority_listeners, "authority", after, reason)
         return after
 
     @property
@@ -365,11 +364,7 @@ class VehicleLink:
         with self._authority_lock:
             self.authority.commanded(time.monotonic(), what, targets, allowed or set())
             reason = self.authority.reason
-        for listener in list(self.authority_listeners):
-            try:
-                listener(Authority.PENDING, reason)
-            except Exception as err:
-                log.warning("link: authority listener failed: %s", err)
+        _notify(self.authority_listeners, "authority", Authority.PENDING, reason)
 
     def telemetry_age(self, now: float | None = None) -> float | None:
         """Seconds since the newest position telemetry (None before the first)."""

@@ -22,6 +22,15 @@ def test_link_flies_the_sitl_vehicle_from_another_thread() -> None:
         async def flight() -> tuple[float, float]:
             async with VehicleLink(LinkConfig(url=f"udpin://0.0.0.0:{PORT}", connect_timeout_s=10)) as link:
                 assert link.sysid == 1
+
+                def broken(*_args: object) -> None:
+                    raise RuntimeError("a listener's own bug")
+
+                # a listener that raises costs only itself: the ones after it and the streams go on
+                link.text_listeners.append(broken)
+                link.text_listeners.append(texts.append)
+                link.telemetry_listeners.append(broken)
+                link.telemetry_listeners.append(lambda snap: samples.append(snap.position_time))
                 await link.wait_until(lambda s: s.armable and s.home_ok, 10, "armable")
                 assert (await link.get_param("MIS_TAKEOFF_ALT")) == pytest.approx(2.5)
                 await link.set_takeoff_altitude(1.2)
@@ -46,8 +55,12 @@ def test_link_flies_the_sitl_vehicle_from_another_thread() -> None:
                 await link.wait_until(lambda s: not s.armed, 30, "disarm after landing")
                 return (end[0] - start[0], end[1] - start[1])
 
+        texts: list[str] = []
+        samples: list[float | None] = []
         dx, dy = asyncio.run(flight())
         assert (dx**2 + dy**2) ** 0.5 > 1.2  # ~2 m at 1 m/s after the acceleration
+        assert "Armed by external command" in texts, texts
+        assert len(samples) > 50
 
 
 def test_no_autopilot_is_a_clear_error() -> None:
