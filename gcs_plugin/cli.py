@@ -607,13 +607,14 @@ def _run_cosim(args: argparse.Namespace) -> int:
 def _user_error(err: BaseException) -> bool:
     """A bad input the user can fix (one ``uav-oa: error:`` line), not a bug. The error classes are imported
     here, on the error path: importing them up front would load torch for every ``--help``."""
+    from bags.errors import BagError
     from flight.errors import FlightError
     from gcs_plugin.errors import PluginError
     from models.control.errors import ControlError
     from models.depth.errors import DepthError
     from sim.errors import SimError
 
-    return isinstance(err, (FlightError, SimError, PluginError, DepthError, ControlError, ValueError,
+    return isinstance(err, (BagError, FlightError, SimError, PluginError, DepthError, ControlError, ValueError,
                             FileNotFoundError))
 
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gcs_plugin.analysis.reader import read_bag
+from bags.reader import read_bag
 from gcs_plugin.analysis.series import FlightData, load_flight
 from sim.scene import World
 from sim.view import Flight, draw_map

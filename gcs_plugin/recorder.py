@@ -21,7 +21,7 @@ recorder therefore writes the bag in **segments**, the standard ROS 2 split-bag 
 A segment is closed every ``segment_s`` seconds (and at ``segment_bytes``), so after a SIGKILL
 ``AnyReader`` reads the folder up to at most ``segment_s`` plus the queue before the kill. The open
 segment's complete chunks are also flushed every ``flush_interval_s`` (MCAP only), and
-``uav-oa analyze`` salvages them (:mod:`gcs_plugin.analysis.salvage`), so it loses only the last
+``uav-oa analyze`` salvages them (:mod:`bags.salvage`), so it loses only the last
 fraction of a second. ``metadata.yaml`` exists from the start (empty), so even a flight killed in its
 first segment leaves a readable (empty) bag.
 

@@ -18,7 +18,7 @@ from gcs_plugin.analysis.errors import AnalysisError
 from gcs_plugin.analysis.names import KINDS, POLICIES
 
 if TYPE_CHECKING:
-    from gcs_plugin.analysis.reader import FlightBag
+    from bags.reader import Bag
 
 PROG = "uav-oa analyze"
 
@@ -65,7 +65,7 @@ def _times(text: str | None) -> list[float] | None:
 
 
 def _analyze(
-    bag: FlightBag, args: argparse.Namespace, overrides: dict[str, str], prepared: dict[str, Any]
+    bag: Bag, args: argparse.Namespace, overrides: dict[str, str], prepared: dict[str, Any]
 ) -> dict[str, Any]:
     from gcs_plugin.analysis.metrics import compute
     from gcs_plugin.analysis.report import summary
@@ -154,12 +154,13 @@ def main_analyze(args: argparse.Namespace) -> int:
 
 
 def _main(args: argparse.Namespace) -> int:
+    from bags.kinds import parse_topic_overrides
+    from bags.reader import read_bag
     from gcs_plugin.analysis import report
-    from gcs_plugin.analysis.reader import parse_topic_overrides, read_bag
 
     overrides = parse_topic_overrides(args.topic)
     if args.list:
-        def lst(bag: FlightBag) -> tuple[str, list[str], list[str]]:
+        def lst(bag: Bag) -> tuple[str, list[str], list[str]]:
             text = report.listing(bag.name, bag.summaries(), bag.start_ns, bag.end_ns)
             return text, bag.finish(), list(bag.warnings)
 

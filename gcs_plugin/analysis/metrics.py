@@ -35,9 +35,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from bags import topics
 from flight.actions import Action
 from flight.metrics import WobbleConfig, energy_per_metre, path_length, wobble_count
-from gcs_plugin import topics
 from gcs_plugin.analysis.series import F64, I64, FlightData
 
 YAW_RATE_EDGES_DEG_S = (-180.0, -90.0, -60.0, -30.0, -15.0, -5.0, 5.0, 15.0, 30.0, 60.0, 90.0, 180.0)

@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-KINDS = (
-    "camera", "depth", "command", "velocity", "odometry", "pose", "altitude", "battery",
-    "action", "q_values", "attention", "events", "state",
-)
-"""What a topic can be used as (``--topic KIND=NAME``)."""
+from bags.kinds import KINDS
+
+__all__ = ["BASELINES", "KINDS", "NETWORKS", "POLICIES"]
 
 BASELINES = ("straight", "random")
 NETWORKS = ("dqn", "d3qn", "drqn", "darqn")

@@ -20,12 +20,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from bags.images import decode_image, stamp_ns
+from bags.reader import Bag
 from flight.actions import Action
 from gcs_plugin.analysis.errors import AnalysisError
 from gcs_plugin.analysis.metrics import speeds
-from gcs_plugin.analysis.reader import FlightBag
 from gcs_plugin.analysis.replay import DepthFn
-from gcs_plugin.analysis.series import F32, U8, FlightData, decode_depth, decode_image, iter_frames, stamp_ns
+from gcs_plugin.analysis.series import F32, U8, FlightData, decode_depth, iter_frames
 
 ACTION_COLOURS = {Action.STRAIGHT: "tab:blue", Action.LEFT: "tab:green", Action.RIGHT: "tab:red"}
 
@@ -129,7 +130,7 @@ def q_attention(data: FlightData, path: Path) -> Path | None:
 
 
 def frame_strip(
-    bag: FlightBag, data: FlightData, path: Path, times_s: Sequence[float] | None = None,
+    bag: Bag, data: FlightData, path: Path, times_s: Sequence[float] | None = None,
     depth_fn: DepthFn | None = None, count: int = 5,
 ) -> Path | None:
     """Camera frames at ``times_s`` (default: ``count`` evenly spaced) over their depth."""
@@ -168,7 +169,7 @@ def frame_strip(
 
 
 def _depths_for(
-    bag: FlightBag, data: FlightData, frames: dict[int, tuple[int, U8]], depth_fn: DepthFn | None
+    bag: Bag, data: FlightData, frames: dict[int, tuple[int, U8]], depth_fn: DepthFn | None
 ) -> dict[int, F32]:
     if depth_fn is not None:
         return {i: np.asarray(depth_fn(rgb), dtype=np.float32) for i, (_, rgb) in frames.items()}
@@ -188,7 +189,7 @@ def _depths_for(
 
 
 def write_plots(
-    bag: FlightBag, data: FlightData, folder: Path, times_s: Sequence[float] | None = None,
+    bag: Bag, data: FlightData, folder: Path, times_s: Sequence[float] | None = None,
     depth_fn: DepthFn | None = None,
 ) -> list[Path]:
     """Every plot the bag allows into ``folder`` (created); the paths written."""

@@ -33,14 +33,15 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from bags.images import decode_image, stamp_ns
+from bags.reader import Bag
 from flight.actions import Action
 from flight.commands import CommandConfig
 from flight.observation import HISTORY_LENGTH, History, ObservationConfig, depth_to_observation
 from flight.policy import make_baseline
 from gcs_plugin.analysis.errors import AnalysisError
 from gcs_plugin.analysis.names import BASELINES, NETWORKS, POLICIES
-from gcs_plugin.analysis.reader import FlightBag
-from gcs_plugin.analysis.series import F32, U8, FlightData, decode_depth, decode_image, iter_frames, stamp_ns
+from gcs_plugin.analysis.series import F32, U8, FlightData, decode_depth, iter_frames
 
 DepthFn = Callable[[U8], F32]
 """A depth source: RGB uint8 (H, W, 3) -> metric depth float32 (H, W) (inf = no return)."""
@@ -171,7 +172,7 @@ def frame_indices(data: FlightData, decisions: Iterable[Decision]) -> list[int]:
 
 # ---- the replay ------------------------------------------------------------------------------------
 def replay(
-    bag: FlightBag,
+    bag: Bag,
     data: FlightData,
     depth: DepthFn | FrameDepthFn,
     controller: Controller,
@@ -240,7 +241,7 @@ def _progress(total: int, enabled: bool) -> Any:
 
 
 # ---- depth sources ---------------------------------------------------------------------------------
-def recorded_depth(bag: FlightBag, data: FlightData) -> FrameDepthFn:
+def recorded_depth(bag: Bag, data: FlightData) -> FrameDepthFn:
     """The bag's own depth topic as a depth source: the depth frame with the camera frame's stamp (ours),
     else the newest depth frame at that stamp."""
     topic = data.kinds.get("depth")

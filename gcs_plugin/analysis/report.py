@@ -20,9 +20,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from bags.reader import TopicSummary
 from gcs_plugin.analysis.errors import AnalysisError
 from gcs_plugin.analysis.metrics import BagMetrics
-from gcs_plugin.analysis.reader import TopicSummary
 from gcs_plugin.analysis.replay import ReplayResult
 from gcs_plugin.analysis.series import FlightData
 

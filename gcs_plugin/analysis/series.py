@@ -15,14 +15,15 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
-import cv2
 import numpy as np
 import numpy.typing as npt
 
+from bags import topics
+from bags.images import stamp_ns
+from bags.kinds import find_kinds
+from bags.reader import Bag
 from flight.actions import Action
 from flight.frames import Quaternion, rotate, yaw_from_quaternion
-from gcs_plugin import topics
-from gcs_plugin.analysis.reader import FlightBag, find_kinds
 
 F64 = npt.NDArray[np.float64]
 I64 = npt.NDArray[np.int64]
@@ -114,36 +115,6 @@ class FlightData:
 
 
 # ---- message helpers ------------------------------------------------------------------------------
-def stamp_ns(msg: Any) -> int:
-    """``header.stamp`` in ns (0 when the message has no header)."""
-    header = getattr(msg, "header", None)
-    if header is None:
-        return 0
-    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
-
-
-def decode_image(msg: Any) -> U8:
-    """A ``sensor_msgs/Image`` or ``CompressedImage`` as RGB uint8 (H, W, 3); ValueError if it is not one."""
-    if hasattr(msg, "format"):
-        img = cv2.imdecode(np.asarray(msg.data, dtype=np.uint8), cv2.IMREAD_COLOR)
-        if img is None:
-            raise ValueError(f"compressed image ({msg.format}) does not decode")
-        return np.ascontiguousarray(img[:, :, ::-1])
-    enc = str(msg.encoding).lower()
-    h, w = int(msg.height), int(msg.width)
-    data = np.asarray(msg.data, dtype=np.uint8)
-    channels = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "8uc1": 1, "8uc3": 3}.get(enc)
-    if channels is None:
-        raise ValueError(f"image encoding {msg.encoding!r} is not a colour image")
-    step = int(msg.step) or w * channels
-    rows = data[: h * step].reshape(h, step)[:, : w * channels].reshape(h, w, channels)
-    if channels == 1:
-        return np.repeat(rows, 3, axis=2)
-    if enc.startswith("bgr"):
-        return np.ascontiguousarray(rows[:, :, 2::-1])
-    return np.ascontiguousarray(rows[:, :, :3])
-
-
 def decode_depth(msg: Any) -> F32:
     """A depth ``sensor_msgs/Image`` as float32 metres (H, W); no return (0 or NaN) -> ``inf``."""
     enc = str(msg.encoding).upper().removeprefix("TYPE_")
@@ -177,7 +148,7 @@ def _twist(msg: Any) -> Any:
 
 
 # ---- extraction -----------------------------------------------------------------------------------
-def load_flight(bag: FlightBag, overrides: dict[str, str] | None = None) -> FlightData:
+def load_flight(bag: Bag, overrides: dict[str, str] | None = None) -> FlightData:
     """Read every series analysis uses from an open bag."""
     kinds = find_kinds(bag, overrides)
     data = FlightData(
@@ -270,7 +241,7 @@ def load_flight(bag: FlightBag, overrides: dict[str, str] | None = None) -> Flig
     return data
 
 
-def _load_arming(bag: FlightBag, kinds: dict[str, str], data: FlightData) -> None:
+def _load_arming(bag: Bag, kinds: dict[str, str], data: FlightData) -> None:
     """Arming changes and the take-off point: our events first, else the MAVROS state topic."""
     t: list[int] = []
     armed: list[bool] = []
@@ -297,7 +268,7 @@ def _load_arming(bag: FlightBag, kinds: dict[str, str], data: FlightData) -> Non
     data.armed_source = source
 
 
-def _load_motion(bag: FlightBag, kinds: dict[str, str], data: FlightData) -> None:
+def _load_motion(bag: Bag, kinds: dict[str, str], data: FlightData) -> None:
     t: list[int] = []
     pos: list[tuple[float, float, float]] = []
     yaw: list[float] = []
@@ -340,7 +311,7 @@ def _load_motion(bag: FlightBag, kinds: dict[str, str], data: FlightData) -> Non
     data.angular_z = np.asarray(wz, np.float64)
 
 
-def iter_frames(bag: FlightBag, topic: str) -> Iterator[tuple[int, int, Any]]:
+def iter_frames(bag: Bag, topic: str) -> Iterator[tuple[int, int, Any]]:
     """``(log_time_ns, header_stamp_ns, message)`` of a camera topic; decode with :func:`decode_image`."""
     for ts, msg in bag.messages(topic):
         yield ts, stamp_ns(msg), msg

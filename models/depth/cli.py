@@ -219,8 +219,8 @@ def add_depth_group(sub: _Sub) -> None:
     ev.add_argument("--out", type=Path, default=None, help="default runs/depth/eval (with --real runs/depth/real-eval)")
     ev.add_argument("--real", nargs="+", metavar="SOURCE", default=None,
                     help="score real RGB-D pairs instead: [KIND:]PATH[,KEY=VALUE]..., e.g. "
-                         "tum:DIR,scale=1000,intrinsics=615,615,319.5,239.5 or pairs:DIR,intrinsics=... "
-                         "(docs/depth.md#real-images)")
+                         "tum:DIR,scale=1000,intrinsics=615,615,319.5,239.5, pairs:DIR,intrinsics=... or "
+                         "bag:FLIGHT.bag (a ROS 1/2 bag with colour, depth and CameraInfo; docs/depth.md#real-images)")
     ev.add_argument("--real-view", choices=("embed", "squash"), default="embed",
                     help="--real: map each image into the network's camera with its intrinsics (embed, default) or "
                          "squash it to the input as depth predict does")

@@ -2,8 +2,8 @@
 
 A source is typed as ``[KIND:]PATH[,KEY=VALUE]...`` (:mod:`~models.depth.real.spec`), e.g.
 ``tum:data/office,scale=1000,intrinsics=615,615,319.5,239.5``; kinds (:data:`~models.depth.real.kinds.KINDS`):
-``tum`` (:mod:`~models.depth.real.tum`) and ``pairs`` (:mod:`~models.depth.real.pairs`). Every source
-yields :class:`~models.depth.real.source.RealPair` (RGB, metres with a validity mask, intrinsics), which
-:func:`~models.depth.real.mapping.network_pair` turns into the network's square input as the simulated
-export stores it.
+``tum`` (:mod:`~models.depth.real.tum`), ``pairs`` (:mod:`~models.depth.real.pairs`) and ``bag`` (a ROS 1 / 2
+bag, :mod:`~models.depth.real.bag`). Every source yields :class:`~models.depth.real.source.RealPair` (RGB,
+metres with a validity mask, intrinsics), which :func:`~models.depth.real.mapping.network_pair` turns into
+the network's square input as the simulated export stores it.
 """

@@ -1,4 +1,4 @@
-"""Raw 16-bit sensor depth -> metres with a validity mask (no file access).
+"""Raw sensor depth (16-bit units, or float metres) -> metres with a validity mask (no file access).
 
 A sensor writes 0 where it has no measurement and saturates at 65535; readings outside its range
 are noise too. All of them are masked (NaN in the metres, False in the mask), never read as far.
@@ -25,3 +25,14 @@ def decode_depth(
     metres = r.astype(np.float32) / np.float32(units_per_m)
     valid = (r != NO_MEASUREMENT) & (r != SATURATED) & (metres >= range_m[0]) & (metres <= range_m[1])
     return np.where(valid, metres, np.float32(np.nan)).astype(np.float32), valid
+
+
+def mask_metres(
+    metres: npt.ArrayLike, range_m: tuple[float, float] = DEFAULT_RANGE_M
+) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.bool_]]:
+    """Float depth already in metres (a 32FC1 image) -> ``(depth_m, valid)`` as :func:`decode_depth` gives:
+    NaN, infinite, zero or negative readings and those outside ``range_m`` are masked."""
+    m = np.asarray(metres, dtype=np.float32)
+    with np.errstate(invalid="ignore"):
+        valid = np.isfinite(m) & (m > 0) & (m >= range_m[0]) & (m <= range_m[1])
+    return np.where(valid, m, np.float32(np.nan)).astype(np.float32), valid

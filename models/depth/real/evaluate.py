@@ -96,7 +96,7 @@ def _notes(cfg: RealEvalConfig, est: DepthEstimator, sources: Sequence[RealSourc
              "whose true depth is valid and 0.3-10 m, pixel-weighted; median scaling and the constant (the "
              "image's true median) per image, on the same pixels.", ""]
     for src in sources:
-        intr = src.options.intrinsics
+        intr = src.intrinsics
         lines.append(f"- {src.name}: {src.kind}:{src.root}, {len(src)} pairs, depth {src.options.units_per_m:g} "
                      f"units/m, fx={intr.fx:g} fy={intr.fy:g} cx={intr.cx:g} cy={intr.cy:g} ({intr.origin})")
     return lines

@@ -1,7 +1,7 @@
 """The registry of source kinds, and opening a source from its text (``[KIND:]PATH[,KEY=VALUE]...``).
 
-A new kind (a ROS bag, NYU's ``.mat``) is a :class:`~models.depth.real.source.SourceKind` in its own
-module, added to :data:`KINDS`; its reader yields :class:`~models.depth.real.source.RealPair` like the others.
+A new kind (NYU's ``.mat``, ...) is a :class:`~models.depth.real.source.SourceKind` in its own module,
+added to :data:`KINDS`; its reader yields :class:`~models.depth.real.source.RealPair` like the others.
 """
 
 from __future__ import annotations
@@ -10,18 +10,19 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from models.depth.errors import DepthDatasetError, DepthInputError
+from models.depth.real.bag import BAG
 from models.depth.real.pairs import PAIRS
 from models.depth.real.source import RealSource, SourceKind, parse_options
 from models.depth.real.spec import SourceSpec, parse_source
 from models.depth.real.tum import TUM
 
-KINDS: dict[str, SourceKind] = {k.name: k for k in (TUM, PAIRS)}
+KINDS: dict[str, SourceKind] = {k.name: k for k in (TUM, PAIRS, BAG)}
 
 
 def detect_kind(root: Path, kinds: dict[str, SourceKind] | None = None) -> SourceKind:
     """The one kind whose layout ``root`` has."""
     registry = KINDS if kinds is None else kinds
-    found = [k for k in registry.values() if k.detect(root)]
+    found = [k for k in registry.values() if (k.files or root.is_dir()) and k.detect(root)]
     if len(found) == 1:
         return found[0]
     if not found:
@@ -34,10 +35,14 @@ def detect_kind(root: Path, kinds: dict[str, SourceKind] | None = None) -> Sourc
 def open_spec(spec: SourceSpec) -> RealSource:
     """The source ``spec`` names (the folder's layout checked; no image read yet)."""
     root = Path(spec.path)
-    if not root.is_dir():
-        raise DepthDatasetError(f"{root}: no such folder (source {spec.text!r})")
-    kind = KINDS[spec.kind] if spec.kind is not None else detect_kind(root)
-    return kind.open(root, parse_options(spec, kind.name, kind.options, kind.default_scale))
+    named = KINDS[spec.kind] if spec.kind is not None else None
+    files = named.files if named is not None else any(k.files for k in KINDS.values())
+    if not (root.is_dir() or (files and root.is_file())):
+        what = "no such file or folder" if files else "no such folder"
+        raise DepthDatasetError(f"{root}: {what} (source {spec.text!r})")
+    kind = named if named is not None else detect_kind(root)
+    options = parse_options(spec, kind.name, kind.options, kind.default_scale, kind.camera_in_source)
+    return kind.open(root, options)
 
 
 def open_source(text: str) -> RealSource:

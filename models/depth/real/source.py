@@ -1,8 +1,8 @@
 """What every real RGB-D source gives: pairs of an RGB image, metric depth with a validity mask, and the camera.
 
-A kind of source (:class:`SourceKind`: ``tum``, ``pairs``; :mod:`models.depth.real.kinds` holds the
-registry) turns a folder and its options into a :class:`RealSource`, which reads its pairs lazily, one
-at a time, in a fixed order. The options every kind shares are parsed here (:func:`parse_options`).
+A kind of source (:class:`SourceKind`: ``tum``, ``pairs``, ``bag``; :mod:`models.depth.real.kinds` holds
+the registry) turns a folder (or a bag file) and its options into a :class:`RealSource`, which reads its
+pairs lazily, one at a time, in a fixed order. The options every kind shares are parsed here (:func:`parse_options`).
 """
 
 from __future__ import annotations
@@ -47,7 +47,8 @@ class SourceOptions:
 
     name: str
     units_per_m: float
-    intrinsics: Intrinsics
+    intrinsics: Intrinsics | None
+    """None only where the kind records its own camera (a bag's CameraInfo) and neither option was given."""
     range_m: tuple[float, float] = DEFAULT_RANGE_M
     extra: tuple[tuple[str, str], ...] = ()
     """A kind's own options, still as text."""
@@ -57,8 +58,10 @@ class SourceOptions:
         return dict(self.extra).get(key)
 
 
-def parse_options(spec: SourceSpec, kind: str, allowed: Sequence[str], default_scale: float) -> SourceOptions:
-    """Check and parse ``spec``'s options for ``kind`` (which accepts ``allowed`` besides the common ones)."""
+def parse_options(spec: SourceSpec, kind: str, allowed: Sequence[str], default_scale: float,
+                  camera_in_source: bool = False) -> SourceOptions:
+    """Check and parse ``spec``'s options for ``kind`` (which accepts ``allowed`` besides the common ones);
+    ``camera_in_source``: the kind reads its camera from the data, so intrinsics=/calib= may be left out."""
     where = f"source {spec.text!r}"
     known = (*COMMON_OPTIONS, *allowed)
     for key in spec.options:
@@ -70,10 +73,14 @@ def parse_options(spec: SourceSpec, kind: str, allowed: Sequence[str], default_s
         (units,) = parse_floats(o["scale"], 1, f"{where}: scale=")
         if not (math.isfinite(units) and units > 0):
             raise DepthInputError(f"{where}: scale= (depth units per metre) must be > 0, got {o['scale']!r}")
-    if ("intrinsics" in o) == ("calib" in o):
+    if ("intrinsics" in o) == ("calib" in o) and ("calib" in o or not camera_in_source):
         raise DepthInputError(f"{where}: give the camera as intrinsics=fx,fy,cx,cy or calib=FILE "
                               f"({'not both' if 'calib' in o else 'neither was given'})")
-    intr = parse_intrinsics(o["intrinsics"], f"{where}: ") if "intrinsics" in o else load_calib(o["calib"])
+    intr: Intrinsics | None = None
+    if "intrinsics" in o:
+        intr = parse_intrinsics(o["intrinsics"], f"{where}: ")
+    elif "calib" in o:
+        intr = load_calib(o["calib"])
     range_m = DEFAULT_RANGE_M
     if "range" in o:
         lo, hi = parse_floats(o["range"], 2, f"{where}: range=MIN,MAX")
@@ -96,6 +103,13 @@ class RealSource(ABC):
     def name(self) -> str:
         """The source's name in reports (``name=``, default the folder's name)."""
         return self.options.name
+
+    @property
+    def intrinsics(self) -> Intrinsics:
+        """The camera of every pair: ``intrinsics=`` or ``calib=`` (a bag source may read its own)."""
+        if self.options.intrinsics is None:
+            raise DepthInputError(f"{self.kind}:{self.root}: no camera (give intrinsics=fx,fy,cx,cy or calib=FILE)")
+        return self.options.intrinsics
 
     @abstractmethod
     def __len__(self) -> int:
@@ -135,9 +149,9 @@ class FileSource(RealSource):
         rgb = read_color(f.rgb)
         raw = read_depth(f.depth)
         check_same_size(rgb, raw, f.rgb, f.depth)
-        self.options.intrinsics.check_image(rgb.shape[1], rgb.shape[0], str(f.rgb))
+        self.intrinsics.check_image(rgb.shape[1], rgb.shape[0], str(f.rgb))
         depth_m, valid = decode_depth(raw, self.options.units_per_m, self.options.range_m)
-        return RealPair(f.name, rgb, depth_m, valid, self.options.intrinsics)
+        return RealPair(f.name, rgb, depth_m, valid, self.intrinsics)
 
 
 @dataclass(frozen=True)
@@ -152,6 +166,10 @@ class SourceKind:
     default_scale: float
     """Depth units per metre unless ``scale=`` says otherwise."""
     detect: Callable[[Path], bool]
-    """Whether a folder looks like this kind (for ``PATH`` without ``KIND:``)."""
+    """Whether a folder (or, with :attr:`files`, a file) looks like this kind (for ``PATH`` without ``KIND:``)."""
     open: Callable[[Path, SourceOptions], RealSource]
     """The folder and its parsed options -> the source (checks the layout, reads no image yet)."""
+    files: bool = False
+    """``PATH`` may be a file (a bag), not only a folder."""
+    camera_in_source: bool = False
+    """The data records the camera (a bag's CameraInfo): ``intrinsics=`` / ``calib=`` are optional overrides."""
