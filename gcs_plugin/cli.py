@@ -249,7 +249,16 @@ def _add_eval(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--world", nargs="+", default=[f"Env-{i}" for i in range(1, 7)],
                    help="test worlds (names or .toml paths)")
     p.add_argument("--episodes", type=int, default=200, help="episodes per policy and world")
-    p.add_argument("--seed", type=int, default=0, help="seed of the first episode's start (episode i: seed + i)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="evaluation seed: the start poses (episode i resets with seed * 1,000,000 + i)")
+    p.add_argument("--seeds", type=int, nargs="+", default=None, metavar="S",
+                   help="training seeds: the table per seed and across seeds, every seed on the same start poses "
+                        "(results/control_eval_seeds.*; docs/results.md)")
+    p.add_argument("--runs-root", type=Path, default=Path("runs/control"),
+                   help="with --seeds: a seed's weights are the newest checkpoint of "
+                        "<runs-root>/<algo>-seed<S>-stall50, unless the shipped file records that seed")
+    p.add_argument("--seed-run", action="append", default=[], metavar="ALGO:SEED=PATH",
+                   help="with --seeds: this run folder, checkpoint or .pt file is ALGO's weights for seed SEED")
     p.add_argument("--clean", action="store_true", help="clean depth instead of the paper's noisy depth")
     p.add_argument("--predicted-depth", action="store_true",
                    help="the shipped depth network on the rendered camera (what uav-oa fly flies on)")
@@ -302,6 +311,11 @@ def build_parser() -> argparse.ArgumentParser:
     ship.add_argument("--algo", choices=("dqn", "d3qn", "drqn", "darqn"), default=None,
                       help="refuse a checkpoint of another network")
     ship.add_argument("--out", type=Path, default=None, help="default: the package's models/weights/<algo>.pt")
+    pick = control_sub.add_parser("pick-seed", help="which training seed of each network ships, by the rule of "
+                                  "docs/training.md on the runs' training-world evaluations (never the test worlds)")
+    pick.add_argument("runs", type=Path, nargs="+", help="run folders, e.g. runs/control/*-stall50 (any networks)")
+    pick.add_argument("--last", type=int, default=5, help="evaluations averaged, the newest (default 5)")
+    pick.add_argument("--json", action="store_true", help="print the picks as one JSON line")
     from gcs_plugin.analysis.cli import add_analyze_parser
 
     add_analyze_parser(sub)
@@ -418,6 +432,14 @@ def _dispatch(args: argparse.Namespace) -> int:
                           checkpoints=checkpoints, energy=not args.no_energy, progress=not args.no_progress,
                           energy_episodes=_positive("energy-episodes", args.energy_episodes),
                           max_episode_steps=_positive("max-steps", args.max_steps))
+        if args.seeds is not None:
+            from models.evaluation.seeds import main as seeds_main
+
+            if checkpoints:
+                raise ValueError("--checkpoint names one set of weights; with --seeds use --seed-run ALGO:SEED=PATH")
+            return seeds_main(ecfg, args.seeds, args.runs_root, args.seed_run, args.out, as_json=args.json)
+        if args.seed_run:
+            raise ValueError("--seed-run needs --seeds")
         return eval_main(ecfg, args.out, as_json=args.json)
     if args.command == "bench" and args.bench_command == "control":
         import json
@@ -428,6 +450,10 @@ def _dispatch(args: argparse.Namespace) -> int:
                              updates=_positive("updates", args.updates))
         print(json.dumps(bres) if args.json else json.dumps(bres, indent=2))
         return 0
+    if args.command == "control" and args.control_command == "pick-seed":
+        from models.control.pick_seed import main as pick_main
+
+        return pick_main(args.runs, _positive("last", args.last), as_json=args.json)
     if args.command == "control" and args.control_command == "ship":
         import json
 

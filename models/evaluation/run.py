@@ -375,30 +375,33 @@ def preflight(cfg: EvalConfig) -> None:
         DepthEstimator.load(cfg.depth_checkpoint)
 
 
-def run(cfg: EvalConfig, out: Path) -> dict[str, Any]:
-    """Every shard (resuming finished ones), then the tables, the chart and the JSON."""
-    preflight(cfg)
-    tag = depth_tag(cfg)
+def shard_dir(cfg: EvalConfig, out: Path) -> Path:
+    """Where the shards of ``cfg``'s setting live: one folder per depth, start seed, episode count and step limit."""
     trunc = "" if cfg.max_episode_steps == 1000 else f"-max{cfg.max_episode_steps}"
-    shard_dir = out / "shards" / f"{tag}-seed{cfg.seed}-n{cfg.episodes}{trunc}"
+    return out / "shards" / f"{depth_tag(cfg)}-seed{cfg.seed}-n{cfg.episodes}{trunc}"
+
+
+def fly_shards(cfg: EvalConfig, folder: Path, label: str = "") -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """The steps shards and energy shards of ``cfg`` in ``folder``: finished ones read back, the rest flown and
+    written as each completes. ``label`` is added to the progress lines (``uav-oa eval --seeds`` names the seed)."""
     shards = []
     prints = {policy: fingerprint(policy, cfg) for policy in cfg.policies}  # hashes each weights file once
     for policy in cfg.policies:
         expected = prints[policy]
         for world in cfg.worlds:
-            path = shard_dir / f"{policy}__{world}.json"
+            path = folder / f"{policy}__{world}.json"
             done = _load_shard(path, expected, cfg.seed)
             if done is not None:
                 shards.append(done)
                 continue
-            print(f"eval: {policy} in {world} ({cfg.episodes} episodes)", file=sys.stderr)
+            print(f"eval: {policy}{label} in {world} ({cfg.episodes} episodes)", file=sys.stderr)
             shard = steps_shard(policy, world, cfg, expected)
             _atomic_json(shard, path)
             shards.append(shard)
     energy = []
     if cfg.energy:
         for policy in cfg.policies:
-            path = shard_dir / f"{policy}__Hallway-energy.json"
+            path = folder / f"{policy}__Hallway-energy.json"
             done = _load_shard(path, prints[policy], cfg.seed)
             if done is not None:
                 energy.append(done)
@@ -406,6 +409,13 @@ def run(cfg: EvalConfig, out: Path) -> dict[str, Any]:
             en = energy_shard(policy, cfg, prints[policy])
             _atomic_json(en, path)
             energy.append(en)
+    return shards, energy
+
+
+def run(cfg: EvalConfig, out: Path) -> dict[str, Any]:
+    """Every shard (resuming finished ones), then the tables, the chart and the JSON."""
+    preflight(cfg)
+    shards, energy = fly_shards(cfg, shard_dir(cfg, out))
     result = summarise(shards, energy, cfg)
     out.mkdir(parents=True, exist_ok=True)
     suffix = output_suffix(cfg)
