@@ -7,7 +7,7 @@ by default (the newest data matters most when a flight ends badly; ``drop="newes
 instead); every drop is counted per topic in :attr:`BagRecorder.stats`. ``record_*`` never blocks on
 the disk and never raises because of it: a writer failure is kept and raised by :meth:`close`.
 
-Robustness against a killed process (measured, see ``tests/test_recorder.py``): rosbags' MCAP writer
+Robustness against a killed process (measured, see ``tests/gcs_plugin/test_recorder.py``): rosbags' MCAP writer
 keeps the current chunk in memory and writes the summary, the footer and ``metadata.yaml`` only on close,
 so an MCAP file whose writer was killed is unreadable by rosbags (``File end magic is invalid``; without
 ``metadata.yaml`` the folder is not a bag at all). The sqlite3 writer commits only on close, too. The
@@ -29,7 +29,7 @@ Throughput (measured on this project's 2-core machine, writer thread and produce
 MCAP ~23,000 odometry msgs/s, ~24,000 17 KB JPEG frames/s (~420 MB/s), ~1,600 320x240 32FC1 depth
 frames/s (~500 MB/s); sqlite3 about half of that for images. A ``record_*`` call costs ~5 us (JPEG)
 to ~30 us (odometry) on the calling thread. A flight (30 fps camera + depth + the small topics, a few
-hundred messages/s) uses about 1 % of that; ``tests/test_recorder.py`` asserts > 1,000 msgs/s mixed.
+hundred messages/s) uses about 1 % of that; ``tests/gcs_plugin/test_recorder.py`` asserts > 1,000 msgs/s mixed.
 
 Closing: :meth:`close` (idempotent), leaving the ``with`` block (also on an exception), an ``atexit``
 hook (``RecorderConfig.close_at_exit``), and optionally a SIGTERM handler that turns SIGTERM into

@@ -445,7 +445,7 @@ SCENARIOS: dict[str, Callable[[WireTap], dict[str, Any]]] = {
     "straight_ulog": scenario_straight_ulog,
 }
 TEST_SCENARIOS = ("straight_then_pilot", "darqn_then_video_loss", "sigint")
-"""What tests/test_px4_firmware.py flies."""
+"""What tests/e2e/test_px4_firmware.py flies."""
 NOT_ARMABLE = "health and armable"
 """A stock SIH sometimes stays "Preflight Fail: horizontal velocity unstable" after a few landings: the
 scenario then runs again on a freshly booted PX4."""

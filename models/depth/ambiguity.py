@@ -3,7 +3,7 @@
 Our renderer's shading is Lambert under a directional light, and a texture is a function of the
 surface coordinates divided by its period. So a wall at distance ``d`` with period ``s`` renders the
 same image as the wall at ``k d`` with period ``k s`` (the scene scaled about the camera; checked in
-``tests/test_depth_ambiguity.py``), and a plain wall the same image at every distance. From one image,
+``tests/models/test_depth_ambiguity.py``), and a plain wall the same image at every distance. From one image,
 a textured wall therefore shows ``d / s`` and not ``d``; a plain one shows nothing of its distance.
 
 :func:`scale_ambiguity_ceiling` is the delta1 of the Bayes-optimal estimator under a one-wall,

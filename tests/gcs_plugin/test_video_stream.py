@@ -58,7 +58,7 @@ from sim.stream.jpeg_udp import (
 from sim.stream.rtp import RtpH264Streamer
 from sim.stream.stamped import embed_timestamp, read_timestamp
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 needs_ffmpeg = pytest.mark.skipif(shutil.which("ffmpeg") is None, reason="Debian's ffmpeg (with libx264) not installed")
 W, H = 320, 240
 

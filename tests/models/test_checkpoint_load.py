@@ -19,7 +19,7 @@ from models.control.trainer import load_policy
 from models.depth.errors import DepthCheckpointError
 from models.depth.estimator import DepthEstimator
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CLI = (sys.executable, "-m", "gcs_plugin.cli")
 NOT_LOADED = "it was not loaded"
 CODE = f"{builtins.open.__module__}.{builtins.open.__qualname__}"

@@ -28,7 +28,7 @@ from gcs_plugin.recorder import (
     flu_to_command,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 T0 = 1_750_000_000_000_000_000
 
 

@@ -18,7 +18,7 @@ from typing import Any
 
 import pytest
 
-HERE = Path(__file__).resolve().parent
+HERE = Path(__file__).resolve().parents[1]  # the tests folder, with px4_scenarios.py
 sys.path.insert(0, str(HERE))
 from px4_scenarios import PX4_ENV, TEST_SCENARIOS, find_px4  # noqa: E402
 
