@@ -9,7 +9,7 @@ a textured wall therefore shows ``d / s`` and not ``d``; a plain one shows nothi
 :func:`scale_ambiguity_ceiling` is the delta1 of the Bayes-optimal estimator under a one-wall,
 random-period model. It knows everything but the scale: each view's depth *shape*, the distribution
 of the views' depths (the split's own) and the period's (the world generator's,
-:data:`sim.generators.WALL_PERIOD_RANGE_M`). It picks the scale that most probably lies within the
+:data:`sim.worldgen.looks.WALL_PERIOD_RANGE_M`). It picks the scale that most probably lies within the
 delta threshold of the truth, and a view then scores 1 or 0 as a whole.
 :class:`models.depth.metrics.MetricAccumulator` collects the depths of a split's all-wall views
 (``ALL_WALL_SHARE``).
@@ -86,9 +86,9 @@ def scale_ambiguity_ceiling(
 def generator_wall_ceiling(view_depths_m: Sequence[float], weights: Sequence[float] | None = None) -> float:
     """:func:`scale_ambiguity_ceiling` under the world generator's walls of the default texture set (the
     test worlds Env-*, and the Depth-* worlds but Depth-09, whose walls are all plain):
-    :data:`sim.generators.WALL_TEXTURES`, :data:`~sim.generators.WALL_PERIOD_RANGE_M`; NaN for no views."""
-    from sim.generators import WALL_PERIOD_RANGE_M, WALL_TEXTURES
+    :data:`sim.worldgen.looks.WALL_TEXTURES`, :data:`~sim.worldgen.looks.WALL_PERIOD_RANGE_M`; NaN for no views."""
     from sim.scene import Texture
+    from sim.worldgen.looks import WALL_PERIOD_RANGE_M, WALL_TEXTURES
 
     if len(view_depths_m) == 0:
         return math.nan

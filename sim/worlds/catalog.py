@@ -30,9 +30,10 @@ from pathlib import Path
 from typing import Any
 
 from sim.errors import UnknownWorldError
-from sim.generators import floor_material, generate, with_name
 from sim.scene import World
 from sim.world_io import save_world
+from sim.worldgen import generate, with_name
+from sim.worldgen.looks import floor_material
 
 
 @dataclass(frozen=True)
@@ -40,7 +41,7 @@ class WorldSpec:
     """How one shipped world is made."""
 
     generator: str
-    """Name in :data:`sim.generators.GENERATORS`."""
+    """Name in :data:`sim.worldgen.GENERATORS`."""
     seed: int
     params: Mapping[str, Any] = field(default_factory=dict)
     """Keyword parameters of the generator."""
@@ -48,7 +49,7 @@ class WorldSpec:
     """``train``, ``test``, ``energy``, ``depth`` or ``shift``."""
 
     def build(self, name: str) -> World:
-        """Generate the world, named ``name``; a ``floor`` param (a :data:`sim.generators.FLOOR_NAMES`
+        """Generate the world, named ``name``; a ``floor`` param (a :data:`sim.worldgen.looks.FLOOR_NAMES`
         entry) replaces the drawn floor after generation, leaving layout and every other material as drawn."""
         params = dict(self.params)
         floor = params.pop("floor", None)

@@ -9,10 +9,10 @@ import pytest
 from flight.camera import CameraModel
 from models.depth.ambiguity import generator_wall_ceiling, scale_ambiguity_ceiling
 from models.depth.metrics import MetricAccumulator, depth_metrics
-from sim.generators import WALL_PERIOD_RANGE_M
 from sim.raycast import build_grid, render_rgbd
 from sim.scene import N_COLS, Box, Material, Texture, World, compile_primitives, light_array
 from sim.surfaces import FLOOR, WALL
+from sim.worldgen.looks import WALL_PERIOD_RANGE_M
 
 CAM = CameraModel().resized(96, 72)
 RAYS = CAM.ray_directions()
@@ -94,7 +94,7 @@ def test_ceiling_rejects_bad_input() -> None:
 def test_generator_wall_ceiling_uses_the_generators_walls() -> None:
     d = [0.5, 0.7, 1.0, 1.4, 2.0]
     plain = 1 / 5  # PLAIN is one of the five wall textures
-    assert WALL_PERIOD_RANGE_M == (0.3, 1.2)  # what the generator draws walls with (sim.generators.wall)
+    assert WALL_PERIOD_RANGE_M == (0.3, 1.2)  # what the generator draws walls with (sim.worldgen.looks.Look.wall)
     assert generator_wall_ceiling(d) == pytest.approx(scale_ambiguity_ceiling(d, (0.3, 1.2), plain))
     px = [100, 200, 300, 400, 500]
     assert generator_wall_ceiling(d, px) == pytest.approx(scale_ambiguity_ceiling(d, (0.3, 1.2), plain, weights=px))

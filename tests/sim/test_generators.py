@@ -8,22 +8,23 @@ from functools import cache
 import numpy as np
 import pytest
 
+from flight.commands import CommandConfig
+from flight.reward import DRONE_RADIUS_M
 from sim.errors import UnknownWorldError
-from sim.generators import (
-    DRONE_RADIUS_M,
+from sim.scene import SHIFT_TEXTURES, Box, Cylinder, Material, Sphere, World
+from sim.world_io import dump_world, load_world
+from sim.worldgen import GENERATORS, generate
+from sim.worldgen.clearance import (
     FLIGHT_BAND,
-    GENERATORS,
-    HORIZONTAL_KINDS,
+    FLIGHT_Z,
     SPAWN_CLEARANCE_M,
-    Rng,
     clearance,
     clearance_rows,
-    generate,
     spawn_points,
     world_rows,
 )
-from sim.scene import SHIFT_TEXTURES, Box, Cylinder, Material, Sphere, World
-from sim.world_io import dump_world, load_world
+from sim.worldgen.furniture import HORIZONTAL_KINDS
+from sim.worldgen.rng import Rng
 from sim.worlds.catalog import CATALOG, build_world, regenerate_all, world_names, world_path
 
 SMALL: dict[str, dict[str, object]] = {
@@ -98,6 +99,32 @@ def test_unknown_generator_and_parameter_are_value_errors() -> None:
         generate("room", 1, size=(3.0, 3.0), size_jitter=0.0)
 
 
+@pytest.mark.parametrize(
+    ("name", "params", "match"),
+    [
+        ("room", {"density": -1.0}, "room: density"),
+        ("room", {"size": (0.0, 5.0)}, "size must be positive"),
+        ("room", {"ceiling": 8.0}, "ceiling must be within"),
+        ("poles", {"radius": (0.3, 0.1)}, "poles: density"),
+        ("cafe", {"n_tables": -1}, "cafe: counts"),
+        ("hallway", {"min_passage": 0.0}, "hallway: n_obstacles"),
+        ("turns_hallway", {"turns": ("left", "up")}, "turns must be 'left' or 'right'"),
+        ("turns_hallway", {"goal_distance": 9.5}, "goal_distance"),
+        ("maze", {"cells": (1, 5)}, "maze: cells"),
+    ],
+)
+def test_every_layout_refuses_a_parameter_out_of_range(name: str, params: dict[str, object], match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        generate(name, 1, **params)
+
+
+def test_flight_band_is_around_the_commanded_altitude() -> None:
+    """The spawn check and the horizontal structures use the altitude the drone is commanded to hold."""
+    assert FLIGHT_BAND == (0.9, 1.5)
+    assert FLIGHT_Z == CommandConfig().altitude_m == 1.2
+    assert (FLIGHT_BAND[0] + FLIGHT_BAND[1]) / 2 == pytest.approx(FLIGHT_Z)
+
+
 def test_maze_plaza_opens_a_hall_at_the_spawn() -> None:
     plain = generate("maze", 5, cells=(6, 5))
     hall = generate("maze", 5, cells=(6, 5), plaza=3)
@@ -155,18 +182,18 @@ def test_catalog_holds_the_split() -> None:
 def test_depth_worlds_cover_every_flooring() -> None:
     """The depth network must see every floor a world can draw: each entry of the flooring table is the
     floor of some Depth-* world (same texture, colour within the draw's jitter)."""
-    from sim.generators import _FLOORS, FLOOR_NAMES
     from sim.world_io import load_world
+    from sim.worldgen.looks import FLOOR_NAMES, FLOORS
     from sim.worlds.catalog import world_path
 
     floors = [load_world(world_path(n)).floor for n in world_names("depth")]
-    for name, (color, texture, _scale) in zip(FLOOR_NAMES, _FLOORS, strict=True):
+    for name, (color, texture, _scale) in zip(FLOOR_NAMES, FLOORS, strict=True):
         assert any(f.texture == texture and max(abs(a - b) for a, b in zip(f.color, color, strict=True)) <= 0.05
                    for f in floors), f"no Depth-* world has the {name} floor"
 
 
 def test_floor_param_replaces_only_the_floor() -> None:
-    from sim.generators import floor_material
+    from sim.worldgen.looks import floor_material
     from sim.worlds.catalog import WorldSpec
 
     plain = WorldSpec("room", 225, {"size": (20.0, 16.0)}).build("a")
