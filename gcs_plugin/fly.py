@@ -33,11 +33,12 @@ from flight.safety import Decision, SupervisorConfig, SupervisorInputs
 from gcs_plugin.controllers import Controller, make_controller
 from gcs_plugin.errors import LinkError, PilotTookOverError, PluginError
 from gcs_plugin.flight_log import FlightLog
+from gcs_plugin.frame_checks import check_frame
 from gcs_plugin.link import LinkConfig, TelemetrySnapshot, VehicleLink
 from gcs_plugin.pipeline import CommandGate, DecisionLoop, DecisionRecord, DepthFn, Perception
 from gcs_plugin.status_line import FpsMeter, StatusFields
 from gcs_plugin.supervision import SupervisorThread
-from gcs_plugin.video import FrameSource, check_frame
+from gcs_plugin.video import FrameSource
 from models.onnx_runtime import DEFAULT_BACKEND
 
 log = logging.getLogger(__name__)

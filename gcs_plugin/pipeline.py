@@ -32,7 +32,8 @@ from flight.observation import History, ObservationConfig, depth_to_observation
 from flight.periodic import run_periodic
 from flight.safety import Decision as SafetyDecision
 from gcs_plugin.controllers import Controller, Decision
-from gcs_plugin.video import Frame, FrameSource, to_camera_model
+from gcs_plugin.frame_checks import to_camera_model
+from gcs_plugin.video import Frame, FrameSource
 from gcs_plugin.worker import Worker
 
 log = logging.getLogger(__name__)

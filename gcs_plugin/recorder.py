@@ -1,11 +1,12 @@
 """The flight recorder: a ROS 2 bag of every topic of :mod:`gcs_plugin.topics`, written off the flight loop.
 
 :class:`BagRecorder` is a context manager. Each ``record_*`` call builds a standard ROS 2 message (Humble
-definitions, stored in the bag) and puts it on a bounded queue; one background thread serializes and
-writes with rosbags' :class:`rosbags.rosbag2.Writer`. A full queue drops the **oldest** queued message
-by default (the newest data matters most when a flight ends badly; ``drop="newest"`` keeps the old ones
-instead); every drop is counted per topic in :attr:`BagRecorder.stats`. ``record_*`` never blocks on
-the disk and never raises because of it: a writer failure is kept and raised by :meth:`close`.
+definitions, stored in the bag; :mod:`gcs_plugin.ros_messages` builds them) and puts it on a bounded
+queue; one background thread serializes and writes with rosbags' :class:`rosbags.rosbag2.Writer`.
+A full queue drops the **oldest** queued message by default (the newest data matters most when a flight
+ends badly; ``drop="newest"`` keeps the old ones instead); every drop is counted per topic in
+:attr:`BagRecorder.stats`. ``record_*`` never blocks on the disk and never raises because of it: a
+writer failure is kept and raised by :meth:`close`.
 
 Robustness against a killed process (measured, see ``tests/gcs_plugin/test_recorder.py``): rosbags' MCAP writer
 keeps the current chunk in memory and writes the summary, the footer and ``metadata.yaml`` only on close,
@@ -64,27 +65,20 @@ from pathlib import Path
 from types import FrameType, TracebackType
 from typing import Any, Literal, NamedTuple
 
-import numpy as np
 import numpy.typing as npt
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import get_typestore
+from rosbags.typesys.store import Typestore
 from ruamel.yaml import YAML
 
 from flight.actions import Action, VelocityCommand
-from flight.frames import quaternion_from_euler, world_to_body
 from gcs_plugin import topics
 from gcs_plugin.errors import PluginError
 from gcs_plugin.folders import folder_problem
+from gcs_plugin.ros_messages import ROS_DISTRO_TYPES, FlightMessages
 
-ROS_DISTRO_TYPES = Stores.ROS2_HUMBLE
-"""Message definitions the recorder writes (and stores in the bag)."""
 BAG_VERSION: Literal[9] = 9
 """rosbag2 metadata version written."""
-
-_LEVELS = {"state": 0, "stop": 0, "warning": 1, "failsafe": 2, "collision": 2}
-"""Default ``DiagnosticStatus.level`` of each event kind (OK 0, WARN 1, ERROR 2)."""
-_STATUS_UNKNOWN, _STATUS_DISCHARGING, _STATUS_NOT_CHARGING = 0, 2, 3
-"""``sensor_msgs/BatteryState.POWER_SUPPLY_STATUS_*`` values."""
 
 
 class RecorderError(PluginError):
@@ -154,29 +148,6 @@ class _Item(NamedTuple):
     size: int
 
 
-# ---- pure conversions (also used by bag analysis) ------------------------------------------------
-def command_to_flu(cmd: VelocityCommand) -> tuple[float, float, float, float]:
-    """A MAVSDK body command (FRD, yaw speed deg/s, positive right) -> ROS FLU ``(vx, vy, vz, wz rad/s)``."""
-    return (
-        float(cmd.forward_m_s),
-        -float(cmd.right_m_s),
-        -float(cmd.down_m_s),
-        -math.radians(float(cmd.yawspeed_deg_s)),
-    )
-
-
-def flu_to_command(vx: float, vy: float, vz: float, wz: float) -> VelocityCommand:
-    """Inverse of :func:`command_to_flu`."""
-    return VelocityCommand(float(vx), -float(vy), -float(vz), -math.degrees(float(wz)))
-
-
-def depth_to_millimetres(depth_m: npt.NDArray[np.float32]) -> npt.NDArray[np.uint16]:
-    """Metres -> ``16UC1`` millimetres (little-endian): no return (inf, NaN, <= 0) and nearer than 1 mm are
-    0, farther than 65.535 m is clipped there."""
-    mm = np.nan_to_num(np.asarray(depth_m, dtype=np.float64) * 1000.0, nan=0.0, posinf=0.0, neginf=0.0)
-    return np.clip(np.rint(mm), 0, 65535).astype("<u2")
-
-
 # ---- the recorder --------------------------------------------------------------------------------
 class BagRecorder:
     """Records one flight into a segmented ROS 2 bag folder ``path`` (which must not exist yet).
@@ -189,7 +160,7 @@ class BagRecorder:
         self.path = Path(path)
         self.config = config or RecorderConfig()
         self._typestore = get_typestore(ROS_DISTRO_TYPES)
-        self._types = self._typestore.types
+        self._messages = FlightMessages(self._typestore)
         self._cond = threading.Condition()
         self._queue: collections.deque[_Item] = collections.deque()
         self._queue_bytes = 0
@@ -315,10 +286,8 @@ class BagRecorder:
     ) -> None:
         """A camera frame, already compressed (``fmt``: ``jpeg`` or ``png``), stamped with its receive time."""
         log = self._log_time(log_time_ns)
-        data = np.frombuffer(bytes(jpeg), dtype=np.uint8)
-        header = self._header(stamp_ns, log, topics.CAMERA_FRAME)
-        msg = self._types[topics.CAMERA.msgtype](header=header, format=fmt, data=data)
-        self._put(topics.CAMERA, log, msg, int(data.size))
+        msg = self._messages.camera(jpeg, self._stamp(stamp_ns, log), fmt)
+        self._put(topics.CAMERA, log, msg, int(msg.data.size))
 
     def record_depth(
         self, depth_m: npt.ArrayLike, stamp_ns: int | None = None, *, log_time_ns: int | None = None,
@@ -327,19 +296,8 @@ class BagRecorder:
         """A (H, W) depth image in metres, little-endian: ``32FC1`` metres (``inf`` = no return) or, at half
         the bytes, ``16UC1`` millimetres (REP 118: 0 = no return; 1 mm steps, at most 65.5 m)."""
         log = self._log_time(log_time_ns)
-        depth = np.ascontiguousarray(depth_m, dtype="<f4")
-        if depth.ndim != 2:
-            raise ValueError(f"record_depth expects a (H, W) depth image, got shape {depth.shape}")
-        if encoding not in ("32FC1", "16UC1"):
-            raise ValueError(f"record_depth: encoding must be '32FC1' or '16UC1', got {encoding!r}")
-        h, w = depth.shape
-        pixels = depth if encoding == "32FC1" else depth_to_millimetres(depth)
-        data = np.frombuffer(pixels.tobytes(), dtype=np.uint8)
-        msg = self._types[topics.DEPTH.msgtype](
-            header=self._header(stamp_ns, log, topics.CAMERA_FRAME), height=h, width=w, encoding=encoding,
-            is_bigendian=0, step=pixels.itemsize * w, data=data,
-        )
-        self._put(topics.DEPTH, log, msg, int(data.size))
+        msg = self._messages.depth(depth_m, self._stamp(stamp_ns, log), encoding)
+        self._put(topics.DEPTH, log, msg, int(msg.data.size))
 
     def record_command(
         self, command: VelocityCommand, frame_stamp_ns: int | None = None, *, log_time_ns: int | None = None
@@ -350,12 +308,7 @@ class BagRecorder:
         the send time, so their difference is the frame -> command latency.
         """
         log = self._log_time(log_time_ns)
-        vx, vy, vz, wz = command_to_flu(command)
-        msg = self._types[topics.CMD_VEL.msgtype](
-            header=self._header(frame_stamp_ns, log, topics.BODY_FRAME),
-            twist=self._twist(vx, vy, vz, 0.0, 0.0, wz),
-        )
-        self._put(topics.CMD_VEL, log, msg, 64)
+        self._put(topics.CMD_VEL, log, self._messages.command(command, self._stamp(frame_stamp_ns, log)), 64)
 
     def record_odometry(
         self,
@@ -376,24 +329,8 @@ class BagRecorder:
         east); ``angular_velocity_flu`` (rad/s) is optional (zeros).
         """
         log = self._log_time(log_time_ns)
-        x, y, z = (float(v) for v in position_enu)
-        qx, qy, qz, qw = quaternion_from_euler(roll_rad, pitch_rad, yaw_rad).xyzw()
-        bvx, bvy, bvz = world_to_body(velocity_enu, roll_rad, pitch_rad, yaw_rad)
-        wx, wy, wz = (float(v) for v in (angular_velocity_flu or (0.0, 0.0, 0.0)))
-        ty = self._types
-        pose = ty["geometry_msgs/msg/PoseWithCovariance"](
-            pose=ty["geometry_msgs/msg/Pose"](
-                position=ty["geometry_msgs/msg/Point"](x=x, y=y, z=z),
-                orientation=ty["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw),
-            ),
-            covariance=np.zeros(36, dtype=np.float64),
-        )
-        twist = ty["geometry_msgs/msg/TwistWithCovariance"](
-            twist=self._twist(bvx, bvy, bvz, wx, wy, wz), covariance=np.zeros(36, dtype=np.float64)
-        )
-        msg = ty[topics.ODOMETRY.msgtype](
-            header=self._header(stamp_ns, log, topics.ODOM_FRAME), child_frame_id=topics.BODY_FRAME, pose=pose,
-            twist=twist,
+        msg = self._messages.odometry(
+            position_enu, velocity_enu, yaw_rad, roll_rad, pitch_rad, self._stamp(stamp_ns, log), angular_velocity_flu
         )
         self._put(topics.ODOMETRY, log, msg, 700)
 
@@ -410,29 +347,13 @@ class BagRecorder:
         it is stored with the ROS sign (``current = -discharge_current_a``). ``remaining`` is 0..1 (NaN:
         unknown) and goes to ``percentage``. NaN voltage or current means "not measured"."""
         log = self._log_time(log_time_ns)
-        if math.isfinite(remaining) and not 0.0 <= remaining <= 1.0:
-            raise ValueError(f"record_battery: remaining must be a fraction in [0, 1] (or NaN), got {remaining}")
-        cls = self._types[topics.BATTERY.msgtype]
-        current = -float(discharge_current_a)
-        if math.isfinite(current):
-            status = _STATUS_DISCHARGING if current < 0 else _STATUS_NOT_CHARGING
-        else:
-            status = _STATUS_UNKNOWN
-        msg = cls(
-            header=self._header(stamp_ns, log, topics.BODY_FRAME), voltage=float(voltage_v), temperature=math.nan,
-            current=current, charge=math.nan, capacity=math.nan, design_capacity=math.nan,
-            percentage=float(remaining), power_supply_status=status,
-            power_supply_health=0, power_supply_technology=0, present=True,  # UNKNOWN, UNKNOWN
-            cell_voltage=np.zeros(0, dtype=np.float32), cell_temperature=np.zeros(0, dtype=np.float32),
-            location="", serial_number="",
-        )
+        msg = self._messages.battery(voltage_v, discharge_current_a, remaining, self._stamp(stamp_ns, log))
         self._put(topics.BATTERY, log, msg, 120)
 
     def record_action(self, action: Action | int, *, log_time_ns: int | None = None) -> None:
         """The chosen :class:`flight.Action` (its index; ``UInt8`` has no header: the log time is its time)."""
         log = self._log_time(log_time_ns)
-        msg = self._types[topics.ACTION.msgtype](data=int(Action(int(action))))
-        self._put(topics.ACTION, log, msg, 1)
+        self._put(topics.ACTION, log, self._messages.action(action), 1)
 
     def record_q_values(self, q_values: Sequence[float] | npt.ArrayLike, *, log_time_ns: int | None = None) -> None:
         """The controller's Q-values (one per action, :class:`flight.Action` order)."""
@@ -457,17 +378,8 @@ class BagRecorder:
         ``values`` become ``KeyValue`` pairs after ``kind`` (values as ``str``); ``level`` defaults to
         OK for state/stop, WARN for warning, ERROR for failsafe/collision.
         """
-        if kind not in topics.EVENT_KINDS:
-            raise ValueError(f"record_event: kind must be one of {topics.EVENT_KINDS}, got {kind!r}")
         log = self._log_time(log_time_ns)
-        ty = self._types
-        kv = ty["diagnostic_msgs/msg/KeyValue"]
-        pairs = [kv(key="kind", value=kind)] + [kv(key=str(k), value=str(v)) for k, v in (values or {}).items()]
-        status = ty["diagnostic_msgs/msg/DiagnosticStatus"](
-            level=_LEVELS[kind] if level is None else int(level), name=topics.EVENT_NAME, message=str(message),
-            hardware_id="", values=pairs,
-        )
-        msg = ty[topics.EVENTS.msgtype](header=self._header(stamp_ns, log, topics.BODY_FRAME), status=[status])
+        msg = self._messages.event(kind, message, values, level, self._stamp(stamp_ns, log))
         self._put(topics.EVENTS, log, msg, 64 + len(message))
 
     # -- helpers -----------------------------------------------------------------------------------
@@ -475,24 +387,17 @@ class BagRecorder:
     def _log_time(log_time_ns: int | None) -> int:
         return time.time_ns() if log_time_ns is None else int(log_time_ns)
 
-    def _header(self, stamp_ns: int | None, log_ns: int, frame_id: str) -> Any:
-        ns = log_ns if stamp_ns is None else int(stamp_ns)
-        stamp = self._types["builtin_interfaces/msg/Time"](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-        return self._types["std_msgs/msg/Header"](stamp=stamp, frame_id=frame_id)
-
-    def _twist(self, vx: float, vy: float, vz: float, wx: float, wy: float, wz: float) -> Any:
-        vec = self._types["geometry_msgs/msg/Vector3"]
-        return self._types["geometry_msgs/msg/Twist"](linear=vec(x=vx, y=vy, z=vz), angular=vec(x=wx, y=wy, z=wz))
+    @staticmethod
+    def _stamp(stamp_ns: int | None, log_ns: int) -> int:
+        """A message's ``header.stamp``: the one given, else its log time."""
+        return log_ns if stamp_ns is None else int(stamp_ns)
 
     def _put_array(
         self, topic: topics.Topic, label: str, values: Sequence[float] | npt.ArrayLike, log: int | None
     ) -> None:
         log_ns = self._log_time(log)
-        data = np.asarray(values, dtype=np.float32).reshape(-1)
-        ty = self._types
-        dim = ty["std_msgs/msg/MultiArrayDimension"](label=label, size=int(data.size), stride=int(data.size))
-        layout = ty["std_msgs/msg/MultiArrayLayout"](dim=[dim], data_offset=0)
-        self._put(topic, log_ns, ty[topic.msgtype](layout=layout, data=data), 4 * int(data.size) + 32)
+        msg = self._messages.float_array(topic, label, values)
+        self._put(topic, log_ns, msg, 4 * int(msg.data.size) + 32)
 
     def _put(self, topic: topics.Topic, log_ns: int, msg: Any, size: int) -> None:
         cfg = self.config
@@ -612,7 +517,7 @@ class BagRecorder:
 class _Segment:
     """One rosbags bag in ``bag/.open_<i>/`` while it is written; its storage file moves up on close."""
 
-    def __init__(self, bag: Path, index: int, storage: str, typestore: Any) -> None:
+    def __init__(self, bag: Path, index: int, storage: str, typestore: Typestore) -> None:
         self.bag = bag
         self.index = index
         self.tmpdir = bag / f".open_{index}"

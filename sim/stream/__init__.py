@@ -1,7 +1,8 @@
 """Camera streams of the SITL: RTP/H.264 through ffmpeg (PX4 convention) and JPEG / true depth over UDP.
 
-The receivers live in :mod:`gcs_plugin.video`; ``uav-oa bench stream`` (:mod:`gcs_plugin.bench_stream`)
-measures both transports.
+The receivers live in the plugin: :class:`gcs_plugin.video.FrameSource` reads both, through
+:mod:`gcs_plugin.capture` (RTP) and :mod:`gcs_plugin.jpeg_udp_receiver`; ``uav-oa bench stream``
+(:mod:`gcs_plugin.bench_stream`) measures both transports.
 """
 
 from sim.stream.errors import StreamError

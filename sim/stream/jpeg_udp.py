@@ -34,7 +34,7 @@ frame have the same length. Depth: millimetres as uint16, 0 = invalid (no return
 range, NaN); depths at or beyond 65.535 m saturate at 65535. :func:`depth_mm_to_m` converts back
 (invalid -> ``inf``, as ``SimulatedWorld.rgbd`` reports beyond-range pixels).
 
-The receiver (``gcs_plugin.video.JpegUdpReceiver``) reassembles the chunks and drops incomplete,
+The receiver (``gcs_plugin.jpeg_udp_receiver.JpegUdpReceiver``) reassembles the chunks and drops incomplete,
 corrupt and stale (older than the newest delivered) frames; datagrams that are not ours are counted
 and ignored.
 """

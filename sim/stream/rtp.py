@@ -15,7 +15,7 @@ the PX4 / QGroundControl convention). The command line (an argument list, never 
 * The receiver's ``.sdp`` file is ffmpeg's own (``-sdp_file``). ffmpeg writes it once the first frame
   is encoded, so :meth:`RtpH264Streamer.start` sends one grey frame and waits for it; it is moved into
   place atomically (receivers never read half a file) and removed again by :meth:`close`.
-  Receive it with ``gcs_plugin.video.open_capture(sdp_path, ...)`` (which sets
+  Receive it with ``gcs_plugin.capture.open_capture(sdp_path, ...)`` (which sets
   ``OPENCV_FFMPEG_CAPTURE_OPTIONS=protocol_whitelist;file,rtp,udp``), QGroundControl (UDP video on
   port 5600) or ``ffplay -protocol_whitelist file,rtp,udp PATH.sdp``.
 

@@ -20,13 +20,8 @@ from rosbags.highlevel import AnyReader
 from flight.actions import Action, VelocityCommand
 from flight.frames import quaternion_from_euler, world_to_body
 from gcs_plugin import topics
-from gcs_plugin.recorder import (
-    BagRecorder,
-    RecorderConfig,
-    RecorderError,
-    command_to_flu,
-    flu_to_command,
-)
+from gcs_plugin.recorder import BagRecorder, RecorderConfig, RecorderError
+from gcs_plugin.ros_messages import command_to_flu, flu_to_command
 
 ROOT = Path(__file__).resolve().parents[2]
 T0 = 1_750_000_000_000_000_000

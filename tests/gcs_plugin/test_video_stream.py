@@ -30,17 +30,11 @@ import pytest
 from processes import alive
 
 from flight.camera import CameraModel
+from gcs_plugin.capture import CAPTURE_OPTIONS_ENV, open_capture, source_kind
 from gcs_plugin.errors import PluginError, VideoError
-from gcs_plugin.video import (
-    CAPTURE_OPTIONS_ENV,
-    Frame,
-    FrameSource,
-    JpegUdpReceiver,
-    open_capture,
-    psnr,
-    source_kind,
-    to_camera_model,
-)
+from gcs_plugin.frame_checks import psnr, to_camera_model
+from gcs_plugin.jpeg_udp_receiver import JpegUdpReceiver
+from gcs_plugin.video import Frame, FrameSource
 from sim.stream.errors import StreamError
 from sim.stream.jpeg_udp import (
     HEADER_FORMAT,
