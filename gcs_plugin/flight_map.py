@@ -1,6 +1,6 @@
 """A flight drawn over its world, top down: the obstacles of ``uav-oa sim view`` and the flown path from the bag.
 
-The SITL's local frame has the world origin as its origin (:mod:`sim.sitl.vehicle`), so the bag's
+The SITL's local frame has the world origin as its origin (:mod:`sim.sitl.telemetry`), so the bag's
 odometry (ENU, :mod:`gcs_plugin.flight_log`) lies directly on the world's map. Drawing is
 :func:`sim.view.draw_map`'s and reading is ``uav-oa analyze``'s (:mod:`gcs_plugin.analysis`), so the
 picture is the one a person already knows from both.

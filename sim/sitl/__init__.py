@@ -1,8 +1,13 @@
 """Software in the loop: the simulated world as a PX4-like MAVLink vehicle (and, later, its camera).
 
-* :mod:`sim.sitl.px4` -- PX4's modes, parameters and commander rules (pure logic);
+* :mod:`sim.sitl.px4` -- PX4's modes and commander rules (pure logic);
+* :mod:`sim.sitl.params` -- PX4's parameter table and its byte-wise encoding (pure logic);
 * :mod:`sim.sitl.clock` -- the simulated clock (``speedup``) and which timers stay wall-clock;
-* :mod:`sim.sitl.vehicle` -- :class:`SitlVehicle`, the MAVLink 2 endpoint flying the world;
+* :mod:`sim.sitl.estimator` -- how the reported local frame differs from the world, as PX4's does;
+* :mod:`sim.sitl.vehicle` -- :class:`SitlVehicle`, the MAVLink 2 endpoint flying the world (its thread and physics);
+* :mod:`sim.sitl.links` -- the vehicle's UDP links: ports, peers, received frames;
+* :mod:`sim.sitl.telemetry` -- what the vehicle sends: streams, rates, message encoding;
+* :mod:`sim.sitl.inbound` -- how the vehicle answers commands, setpoints, mode changes and parameters;
 * :mod:`sim.sitl.runner` -- :func:`run_sitl`, start it, print where to connect, run until stopped.
 """
 
