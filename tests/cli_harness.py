@@ -126,16 +126,17 @@ def index_of(events: list[str], text: str, start: int = 0) -> int:
 
 
 @contextmanager
-def sitl(api_port: int, *video: str, first_frame: str | Path, world: str = "Env-1") -> Iterator[Cli]:
-    """``uav-oa sitl`` on its own API ports (remote ``api_port``, local ``api_port + 20``) with the given video
-    options, up, announced and streaming.
+def sitl(api_port: int, *video: str, first_frame: str | Path, world: str = "Env-1",
+         local_port: int = 0) -> Iterator[Cli]:
+    """``uav-oa sitl`` on its own API ports (remote ``api_port``, local ``local_port``, by default any free one)
+    with the given video options, up, announced and streaming.
 
     ``first_frame`` is one of its streams: the first frame is awaited (and the receiver closed again), so a
     cold numba cache (the renderer compiles on first use, ~10 s) does not eat the plugin's video timeout.
     """
     from gcs_plugin.video import FrameSource
 
-    proc = Cli("sitl", "--world", world, "--api-port", str(api_port), "--api-local-port", str(api_port + 20),
+    proc = Cli("sitl", "--world", world, "--api-port", str(api_port), "--api-local-port", str(local_port),
                "--gcs-port", "0", "--duration", "300", *video)
     try:
         proc.wait_for(r"Running for", SITL_UP_S)

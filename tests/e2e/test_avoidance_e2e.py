@@ -16,6 +16,7 @@ import math
 from pathlib import Path
 
 from cli_harness import FLY_UP_S, fly, read_bag, sitl, summary_of, true_depth_video
+from conftest import free_udp_ports
 
 from gcs_plugin import topics
 
@@ -26,8 +27,9 @@ DURATION_S = 30.0
 STRAIGHT_SPEED_MPS = 1.0
 
 
-def _flight(tmp_path: Path, name: str, api: int, video: int, policy: str) -> tuple[dict[str, object], Path]:
+def _flight(tmp_path: Path, name: str, policy: str) -> tuple[dict[str, object], Path]:
     bag = tmp_path / name
+    api, video = free_udp_ports(2)
     with sitl(api, *true_depth_video(video), "--seed", SEED, first_frame=f"depth+udp://127.0.0.1:{video}",
               world=WORLD):
         pilot = fly(api, "--depth-source", "true", "--depth-url", f"depth+udp://127.0.0.1:{video}",
@@ -50,7 +52,7 @@ def _odometry_path(bag: Path) -> tuple[float, float]:
 
 
 def test_shipped_controller_avoids_where_straight_collides(tmp_path: Path) -> None:
-    summary, bag = _flight(tmp_path, "darqn", 14880, 5880, "darqn")
+    summary, bag = _flight(tmp_path, "darqn", "darqn")
     assert summary["collisions"] == 0, summary
     assert summary["end_reason"] == "duration", summary
     assert summary["steps"] >= 0.9 * DURATION_S / 0.2, summary
@@ -65,5 +67,5 @@ def test_shipped_controller_avoids_where_straight_collides(tmp_path: Path) -> No
                   topics.Q_VALUES):
         assert msgs.get(topic.name), f"no {topic.name} in the bag: {sorted(msgs)}"
 
-    straight, _ = _flight(tmp_path, "straight", 14882, 5882, "straight")
+    straight, _ = _flight(tmp_path, "straight", "straight")
     assert straight["collisions"] >= 1, straight

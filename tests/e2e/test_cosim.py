@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from conftest import free_udp_ports
 from test_fly import fly_config, open_hall
 
 from flight.frames import Quaternion, euler_from_quaternion, ned_yaw_to_enu
@@ -61,11 +62,12 @@ def _cosim(world: World, gcs: int, vport: int, tmp: Path, on_collision: str) -> 
 
 def test_the_plugin_flies_on_the_cosimulated_camera_and_the_pose_follows_the_truth(tmp_path: Path) -> None:
     world = open_hall()
-    vehicle = _gcs_sitl(world, 14840, 14841)
+    api, gcs, vport = free_udp_ports(3)
+    vehicle = _gcs_sitl(world, api, gcs)
     errors: list[float] = []
     stop = threading.Event()
     try:
-        cosim = _cosim(world, 14841, 5840, tmp_path, "none")
+        cosim = _cosim(world, gcs, vport, tmp_path, "none")
 
         def sample() -> None:
             while not stop.wait(0.05):
@@ -76,7 +78,7 @@ def test_the_plugin_flies_on_the_cosimulated_camera_and_the_pose_follows_the_tru
         sampler = threading.Thread(target=sample, daemon=True)
         sampler.start()
         try:
-            summary = asyncio.run(run_flight(fly_config(14840, 5840, duration_s=4.0)))
+            summary = asyncio.run(run_flight(fly_config(api, vport, duration_s=4.0)))
         finally:
             stop.set()
             sampler.join()
@@ -101,11 +103,12 @@ def test_a_collision_in_the_cosimulated_world_lands_the_autopilot(tmp_path: Path
     empty = World(name="Empty", boxes=open_hall().boxes, spawn=Region((-1.0, 1.0), (-1.0, 1.0), (0.0, 0.0)))
     walled = World(name="Walled", boxes=(*empty.boxes, Box((3.0, 0.0, 1.5), (0.4, 8.0, 3.0), kind="wall")),
                    spawn=empty.spawn)
-    vehicle = _gcs_sitl(empty, 14844, 14845)
+    api, gcs, vport = free_udp_ports(3)
+    vehicle = _gcs_sitl(empty, api, gcs)
     try:
-        cosim = _cosim(walled, 14845, 5844, tmp_path, "land")
+        cosim = _cosim(walled, gcs, vport, tmp_path, "land")
         try:
-            summary = asyncio.run(run_flight(fly_config(14844, 5844, duration_s=15.0)))
+            summary = asyncio.run(run_flight(fly_config(api, vport, duration_s=15.0)))
         finally:
             cosim.stop()
         result = cosim.summary()

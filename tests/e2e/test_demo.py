@@ -19,6 +19,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from conftest import free_udp_ports
 from processes import alive
 
 from gcs_plugin import topics
@@ -98,10 +99,9 @@ class _Lines:
 
 
 @pytest.fixture
-def running_demo(tmp_path: Path, darqn_checkpoint: Path, request: pytest.FixtureRequest) -> Iterator[
-    tuple[subprocess.Popen[str], _Lines, _Lines]
-]:
-    api, video = request.param
+def running_demo(tmp_path: Path, darqn_checkpoint: Path) -> Iterator[tuple[subprocess.Popen[str], _Lines, _Lines]]:
+    """``uav-oa demo`` for 60 s on free ports, its stdout and stderr read on threads; killed at the end."""
+    api, video = free_udp_ports(2)
     cmd = _demo_cmd(tmp_path / "out", api, video, "--duration", "60", "--checkpoint", str(darqn_checkpoint))
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     out, err = _Lines(proc.stdout), _Lines(proc.stderr)
@@ -115,8 +115,9 @@ def running_demo(tmp_path: Path, darqn_checkpoint: Path, request: pytest.Fixture
 
 def test_demo_flies_lands_and_reports(tmp_path: Path, darqn_checkpoint: Path) -> None:
     out, view = tmp_path / "out", tmp_path / "view"
+    api, video = free_udp_ports(2)
     done = subprocess.run(
-        _demo_cmd(out, 14662, 5662, "--json", "--duration", "6", "--checkpoint", str(darqn_checkpoint),
+        _demo_cmd(out, api, video, "--json", "--duration", "6", "--checkpoint", str(darqn_checkpoint),
                   "--view", str(view)),
         capture_output=True, text=True, timeout=240,
     )
@@ -180,7 +181,6 @@ def test_bad_checkpoint_and_world_are_clear_errors(tmp_path: Path, capsys: pytes
     assert "--duration" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("running_demo", [(14664, 5664)], indirect=True)
 def test_sigkill_of_the_demo_takes_the_sitl_along(
     running_demo: tuple[subprocess.Popen[str], _Lines, _Lines],
 ) -> None:
@@ -194,7 +194,6 @@ def test_sigkill_of_the_demo_takes_the_sitl_along(
     assert _wait_gone(family) == [], "the SITL (and anything it started) must die with the demo"
 
 
-@pytest.mark.parametrize("running_demo", [(14666, 5666)], indirect=True)
 def test_sigint_lands_then_exits(running_demo: tuple[subprocess.Popen[str], _Lines, _Lines]) -> None:
     proc, out, err = running_demo
     assert err.wait_for("offboard; avoiding", 180), err.text[-3000:]

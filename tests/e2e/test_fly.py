@@ -13,6 +13,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
+from conftest import free_udp_ports
 
 from flight.actions import VelocityCommand
 from flight.phases import Phase
@@ -69,16 +70,18 @@ def fly_config(port: int, video_port: int, **kw: object) -> FlyConfig:
 
 def test_flies_forward_then_lands_and_disarms(tmp_path: Path) -> None:
     bag = tmp_path / "flight"
-    with sitl(14780, 5780) as (vehicle, _stream):
+    port, vport = free_udp_ports(2)
+    with sitl(port, vport) as (vehicle, _stream):
         start = vehicle.state.position
         states: list[str] = []
         hooks = FlightHooks(on_progress=lambda f: states.append(f.state) if f.state not in states[-1:] else None)
-        summary = asyncio.run(run_flight(fly_config(14780, 5780, bag=bag), hooks))
+        summary = asyncio.run(run_flight(fly_config(port, vport, bag=bag), hooks))
         end = vehicle.state.position
         assert summary.end_reason == "duration"
         # the design's phases, in order (flight.phases), and the status line showed each; while avoiding it
         # shows what the command gate does (hover until the first decision)
-        phases = [st for st in states if st in {p.value for p in Phase}]
+        shown = [st for st in states if st in {p.value for p in Phase}]  # a hover under load shows avoiding twice
+        phases = [st for i, st in enumerate(shown) if i == 0 or st != shown[i - 1]]
         assert phases == ["video", "connecting", "waiting", "arming", "taking off", "offboard", "avoiding",
                           "landing", "landed"], states
         assert summary.steps >= 15  # 4 s at 0.2 s
@@ -103,7 +106,7 @@ def test_flies_forward_then_lands_and_disarms(tmp_path: Path) -> None:
 def test_a_crash_ends_the_flight_and_a_simulated_respawn_does_not(on_collision: str) -> None:
     """Straight into a wall: the autopilot's crash text lands the flight at once (the plugin's safety); a SITL that
     respawns the vehicle instead sends no crash text, so the flight runs its whole duration and lands."""
-    port, vport = {"crash": (14790, 5790), "respawn": (14792, 5792)}[on_collision]
+    port, vport = free_udp_ports(2)
     with sitl(port, vport, open_hall(wall_ahead_m=2.5), on_collision) as (vehicle, _stream):
         summary = asyncio.run(run_flight(fly_config(port, vport, duration_s=8.0)))
         respawns, crashed = vehicle.respawns, vehicle.crashed
@@ -127,7 +130,7 @@ def _first_zero_after(run: FlightRun, t0: float) -> float | None:
 @pytest.mark.parametrize("fault", ["video", "inference", "loop"])
 def test_failsafe_hovers_within_half_a_second_then_lands(fault: str) -> None:
     """Stop the video / freeze inference / freeze the asyncio loop (and the video) mid-flight."""
-    port, vport = {"video": (14782, 5782), "inference": (14784, 5784), "loop": (14786, 5786)}[fault]
+    port, vport = free_udp_ports(2)
     marks: dict[str, object] = {}
     with sitl(port, vport) as (vehicle, stream):
 
@@ -166,9 +169,10 @@ def test_failsafe_hovers_within_half_a_second_then_lands(fault: str) -> None:
 def test_geofence_returns_to_launch_and_waits_for_the_disarm() -> None:
     """Flying out of a 3 m geofence: RTL (latched), PX4's return home and landing, disarm seen; the
     plugin neither switches the vehicle to Hold nor lands it on the spot (that would cancel the RTL)."""
-    with sitl(14788, 5788) as (vehicle, _stream):
+    port, vport = free_udp_ports(2)
+    with sitl(port, vport) as (vehicle, _stream):
         home = vehicle.state.position
-        cfg = fly_config(14788, 5788, duration_s=30.0, land_timeout_s=1.0,  # a land-sized wait would give up
+        cfg = fly_config(port, vport, duration_s=30.0, land_timeout_s=1.0,  # a land-sized wait would give up
                          supervisor=SupervisorConfig(max_distance_m=3.0))
         summary = asyncio.run(run_flight(cfg))
         end = vehicle.state.position

@@ -1,7 +1,7 @@
 """``uav-oa sitl`` and ``uav-oa fly`` as a user runs them: two real processes, real MAVSDK, real video.
 
 Each test starts the SITL and the plugin as ``python -m gcs_plugin.cli ...`` subprocesses over loopback
-(ports of their own: MAVLink 14840-14870, video 5840-5851), then does to them what a user or the world does: Ctrl-C
+(ports of their own, free ones picked per test), then does to them what a user or the world does: Ctrl-C
 mid-flight, the vehicle vanishing, the camera over RTP/H.264 (SDP) and over MPEG-TS, bad input. What
 happened is read from the outside only: the SITL's console (it echoes every vehicle event, as PX4's
 does), the plugin's stderr and ``--json`` summary, and the flight's bag read back with rosbags'
@@ -36,6 +36,7 @@ from cli_harness import (
     summary_of,
     true_depth_video,
 )
+from conftest import free_udp_port, free_udp_ports
 
 from gcs_plugin import topics
 
@@ -46,7 +47,7 @@ def test_sigint_mid_flight_holds_lands_disarms_and_leaves_a_readable_bag(tmp_pat
 
     True depth (no camera image): the bag has no camera topic at all.
     """
-    api, video = 14840, 5840
+    api, video = free_udp_ports(2)
     bag = tmp_path / "flight"
     with sitl(api, *true_depth_video(video), first_frame=f"depth+udp://127.0.0.1:{video}") as vehicle:
         pilot = fly_true_depth(api, video, 60.0, bag)
@@ -113,7 +114,7 @@ def test_sigint_mid_flight_holds_lands_disarms_and_leaves_a_readable_bag(tmp_pat
 # ---- 2. the vehicle vanishes ---------------------------------------------------------------------
 def test_vehicle_killed_mid_flight_is_reported_and_fly_exits_in_bounded_time(tmp_path: Path) -> None:
     """SIGKILL the SITL while ``uav-oa fly`` avoids: a clear "no telemetry / vehicle lost", an exit, a bag."""
-    api, video = 14842, 5842
+    api, video = free_udp_ports(2)
     bag = tmp_path / "flight"
     with sitl(api, *true_depth_video(video), first_frame=f"depth+udp://127.0.0.1:{video}") as vehicle:
         pilot = fly_true_depth(api, video, 60.0, bag)
@@ -177,7 +178,7 @@ def check_camera_flight(pilot: Cli, vehicle: Cli, bag: Path, duration_s: float) 
 def test_predicted_depth_flight_on_the_rtp_h264_stream(tmp_path: Path) -> None:
     """``--video cam.sdp`` (PX4's RTP/H.264 on UDP) with the shipped depth network and DARQN in int8
     (``--int8``): take off, decide, land."""
-    api, rtp = 14844, 5844
+    api, rtp = free_udp_ports(2, pair=True)  # RTP sends RTCP on rtp + 1
     sdp, bag = tmp_path / "cam.sdp", tmp_path / "flight"
     with sitl(api, *camera_video(rtp, sdp), first_frame=sdp) as vehicle:
         assert sdp.is_file()
@@ -194,7 +195,7 @@ def test_predicted_depth_flight_on_the_rtp_h264_stream(tmp_path: Path) -> None:
 def test_predicted_depth_flight_on_an_mpegts_udp_stream(tmp_path: Path) -> None:
     """``--video udp://...`` MPEG-TS: the SITL's H.264 re-muxed by ffmpeg (as a companion computer or an
     IP camera would send it), the shipped depth network on it: take off, decide, land."""
-    api, rtp, ts_port = 14846, 5846, 5848
+    api, rtp, ts_port = free_udp_ports(3, pair=True)
     sdp, bag = tmp_path / "cam.sdp", tmp_path / "flight"
     with sitl(api, *camera_video(rtp, sdp), first_frame=sdp) as vehicle:
         remux = subprocess.Popen(
@@ -216,13 +217,14 @@ def test_predicted_depth_flight_on_an_mpegts_udp_stream(tmp_path: Path) -> None:
 
 # ---- 5. bad input: a clear error before take-off -------------------------------------------------
 @pytest.fixture(scope="module")
-def small_camera_sitl() -> Iterator[tuple[Cli, int, int]]:
-    """One SITL for the error cases: a 32x24 JPEG/UDP camera and true depth (API 14850, video 5850/5851)."""
-    api, jpeg, depth = 14850, 5850, 5851
+def small_camera_sitl() -> Iterator[tuple[Cli, int, int, int]]:
+    """One SITL for the error cases: a 32x24 JPEG/UDP camera and true depth; (it, API port, JPEG port, its local
+    API port)."""
+    api, jpeg, depth, local = free_udp_ports(4)
     with sitl(api, "--rtp-port", "0", "--jpeg-url", f"jpeg+udp://127.0.0.1:{jpeg}", "--depth-url",
               f"depth+udp://127.0.0.1:{depth}", "--camera-width", "32", "--camera-height", "24", "--fps", "10",
-              first_frame=f"jpeg+udp://127.0.0.1:{jpeg}") as v:
-        yield v, api, jpeg
+              first_frame=f"jpeg+udp://127.0.0.1:{jpeg}", local_port=local) as v:
+        yield v, api, jpeg, local
 
 
 BAD_INPUT = {
@@ -240,8 +242,8 @@ BAD_INPUT = {
 
 
 @pytest.mark.parametrize("case", list(BAD_INPUT))
-def test_bad_input_is_a_clear_error_before_take_off(case: str, small_camera_sitl: tuple[Cli, int, int]) -> None:
-    vehicle, api, jpeg = small_camera_sitl
+def test_bad_input_is_a_clear_error_before_take_off(case: str, small_camera_sitl: tuple[Cli, int, int, int]) -> None:
+    vehicle, api, jpeg, _local = small_camera_sitl
     args, message = BAD_INPUT[case]
     args = tuple(a.format(jpeg=jpeg) for a in args)
     if "--policy" not in args:
@@ -266,17 +268,17 @@ def test_bad_input_is_a_clear_error_before_take_off(case: str, small_camera_sitl
     assert vehicle.proc.poll() is None
 
 
-def test_a_second_sitl_on_taken_ports_is_a_clear_error(small_camera_sitl: tuple[Cli, int, int]) -> None:
+def test_a_second_sitl_on_taken_ports_is_a_clear_error(small_camera_sitl: tuple[Cli, int, int, int]) -> None:
     """No ghost vehicle: a ``uav-oa sitl`` left running holds its local port (14580 by default), and another says so
     instead of sharing it (two vehicles with system id 1 answering one MAVSDK client)."""
-    vehicle, api, _jpeg = small_camera_sitl
-    second = Cli("sitl", "--api-port", "14853", "--api-local-port", str(api + 20), "--gcs-port", "0", "--no-video",
-                 "--duration", "5")
+    vehicle, _api, _jpeg, local = small_camera_sitl
+    second = Cli("sitl", "--api-port", str(free_udp_port()), "--api-local-port", str(local), "--gcs-port", "0",
+                 "--no-video", "--duration", "5")
     try:
         rc = second.finish(timeout_s=60.0)
     finally:
         second.kill()
     assert rc == 1, second.describe()
-    expected = f"cannot bind the api link to UDP 0.0.0.0:{api + 20}: Address already in use"
+    expected = f"cannot bind the api link to UDP 0.0.0.0:{local}: Address already in use"
     assert expected in second.stderr, second.describe()
     assert "Traceback" not in second.stderr and vehicle.proc.poll() is None

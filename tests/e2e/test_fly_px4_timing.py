@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from conftest import free_udp_ports
 from pymavlink.dialects.v20 import common as mavlink2
 from test_fly import fly_config, open_hall
 
@@ -90,9 +91,10 @@ def test_the_strict_vehicle_on_the_wire_as_a_ground_station_sees_it() -> None:
     """What a ground station (MAVProxy, QGroundControl) reads on the GCS link: arming refused with PX4's text
     while the estimator settles, the floor at the estimator's z (not 0), HEARTBEAT at 1 Hz only (a mode change
     shows in the next one, up to a second after the ACK), and sequence numbers that advance (no packet loss)."""
-    vehicle = SitlVehicle(SitlConfig(world=open_hall(), api_port=14820, api_local_port=0, gcs_port=14821,
+    api, gport = free_udp_ports(2)
+    vehicle = SitlVehicle(SitlConfig(world=open_hall(), api_port=api, api_local_port=0, gcs_port=gport,
                                      gcs_local_port=0, commander=CommanderConfig(arming_delay_s=3.0))).start()
-    gcs = GroundStation(14821)
+    gcs = GroundStation(gport)
     parser = mavlink2.MAVLink(None)
     parser.robust_parsing = True
     got: list[tuple[float, Any]] = []
@@ -135,10 +137,11 @@ def test_the_strict_vehicle_on_the_wire_as_a_ground_station_sees_it() -> None:
 
 def test_takeoff_time_out_lands_the_vehicle() -> None:
     """C: a failure after arming (here a take-off wait of 0.5 s) lands and disarms before the error."""
-    vehicle, stream = _strict_sitl(14822, 5822)
+    port, vport = free_udp_ports(2)
+    vehicle, stream = _strict_sitl(port, vport)
     try:
         with pytest.raises(LinkError, match="take-off"):
-            asyncio.run(run_flight(fly_config(14822, 5822, takeoff_timeout_s=0.5)))
+            asyncio.run(run_flight(fly_config(port, vport, takeoff_timeout_s=0.5)))
         assert not vehicle.armed and vehicle.state.on_ground
     finally:
         stream.stop()
@@ -150,7 +153,7 @@ def test_the_pilot_wins(mode: FlightMode) -> None:
     """F: a ground station switches the mode mid-flight. The plugin sends nothing more (no setpoint, no mode
     or land command: checked on the wire), records until the pilot lands and disarms, and ends with
     ``pilot took over``; the pilot's mode is never overridden."""
-    port, vport, gport = {FlightMode.POSCTL: (14824, 5824, 14826), FlightMode.HOLD: (14828, 5828, 14830)}[mode]
+    port, vport, gport = free_udp_ports(3)
     vehicle, stream = _strict_sitl(port, vport, gcs_port=gport)
     gcs = GroundStation(gport)
     wire = Wire(vehicle)
@@ -196,7 +199,8 @@ def test_analyze_measures_from_arming_to_disarm(tmp_path: Path) -> None:
     from gcs_plugin.analysis.series import load_flight
 
     est = EstimatorConfig(settle_s=5.0, jump_m=5.0)
-    vehicle, stream = _strict_sitl(14832, 5832, estimator=est, commander=CommanderConfig(arming_delay_s=5.0))
+    port, vport = free_udp_ports(2)
+    vehicle, stream = _strict_sitl(port, vport, estimator=est, commander=CommanderConfig(arming_delay_s=5.0))
     true_path = [0.0]
     last: list[tuple[float, float]] = []
 
@@ -210,7 +214,7 @@ def test_analyze_measures_from_arming_to_disarm(tmp_path: Path) -> None:
     vehicle.add_listener(on_step)
     bag = tmp_path / "flight"
     try:
-        summary = asyncio.run(run_flight(fly_config(14832, 5832, bag=bag, duration_s=4.0)))
+        summary = asyncio.run(run_flight(fly_config(port, vport, bag=bag, duration_s=4.0)))
     finally:
         stream.stop()
         vehicle.stop()
@@ -227,9 +231,10 @@ def test_analyze_measures_from_arming_to_disarm(tmp_path: Path) -> None:
 def test_a_ground_station_gets_ftp_naks_at_once_and_its_amsl_takeoff_as_px4_takes_it() -> None:
     """MAVProxy's parameter fetch tries MAVLink FTP first: a NAK at once (not ~11 s of silence) lets it fall
     back. Its ``takeoff 1.5`` is NAV_TAKEOFF at 1.5 m AMSL, below the vehicle: PX4 climbs MIS_TAKEOFF_ALT."""
-    vehicle = SitlVehicle(SitlConfig(world=open_hall(), api_port=14850, api_local_port=0, gcs_port=14851,
+    api, gport = free_udp_ports(2)
+    vehicle = SitlVehicle(SitlConfig(world=open_hall(), api_port=api, api_local_port=0, gcs_port=gport,
                                      gcs_local_port=0, commander=CommanderConfig(arming_delay_s=0.0))).start()
-    gcs = GroundStation(14851)
+    gcs = GroundStation(gport)
     parser = mavlink2.MAVLink(None)
     parser.robust_parsing = True
 

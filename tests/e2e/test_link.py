@@ -12,15 +12,13 @@ from gcs_plugin.errors import LinkError
 from gcs_plugin.link import LinkConfig, VehicleLink, check_connection_url
 from sim.sitl.vehicle import SitlConfig, SitlVehicle
 
-PORT = 14760
 
-
-def test_link_flies_the_sitl_vehicle_from_another_thread() -> None:
-    cfg = SitlConfig(world="Env-1", api_port=PORT, api_local_port=0, gcs_port=None, speedup=1.0)
+def test_link_flies_the_sitl_vehicle_from_another_thread(udp_port: int) -> None:
+    cfg = SitlConfig(world="Env-1", api_port=udp_port, api_local_port=0, gcs_port=None, speedup=1.0)
     with SitlVehicle(cfg) as vehicle:
 
         async def flight() -> tuple[float, float]:
-            async with VehicleLink(LinkConfig(url=f"udpin://0.0.0.0:{PORT}", connect_timeout_s=10)) as link:
+            async with VehicleLink(LinkConfig(url=f"udpin://0.0.0.0:{udp_port}", connect_timeout_s=10)) as link:
                 assert link.sysid == 1
 
                 def broken(*_args: object) -> None:
@@ -63,9 +61,9 @@ def test_link_flies_the_sitl_vehicle_from_another_thread() -> None:
         assert len(samples) > 50
 
 
-def test_no_autopilot_is_a_clear_error() -> None:
+def test_no_autopilot_is_a_clear_error(udp_port: int) -> None:
     async def connect() -> None:
-        async with VehicleLink(LinkConfig(url=f"udpin://0.0.0.0:{PORT + 1}", connect_timeout_s=1.5)):
+        async with VehicleLink(LinkConfig(url=f"udpin://0.0.0.0:{udp_port}", connect_timeout_s=1.5)):
             pass
 
     with pytest.raises(LinkError, match="no autopilot"):

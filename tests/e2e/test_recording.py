@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import pytest
 from cli_harness import ROOT, Cli, fly, read_bag, sitl, summary_of
+from conftest import free_udp_ports
 from rosbags.highlevel import AnyReader
 
 from gcs_plugin import topics
@@ -61,9 +62,9 @@ def one_error_line(done: subprocess.CompletedProcess[str]) -> str:
 
 # ---- 1. a failed command leaves nothing new ------------------------------------------------------
 FAILED_FLY = {
-    # nothing listening: the camera never sends a frame (10 s), no vehicle is ever heard
-    "no camera, no vehicle": (("--url", "udpin://0.0.0.0:14897", "--video", "jpeg+udp://127.0.0.1:5897",
-                               "--policy", "straight"), r"no frame from jpeg\+udp://127\.0\.0\.1:5897"),
+    # nothing listening: the camera never sends a frame (10 s), no vehicle is ever heard (on free ports)
+    "no camera, no vehicle": (("--url", "udpin://0.0.0.0:{api}", "--video", "jpeg+udp://127.0.0.1:{video}",
+                               "--policy", "straight"), r"no frame from jpeg\+udp://127\.0\.0\.1:{video}"),
     "bad controller weights": (("--policy", "darqn", "--checkpoint", "/nonexistent/darqn.pt"),
                                r"no weights at /nonexistent/darqn\.pt"),
 }
@@ -74,6 +75,8 @@ def test_a_failed_fly_leaves_no_bag_or_view_folder(case: str, tmp_path: Path) ->
     """The bag (``--bag``, or the default ``uav-oa-flights/<date>-<time>``) and the ``--view`` folder appear only
     with a vehicle; the user's folder around them is left as it was."""
     args, message = FAILED_FLY[case]
+    api, video = free_udp_ports(2)
+    args, message = tuple(a.format(api=api, video=video) for a in args), message.format(video=video)
     mine, cwd = users_folder(tmp_path), tmp_path / "cwd"
     cwd.mkdir()
     bag_args = ("--bag", str(mine / "flight")) if case == "no camera, no vehicle" else ()  # else the default
@@ -117,8 +120,9 @@ def test_a_demo_whose_sitl_fails_leaves_no_out_folder(tmp_path: Path, monkeypatc
     monkeypatch.setattr(demo, "SitlChild", DeadSitl)
     mine = users_folder(tmp_path)
     for out in (tmp_path / "new" / "demo", mine):
-        rc = main(["demo", "--policy", "straight", "--out", str(out), "--api-port", "14898", "--video-port", "5898",
-                   "--quiet"])
+        api, video = free_udp_ports(2)
+        rc = main(["demo", "--policy", "straight", "--out", str(out), "--api-port", str(api), "--video-port",
+                   str(video), "--quiet"])
         assert rc == 2 and "SITL child exited" in capsys.readouterr().err
     assert not (tmp_path / "new").exists()
     assert untouched(mine)
@@ -199,8 +203,8 @@ def test_the_light_profiles_thin_the_images_and_keep_the_rest(tmp_path: Path) ->
 # ---- 3. a real --record light flight, read by uav-oa analyze -------------------------------------
 @pytest.fixture(scope="module")
 def camera_sitl() -> Iterator[tuple[Cli, int, int]]:
-    """A SITL with only the JPEG/UDP camera, 320x240 at 15 fps (API 14880, video 5880)."""
-    api, jpeg = 14880, 5880
+    """A SITL with only the JPEG/UDP camera, 320x240 at 15 fps, on free ports: (it, API port, JPEG port)."""
+    api, jpeg = free_udp_ports(2)
     with sitl(api, "--rtp-port", "0", "--jpeg-url", f"jpeg+udp://127.0.0.1:{jpeg}", "--fps", "15",
               first_frame=f"jpeg+udp://127.0.0.1:{jpeg}") as vehicle:
         yield vehicle, api, jpeg

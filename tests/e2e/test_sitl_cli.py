@@ -10,13 +10,10 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import free_udp_port, free_udp_ports
 from processes import alive
 
 from gcs_plugin.video import FrameSource
-
-API_PORT = 14720
-RTP_PORT = 5720
-JPEG_PORT = 5721
 
 
 def _children(pid: int) -> list[int]:
@@ -24,11 +21,13 @@ def _children(pid: int) -> list[int]:
     return [int(p) for p in out.split()]
 
 
-def _start(tmp_path: Path, *extra: str) -> tuple[subprocess.Popen[str], list[str]]:
+def _start(tmp_path: Path, api_port: int, rtp_port: int, jpeg_port: int,
+           *extra: str) -> tuple[subprocess.Popen[str], list[str]]:
+    """``uav-oa sitl`` sending to these ports (its own local port: any free one), up and announced."""
     sdp = tmp_path / "cam.sdp"
-    cmd = [sys.executable, "-m", "gcs_plugin.cli", "sitl", "--world", "Env-1", "--api-port", str(API_PORT),
-           "--gcs-port", "0", "--rtp-port", str(RTP_PORT), "--sdp", str(sdp),
-           "--jpeg-url", f"jpeg+udp://127.0.0.1:{JPEG_PORT}", *extra]
+    cmd = [sys.executable, "-m", "gcs_plugin.cli", "sitl", "--world", "Env-1", "--api-port", str(api_port),
+           "--api-local-port", "0", "--gcs-port", "0", "--rtp-port", str(rtp_port), "--sdp", str(sdp),
+           "--jpeg-url", f"jpeg+udp://127.0.0.1:{jpeg_port}", *extra]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     lines: list[str] = []
     assert proc.stdout is not None
@@ -44,12 +43,12 @@ def _start(tmp_path: Path, *extra: str) -> tuple[subprocess.Popen[str], list[str
     raise AssertionError(f"sitl did not come up: {lines} {proc.stderr.read() if proc.stderr else ''}")
 
 
-async def _mavsdk_sees_autopilot() -> tuple[bool, float]:
+async def _mavsdk_sees_autopilot(api_port: int) -> tuple[bool, float]:
     from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
     from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
     async with Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION)) as sdk:
-        await sdk.add_any_connection(f"udpin://0.0.0.0:{API_PORT}")
+        await sdk.add_any_connection(f"udpin://0.0.0.0:{api_port}")
         system = await sdk.first_autopilot(timeout_s=10)
         telemetry = TelemetryAsync(system)
         async for battery in telemetry.subscribe_battery():
@@ -58,16 +57,17 @@ async def _mavsdk_sees_autopilot() -> tuple[bool, float]:
 
 
 def test_sitl_command_streams_video_flies_mavsdk_and_exits_cleanly(tmp_path: Path) -> None:
-    proc, lines = _start(tmp_path, "--duration", "60")
+    api, rtp_port, jpeg_port = free_udp_ports(3, pair=True)  # RTP sends RTCP on rtp_port + 1
+    proc, lines = _start(tmp_path, api, rtp_port, jpeg_port, "--duration", "60")
     try:
         text = "\n".join(lines)
-        assert f"udpin://0.0.0.0:{API_PORT}" in text
-        assert "cam.sdp" in text and f"jpeg+udp://127.0.0.1:{JPEG_PORT}" in text
+        assert f"udpin://0.0.0.0:{api}" in text
+        assert "cam.sdp" in text and f"jpeg+udp://127.0.0.1:{jpeg_port}" in text
         ffmpegs = _children(proc.pid)
         assert ffmpegs, "the RTP stream runs an ffmpeg child"
-        seen, voltage = asyncio.run(_mavsdk_sees_autopilot())
+        seen, voltage = asyncio.run(_mavsdk_sees_autopilot(api))
         assert seen and 14.0 < voltage < 17.0
-        with FrameSource(f"jpeg+udp://127.0.0.1:{JPEG_PORT}") as jpeg:
+        with FrameSource(f"jpeg+udp://127.0.0.1:{jpeg_port}") as jpeg:
             frame = jpeg.wait_next(None, timeout_s=5.0)
             assert frame.image.shape == (240, 320, 3)
         with FrameSource(str(tmp_path / "cam.sdp"), open_timeout_s=10) as rtp:
@@ -83,7 +83,7 @@ def test_sitl_command_streams_video_flies_mavsdk_and_exits_cleanly(tmp_path: Pat
 
 
 def test_killed_sitl_leaves_no_ffmpeg(tmp_path: Path) -> None:
-    proc, _lines = _start(tmp_path, "--duration", "60")
+    proc, _lines = _start(tmp_path, *free_udp_ports(3, pair=True), "--duration", "60")
     try:
         ffmpegs = _children(proc.pid)
         assert ffmpegs
@@ -99,8 +99,9 @@ def test_killed_sitl_leaves_no_ffmpeg(tmp_path: Path) -> None:
 
 
 def test_sitl_duration_and_bad_world(tmp_path: Path) -> None:
+    api = free_udp_port()
     done = subprocess.run([sys.executable, "-m", "gcs_plugin.cli", "sitl", "--no-video", "--duration", "2",
-                           "--api-port", str(API_PORT + 1), "--gcs-port", "0"],
+                           "--api-port", str(api), "--api-local-port", "0", "--gcs-port", "0"],
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
     assert "stopped after" in done.stdout
