@@ -6,7 +6,8 @@
 * :mod:`~models.control.targets`: TD / double-Q targets, dueling aggregation, losses (pure);
 * :mod:`~models.control.schedule`: the linear epsilon schedule (pure);
 * :mod:`~models.control.checkpoints`: checkpoint and policy files, :func:`load_policy` (what flying imports);
-* :mod:`~models.control.trainer`: :class:`TrainConfig`, :func:`train`, learning curves;
+* :mod:`~models.control.trainer`: :class:`TrainConfig`, :func:`train`;
+* :mod:`~models.control.training_log`: a run's ``log.jsonl`` and its learning curves;
 * :mod:`~models.control.memory_task`: the cue-junction POMDP that proves the memory works;
 * :mod:`~models.control.bench`: :func:`bench_control`.
 

@@ -10,13 +10,14 @@ weights ship, so the test-world table stays an honest measurement of the shipped
 
 from __future__ import annotations
 
-import contextlib
 import json
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from models.control.training_log import read_log
 
 LAST_EVALUATIONS = 5
 """Evaluations averaged: at 10k-step intervals the last 50k env steps of the 200k budget (160k-200k)."""
@@ -122,15 +123,11 @@ def describe(pick: SeedPick) -> str:
 
 
 def read_run(run_dir: Path) -> RunEvaluations:
-    """A run folder's evaluations, from its ``log.jsonl`` (a torn last line is skipped, as the trainer does)."""
+    """A run folder's evaluations, from its ``log.jsonl`` (:func:`~models.control.training_log.read_log`)."""
     log = run_dir / "log.jsonl"
     if not log.is_file():
         raise FileNotFoundError(f"{run_dir} has no log.jsonl (not a training run folder?)")
-    rows = []
-    for line in log.read_text().splitlines():
-        with contextlib.suppress(json.JSONDecodeError):
-            rows.append(json.loads(line))
-    return evaluations(rows, str(run_dir))
+    return evaluations(read_log(log), str(run_dir))
 
 
 def main(runs: Sequence[Path], last: int = LAST_EVALUATIONS, as_json: bool = False) -> int:

@@ -7,13 +7,17 @@ Usage::
 
 Calling :func:`train` again on the same ``run_dir`` resumes from its newest checkpoint.
 
-The loop (one file, top to bottom): each episode picks a world from the curriculum, resets the env with a
+The loop (this file, top to bottom): each episode picks a world from the curriculum, resets the env with a
 seed derived from ``(seed, episode index)``, and flies it with the epsilon-greedy
 :class:`~models.control.networks.IncrementalPolicy` on the noisy depth (:class:`sim.wrappers.DepthNoise`);
 every transition goes to the :class:`~models.control.replay.ReplayBuffer`; after ``learning_starts``
 environment steps, every ``train_frequency`` steps the :class:`Learner` does one Adam step on
 ``batch_size`` TD targets (double-Q for D3QN/DRQN/DARQN, the paper's max target for DQN, see
 :mod:`models.control.targets`), and the target network is synced every ``target_sync_every`` updates.
+The episodes are flown by :func:`sim.episodes.fly_episode`, the one episode loop; the replay, the updates
+and the evaluations happen in its step hook, after each env step, so the run's generator is drawn in the
+order behaviour action, env step, replay sample, as in a loop written out. The log and the learning
+curves are :mod:`models.control.training_log`'s.
 
 Defaults are the paper's where it gives them (gamma 0.99, mini-batch 32, Adam lr 1e-4, target network
 update frequency 400, epsilon linear 1 -> 0.05, 84x84 input, episodes of at most 1000 steps, the training
@@ -70,15 +74,12 @@ spot (:mod:`sim.stall`).
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import dataclasses
 import json
 import os
 import shutil
-import sys
 import time
-from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -112,6 +113,8 @@ from models.control.replay import ReplayBuffer, ReplayConfig, ReplaySamples, dec
 from models.control.schedule import EpsilonSchedule
 from models.control.serde import from_dict, to_dict
 from models.control.targets import GAMMA, TARGET_KINDS, td_loss, td_target
+from models.control.training_log import JsonlLog, plot_learning_curves, progress_bar, read_log
+from sim.episodes import Step, fly_episode
 from sim.stall import StallConfig
 
 TRAIN_WORLDS: tuple[str, ...] = tuple(f"Train-{i:02d}" for i in range(1, 13))
@@ -416,12 +419,8 @@ def make_env(world: str, config: TrainConfig, noise: bool | None = None, stall: 
 
 def run_episode(env: Any, policy: IncrementalPolicy, seed: int) -> tuple[int, bool]:
     """Fly one greedy episode; returns (steps until collision or the limit, collided)."""
-    obs, _ = env.reset(seed=seed)
-    policy.reset()
-    while True:
-        obs, _, terminated, truncated, info = env.step(int(policy.act(obs)))
-        if terminated or truncated:
-            return int(info["steps"]), bool(info["collision"])
+    info = fly_episode(env, policy, seed).info
+    return int(info["steps"]), bool(info["collision"])
 
 
 def evaluate(network: QNetwork, config: TrainConfig, envs: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -445,76 +444,6 @@ def evaluate(network: QNetwork, config: TrainConfig, envs: dict[str, Any] | None
                 env.close()
     finally:
         network.train(was_training)
-    return out
-
-
-# ---- logging and plots ----------------------------------------------------------------------------
-class JsonlLog:
-    """Append-only JSON-lines log; on resume, rows past the checkpoint's env step are dropped."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-
-    def truncate_after(self, env_step: int) -> None:
-        if not self.path.exists():
-            return
-        rows = [r for r in read_log(self.path) if int(r.get("env_step", 0)) <= env_step]
-        tmp = self.path.with_name(self.path.name + ".tmp")
-        tmp.write_text("".join(json.dumps(r) + "\n" for r in rows))
-        os.replace(tmp, self.path)
-
-    def write(self, row: dict[str, Any]) -> None:
-        with self.path.open("a") as f:
-            f.write(json.dumps(row) + "\n")
-
-
-def read_log(path: Path) -> list[dict[str, Any]]:
-    """Rows of a ``log.jsonl`` (a torn last line is skipped)."""
-    rows = []
-    for line in path.read_text().splitlines():
-        with contextlib.suppress(json.JSONDecodeError):
-            rows.append(json.loads(line))
-    return rows
-
-
-def plot_learning_curves(runs: Path | Sequence[Path], out: Path, smooth: int = 20) -> Path:
-    """Steps until collision vs env steps for every run (a folder with ``log.jsonl``) under ``runs``.
-
-    Evaluation means are drawn as lines with markers; the training episodes (epsilon-greedy) as a
-    rolling mean of ``smooth`` episodes, thinner. One line per run, labelled ``algo (run)``.
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    logs = sorted(runs.rglob("log.jsonl")) if isinstance(runs, Path) else [Path(r) / "log.jsonl" for r in runs]
-    fig, ax = plt.subplots(figsize=(8, 5))
-    for i, log in enumerate(p for p in logs if p.exists()):
-        rows = read_log(log)
-        algo = next((r["config"]["algo"] for r in rows if r.get("kind") == "config"), "?")
-        color = f"C{i % 10}"
-        label = f"{algo} ({log.parent.name})"
-        ev = [r for r in rows if r.get("kind") == "eval"]
-        ep = [r for r in rows if r.get("kind") == "episode"]
-        if ep:
-            x = np.array([r["env_step"] for r in ep])
-            y = np.array([r["steps"] for r in ep], dtype=float)
-            c = np.concatenate([[0.0], np.cumsum(y)])
-            lo = np.maximum(np.arange(len(y)) + 1 - smooth, 0)
-            ys = (c[1:] - c[lo]) / (np.arange(len(y)) + 1 - lo)  # trailing mean of up to `smooth` episodes
-            ax.plot(x, ys, color=color, lw=0.8, alpha=0.5, label=None if ev else f"{label}, training")
-        if ev:
-            ax.plot([r["env_step"] for r in ev], [r["mean_steps"] for r in ev], "o-", color=color, label=label)
-    ax.set_xlabel("environment steps")
-    ax.set_ylabel("steps until collision")
-    ax.set_title("Learning curves (evaluation on training worlds; thin: training episodes, rolling mean)")
-    ax.grid(alpha=0.3)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=8)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=100, bbox_inches="tight")
-    plt.close(fig)
     return out
 
 
@@ -614,16 +543,75 @@ def _check_resumable(saved: dict[str, Any], config: TrainConfig, source: Path,
     return changes
 
 
-@contextlib.contextmanager
-def _progress_bar(config: TrainConfig, initial: int) -> Iterator[Any]:
-    from tqdm import tqdm
+class _Behaviour:
+    """The epsilon-greedy behaviour policy: a uniform action with probability epsilon (the schedule at the
+    current env step), else the online network's greedy one; the network steps either way."""
 
-    bar = tqdm(total=config.total_env_steps, initial=initial, file=sys.stderr, disable=not config.progress,
-               desc=config.algo, unit="step", dynamic_ncols=True)
-    try:
-        yield bar
-    finally:
-        bar.close()
+    def __init__(self, policy: IncrementalPolicy, schedule: EpsilonSchedule, rng: np.random.Generator,
+                 progress: Progress) -> None:
+        self.policy = policy
+        self.schedule = schedule
+        self.rng = rng
+        self.progress = progress
+        self.epsilon = schedule(progress.env_step)
+        """Epsilon of the latest action (the episode row logs its last step's)."""
+
+    def reset(self) -> None:
+        """A new episode: the network's window starts empty."""
+        self.policy.reset()
+
+    def act(self, observation: Any) -> int:
+        """The action at ``observation``; draws one or two numbers from the run's generator."""
+        self.epsilon = self.schedule(self.progress.env_step)
+        out = self.policy.step(observation)  # always: keeps the incremental state current
+        if self.rng.random() < self.epsilon:
+            return int(self.rng.integers(out.q.shape[-1]))
+        return int(out.q.argmax(dim=-1).item())
+
+
+class _Learning:
+    """The step hook of a training episode: store the transition, count the step, learn and evaluate on
+    schedule, and keep the episode's return, losses and Q means for its log row."""
+
+    def __init__(self, config: TrainConfig, learner: Learner, replay: ReplayBuffer, progress: Progress,
+                 rng: np.random.Generator, log: JsonlLog, bar: Any, eval_envs: dict[str, Any],
+                 learning_from: int) -> None:
+        self.config = config
+        self.learner = learner
+        self.replay = replay
+        self.progress = progress
+        self.rng = rng
+        self.log = log
+        self.bar = bar
+        self.eval_envs = eval_envs
+        self.learning_from = learning_from
+        self.start("")
+
+    def start(self, world: str) -> None:
+        """A new episode in ``world``: its sums start at zero."""
+        self.world = world
+        self.ep_return = 0.0
+        self.losses: list[Tensor] = []
+        self.qs: list[Tensor] = []
+
+    def __call__(self, step: Step) -> None:
+        """After each env step (the episode's first observation enters the replay with its first step)."""
+        config, progress, learner = self.config, self.progress, self.learner
+        if step.index == 0:
+            self.replay.start_episode(step.observation)
+        self.replay.add(step.action, float(step.reward), step.terminated, step.truncated, step.next_observation)
+        self.ep_return += float(step.reward)
+        progress.env_step += 1
+        self.bar.update(1)
+        if progress.env_step >= self.learning_from and progress.env_step % config.train_frequency == 0:
+            stats = learner.update(learner.sample(self.replay, self.rng))
+            self.losses.append(stats.loss)
+            self.qs.append(stats.q_mean)
+        if config.eval_every and progress.env_step % config.eval_every == 0:
+            res = evaluate(learner.online, config, self.eval_envs)
+            mean_steps = float(np.mean([r["mean"] for r in res.values()]))
+            self.log.write({"kind": "eval", "env_step": progress.env_step, "worlds": res, "mean_steps": mean_steps})
+            self.bar.set_postfix(eval=f"{mean_steps:.0f}", world=self.world)
 
 
 def train(config: TrainConfig, run_dir: Path, init_from: Path | None = None) -> TrainResult:
@@ -718,55 +706,28 @@ def _train(config: TrainConfig, run_dir: Path, init_from: Path | None = None) ->
         log.write({"kind": "config", "env_step": 0, "algo": config.algo, "config": config.to_dict(),
                    "device": str(device), "torch_threads": torch.get_num_threads()})
 
-    schedule = config.epsilon()
-    policy = IncrementalPolicy(learner.online)
+    behaviour = _Behaviour(IncrementalPolicy(learner.online), config.epsilon(), rng, progress)
     envs: dict[str, Any] = {}
     eval_envs: dict[str, Any] = {}
     cur = progress.curriculum
     final_ckpt = found[-1] if found else run_dir
     t_start = time.perf_counter()
     try:
-        with _progress_bar(config, progress.env_step) as bar:
+        with progress_bar(config.total_env_steps, progress.env_step, config.algo, config.progress) as bar:
+            learning = _Learning(config, learner, replay, progress, rng, log, bar, eval_envs, learning_from)
             while progress.env_step < config.total_env_steps:
                 world = episode_world(config, cur, rng)
                 if world not in envs:
                     envs[world] = make_env(world, config, stall=True)
-                env = envs[world]
-                obs, _ = env.reset(seed=episode_seed(config.seed, progress.episode))
-                replay.start_episode(obs)
-                policy.reset()
-                ep_return, losses, qs = 0.0, [], []
-                while True:
-                    eps = schedule(progress.env_step)
-                    out = policy.step(obs)  # always: keeps the incremental state current
-                    if rng.random() < eps:
-                        action = int(rng.integers(out.q.shape[-1]))
-                    else:
-                        action = int(out.q.argmax(dim=-1).item())
-                    obs, reward, terminated, truncated, info = env.step(action)
-                    replay.add(action, float(reward), terminated, truncated, obs)
-                    ep_return += float(reward)
-                    progress.env_step += 1
-                    bar.update(1)
-                    if progress.env_step >= learning_from and progress.env_step % config.train_frequency == 0:
-                        stats = learner.update(learner.sample(replay, rng))
-                        losses.append(stats.loss)
-                        qs.append(stats.q_mean)
-                    if config.eval_every and progress.env_step % config.eval_every == 0:
-                        res = evaluate(learner.online, config, eval_envs)
-                        mean_steps = float(np.mean([r["mean"] for r in res.values()]))
-                        log.write({"kind": "eval", "env_step": progress.env_step, "worlds": res,
-                                   "mean_steps": mean_steps})
-                        bar.set_postfix(eval=f"{mean_steps:.0f}", world=world)
-                    if terminated or truncated:
-                        break
+                learning.start(world)
+                info = fly_episode(envs[world], behaviour, episode_seed(config.seed, progress.episode), learning).info
                 steps = int(info["steps"])
                 log.write({
                     "kind": "episode", "env_step": progress.env_step, "episode": progress.episode, "world": world,
-                    "steps": steps, "return": ep_return, "collision": bool(info["collision"]), "epsilon": eps,
-                    "stall": bool(info.get("stall", False)), "updates": learner.updates,
-                    "loss": float(torch.stack(losses).mean()) if losses else None,
-                    "q_mean": float(torch.stack(qs).mean()) if qs else None,
+                    "steps": steps, "return": learning.ep_return, "collision": bool(info["collision"]),
+                    "epsilon": behaviour.epsilon, "stall": bool(info.get("stall", False)), "updates": learner.updates,
+                    "loss": float(torch.stack(learning.losses).mean()) if learning.losses else None,
+                    "q_mean": float(torch.stack(learning.qs).mean()) if learning.qs else None,
                     "wall_s": round(time.perf_counter() - t_start, 3),
                 })
                 progress.episode += 1
@@ -808,6 +769,7 @@ __all__ = [
     "INIT_CHANGES",
     "TRAIN_WORLDS",
     "CurriculumState",
+    "JsonlLog",
     "Learner",
     "TrainConfig",
     "TrainResult",
@@ -819,6 +781,7 @@ __all__ = [
     "main",
     "plot_learning_curves",
     "promotion",
+    "read_log",
     "train",
     "window_q",
 ]

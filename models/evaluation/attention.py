@@ -8,7 +8,9 @@ heading at least ``crossing_deg`` from the drone's). The figure puts the L depth
 a bar of their attention weights; the JSON beside it holds the numbers. If no crossing happens within
 the step budget, the step with the nearest person ahead is used and the output says so.
 
-Geometry is pure (:func:`crossing_score`) and unit-tested; the rest is an episode loop.
+Geometry is pure (:func:`crossing_score`) and unit-tested; the flight is :func:`sim.episodes.fly_episodes`
+with a policy that watches the people as it decides (:class:`CrossingWatch`) and a step hook that ends the
+flight at the first crossing.
 """
 
 from __future__ import annotations
@@ -17,9 +19,13 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from models.control.incremental import IncrementalPolicy
+    from sim.env import UavOAEnv
 
 L_DEFAULT = 10
 
@@ -86,19 +92,78 @@ class AttentionMoment:
         }
 
 
+class CrossingWatch:
+    """The greedy DARQN, looking at the people at every step it decides on.
+
+    The look happens in :meth:`act`, where the drone and the crowd are where the observation saw them; a
+    crossing by ``rule`` is kept as :attr:`found`, else the nearest person ahead so far as :attr:`best`.
+    """
+
+    def __init__(self, policy: IncrementalPolicy, base: UavOAEnv, world: str, seed: int, rule: CrossingRule) -> None:
+        self.policy = policy
+        self.base = base
+        self.world = world
+        self.seed = seed
+        self.rule = rule
+        self.episode = -1
+        """Index of the episode being flown (its reset seed is ``evaluation_episode_seed(seed, episode)``)."""
+        self.window: list[np.ndarray] = []
+        self.found: AttentionMoment | None = None
+        self.best: AttentionMoment | None = None
+        self.best_dist = math.inf
+
+    def reset(self) -> None:
+        """A new episode (:func:`sim.episodes.fly_episodes` resets once per episode, in order)."""
+        self.policy.reset()
+        self.episode += 1
+        self.window = []
+
+    def act(self, obs: Any) -> int:
+        """The greedy action at ``obs``, after looking for a person crossing ahead right now."""
+        import torch
+
+        from sim.episodes import evaluation_episode_seed
+
+        step = self.policy.steps
+        self.window = [*self.window, np.asarray(obs, dtype=np.float32)][-self.policy.L:]
+        with torch.no_grad():
+            out = self.policy.step(obs)
+        q = out.q[0].detach().cpu().numpy()
+        att = out.attention
+        action = int(q.argmax())
+        if att is None or len(self.window) != self.policy.L or self.found is not None:
+            return action
+        rule, state, crowd = self.rule, self.base.vehicle_state, self.base.crowd
+        drone_xy = (state.position[0], state.position[1])
+        for i in range(len(crowd)):
+            pxy = (float(crowd.positions[i, 0]), float(crowd.positions[i, 1]))
+            fwd, left = person_in_body_frame(drone_xy, state.yaw, pxy)
+            score = crossing_score(drone_xy, state.yaw, pxy, float(crowd.headings[i]), rule)
+            dist = math.hypot(fwd, left)
+            nearer = fwd > 0 and abs(left) < rule.lateral_m and dist < self.best_dist
+            if score is None and not nearer:
+                continue
+            moment = AttentionMoment(self.world, evaluation_episode_seed(self.seed, self.episode), step,
+                                     np.stack(self.window), att[0].detach().cpu().numpy().astype(np.float64), q,
+                                     action, score is not None, fwd, left)
+            if score is not None:
+                self.found = moment
+                break
+            self.best, self.best_dist = moment, dist
+        return action
+
+
 def find_moment(checkpoint: Path | None = None, world: str = "Env-6", seed: int = 0, max_episodes: int = 30,
                 noise: bool = True, rule: CrossingRule | None = None,
                 max_episode_steps: int = 1000) -> AttentionMoment:
     """Fly DARQN episodes (:func:`sim.episodes.evaluation_episode_seed` ``(seed, 0)``, ``(seed, 1)``, ...) until a
     person crosses in front."""
-    import torch
-
     from models.control.checkpoints import load_policy
     from models.control.incremental import IncrementalPolicy
     from models.onnx_runtime import DEFAULT_BACKEND
     from models.shipped import shipped_weights
     from sim.env import EnvConfig, UavOAEnv
-    from sim.episodes import evaluation_episode_seed
+    from sim.episodes import fly_episodes
     from sim.wrappers import DepthNoise
 
     rule = rule or CrossingRule()
@@ -110,48 +175,18 @@ def find_moment(checkpoint: Path | None = None, world: str = "Env-6", seed: int 
     env: Any = DepthNoise(base) if noise else base
     if len(base.crowd) == 0:
         raise ValueError(f"attention figure: world {world!r} has no people to cross in front of the drone")
-    best: AttentionMoment | None = None
-    best_dist = math.inf
+    watch = CrossingWatch(policy, base, world, seed, rule)
     try:
-        for ep in range(max_episodes):
-            obs, _ = env.reset(seed=evaluation_episode_seed(seed, ep))
-            policy.reset()
-            window: list[np.ndarray] = []
-            for step in range(max_episode_steps):
-                window = [*window, np.asarray(obs, dtype=np.float32)][-policy.L:]
-                with torch.no_grad():
-                    out = policy.step(obs)
-                q = out.q[0].detach().cpu().numpy()
-                att = out.attention
-                action = int(q.argmax())
-                if att is not None and len(window) == policy.L:
-                    state = base.vehicle_state
-                    drone_xy = (state.position[0], state.position[1])
-                    crowd = base.crowd
-                    for i in range(len(crowd)):
-                        pxy = (float(crowd.positions[i, 0]), float(crowd.positions[i, 1]))
-                        fwd, left = person_in_body_frame(drone_xy, state.yaw, pxy)
-                        score = crossing_score(drone_xy, state.yaw, pxy, float(crowd.headings[i]), rule)
-                        dist = math.hypot(fwd, left)
-                        nearer = fwd > 0 and abs(left) < rule.lateral_m and dist < best_dist
-                        if score is None and not nearer:
-                            continue
-                        moment = AttentionMoment(world, evaluation_episode_seed(seed, ep), step, np.stack(window),
-                                                 att[0].detach().cpu().numpy().astype(np.float64), q, action,
-                                                 score is not None, fwd, left)
-                        if score is not None:
-                            return moment
-                        best, best_dist = moment, dist
-                obs, _r, terminated, truncated, _info = env.step(action)
-                if terminated or truncated:
-                    break
+        fly_episodes(env, watch, max_episodes, seed, progress=False, on_step=lambda _step: watch.found is not None)
     finally:
         env.close()
-    if best is None:
+    if watch.found is not None:
+        return watch.found
+    if watch.best is None:
         raise RuntimeError(f"attention figure: no person came ahead of the drone in {max_episodes} episodes "
                            f"of {world}")
-    best.notes.append(f"no crossing by the rule in {max_episodes} episodes: the nearest person ahead is shown")
-    return best
+    watch.best.notes.append(f"no crossing by the rule in {max_episodes} episodes: the nearest person ahead is shown")
+    return watch.best
 
 
 def plot_moment(moment: AttentionMoment, path: Path) -> Path:
@@ -196,5 +231,5 @@ def write_attention_figure(out: Path, checkpoint: Path | None = None, world: str
     return data
 
 
-__all__ = ["AttentionMoment", "CrossingRule", "crossing_score", "find_moment", "person_in_body_frame",
-           "plot_moment", "write_attention_figure"]
+__all__ = ["AttentionMoment", "CrossingRule", "CrossingWatch", "crossing_score", "find_moment",
+           "person_in_body_frame", "plot_moment", "write_attention_figure"]

@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from flight.metrics import flight_metrics
-from sim.episodes import evaluation_episode_seed
+from sim.episodes import Step, evaluation_episode_seed, fly_episodes
 
 BASELINES = ("straight", "random")
 """Policies without weights."""
@@ -199,8 +199,6 @@ def _load_shard(path: Path, expected: dict[str, str | None], seed: int) -> dict[
 def steps_shard(policy: str, world: str, cfg: EvalConfig, weights: dict[str, str | None]) -> dict[str, Any]:
     """Episodes of one (policy, world): steps of each, whether it collided; ``weights`` is its
     :func:`fingerprint`."""
-    from sim.episodes import fly_episodes
-
     agent = _Agent(policy, cfg.checkpoints.get(policy), cfg.seed)
     env = _make_env(world, cfg)
     try:
@@ -218,26 +216,26 @@ def energy_shard(policy: str, cfg: EvalConfig, weights: dict[str, str | None]) -
     """The energy hallway, start to goal: Wh/m and wobbles per episode (failed runs are marked)."""
     agent = _Agent(policy, cfg.checkpoints.get(policy), cfg.seed)
     env = _make_env("Hallway", cfg)
-    runs = []
+    flights: list[tuple[list[int], list[Any]]] = []  # per episode: actions, positions (the start's first)
+
+    def record(step: Step) -> None:
+        if step.index == 0:
+            flights.append(([], [step.info_before["position"]]))
+        actions, positions = flights[-1]
+        actions.append(step.action)
+        positions.append(step.info["position"])
+
     try:
-        for i in range(cfg.energy_episodes):
-            obs, info = env.reset(seed=evaluation_episode_seed(cfg.seed, i))
-            agent.reset()
-            positions, actions = [info["position"]], []
-            while True:
-                a = agent.act(obs)
-                obs, _r, terminated, truncated, info = env.step(a)
-                actions.append(a)
-                positions.append(info["position"])
-                if terminated or truncated:
-                    break
-            m = flight_metrics(actions, np.asarray(positions), info["energy_wh"])
-            runs.append({"reached_goal": bool(info.get("goal_reached")), "energy_wh": m.energy_wh,
-                         "wh_per_m": m.energy_wh_per_m, "wobble_count": m.wobble_count,
-                         "path_m": m.path_length_m, "steps": m.steps,
-                         "path": np.asarray(positions)[:, :2].round(3).tolist()})
+        results = fly_episodes(env, agent, cfg.energy_episodes, cfg.seed, progress=False, on_step=record)
     finally:
         env.close()
+    runs = []
+    for result, (actions, positions) in zip(results, flights, strict=True):
+        m = flight_metrics(actions, np.asarray(positions), result.info["energy_wh"])
+        runs.append({"reached_goal": bool(result.info.get("goal_reached")), "energy_wh": m.energy_wh,
+                     "wh_per_m": m.energy_wh_per_m, "wobble_count": m.wobble_count,
+                     "path_m": m.path_length_m, "steps": m.steps,
+                     "path": np.asarray(positions)[:, :2].round(3).tolist()})
     return {"policy": policy, "runs": runs, "first_episode_seed": evaluation_episode_seed(cfg.seed, 0),
             "fingerprint": weights}
 
