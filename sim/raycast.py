@@ -359,6 +359,10 @@ def _surface(
     return nx_, ny_, nz_, math.atan2(ny_, nx_) * hx, math.asin(min(1.0, max(-1.0, nz_))) * hx
 
 
+surface_point = _surface
+"""Public name of the hit-surface helper, for other compiled shading code (:mod:`sim.appearance`)."""
+
+
 @njit(cache=True, fastmath=False, error_model="numpy")
 def _lambert(
     nx_: float, ny_: float, nz_: float, u: float, v: float, tex: int, scale: float,
@@ -1030,6 +1034,21 @@ def render_rgbd(
     rgb, depth = _render(grid, True, dynamic_prims, planes, light, origin, rotation, rays, max_range_m, hits)
     assert rgb is not None
     return rgb, depth
+
+
+def render_depth_hits(
+    grid: SceneGrid,
+    dynamic_prims: np.ndarray,
+    planes: np.ndarray,
+    origin: np.ndarray,
+    rotation: np.ndarray,
+    rays: np.ndarray,
+    max_range_m: float,
+    hits: tuple[npt.NDArray[np.int64], FloatArray],
+) -> npt.NDArray[np.float32]:
+    """The geometry pass of a frame shaded elsewhere (:mod:`sim.appearance`): :func:`render_rgbd`'s depth,
+    with ``hits`` filled as there (surfaces beyond ``max_range_m`` included) and no colour computed."""
+    return _render(grid, True, dynamic_prims, planes, None, origin, rotation, rays, max_range_m, hits)[1]
 
 
 def hit_buffers(height: int, width: int) -> tuple[npt.NDArray[np.int64], FloatArray]:

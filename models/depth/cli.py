@@ -22,22 +22,32 @@ from models.depth.errors import DepthCheckpointError, DepthError
 if TYPE_CHECKING:
     _Sub = argparse._SubParsersAction[argparse.ArgumentParser]
 
+RANDOMIZE_PROFILES = ("wide", "fov")
+"""The names of :data:`models.depth.randomize.PROFILES` (the parsers import no heavy library)."""
+
 
 # ---- handlers ----------------------------------------------------------------------------------
 
 
 def main_dataset(args: argparse.Namespace) -> int:
-    """``dataset depth``: export the RGB-D splits."""
-    from models.depth.dataset import ExportConfig, default_splits, export_dataset
+    """``dataset depth``: export the RGB-D splits (resuming a folder's unfinished export unless ``--fresh``)."""
+    from models.depth.dataset import ExportConfig, default_splits, export_dataset, randomized_splits
+    from models.depth.randomize import PROFILES
 
-    splits = default_splits(args.train_per_world, args.val_per_world, args.shift_per_world,
-                            args.shift_test_per_world, args.test_per_world)
-    cfg = ExportConfig(out_dir=str(args.out), seed=args.seed, size=args.size, shard_size=args.shard_size,
-                       splits=splits, compress=not args.no_compress)
+    if args.randomize:
+        splits = randomized_splits(args.train_per_world, args.val_per_world, args.test_per_world)
+        out = args.out or Path("runs/depth-data-rand")
+    else:
+        splits = default_splits(args.train_per_world, args.val_per_world, args.shift_per_world,
+                                args.shift_test_per_world, args.test_per_world)
+        out = args.out or Path("runs/depth-data")
+    cfg = ExportConfig(out_dir=str(out), seed=args.seed, size=args.size, shard_size=args.shard_size,
+                       splits=splits, compress=not args.no_compress,
+                       randomize=PROFILES[args.randomize] if args.randomize else None)
     t0 = time.perf_counter()
-    paths = export_dataset(cfg, progress=not args.no_progress, only=args.splits or None)
+    paths = export_dataset(cfg, progress=not args.no_progress, only=args.splits or None, fresh=args.fresh)
     splits_summary: dict[str, Any] = {}
-    summary = {"out": str(args.out), "splits": splits_summary, "elapsed_s": round(time.perf_counter() - t0, 1)}
+    summary = {"out": str(out), "splits": splits_summary, "elapsed_s": round(time.perf_counter() - t0, 1)}
     for name, path in paths.items():
         m = json.loads(path.read_text())
         size = sum((path.parent / s["file"]).stat().st_size for s in m["shards"])
@@ -143,15 +153,25 @@ def main_bench(args: argparse.Namespace) -> int:
 
 def add_dataset_parser(sub: _Sub) -> argparse.ArgumentParser:
     """``dataset depth``."""
-    p = sub.add_parser("depth", help="export RGB-D pairs for the depth network (Depth-*, Shift-*, Env-* views)")
-    p.add_argument("--out", type=Path, default=Path("runs/depth-data"), help="root folder (default runs/depth-data)")
+    p = sub.add_parser("depth", help="export RGB-D pairs for the depth network (Depth-*, Shift-*, Env-* views); "
+                                     "resumes an unfinished export of the same settings")
+    p.add_argument("--out", type=Path, default=None,
+                   help="root folder (default runs/depth-data; with --randomize runs/depth-data-rand)")
+    p.add_argument("--randomize", nargs="?", const="wide", default=None, choices=RANDOMIZE_PROFILES,
+                   metavar="PROFILE",
+                   help="the randomised split set (train, val, test): materials, lights, camera effects, H.264 and "
+                        "the field of view (50-100 deg) drawn per pair, each image mapped into the network's camera "
+                        "as a real one is; PROFILE wide (default: all of it) or fov (the field of view only)")
+    p.add_argument("--fresh", action="store_true", help="replace existing split folders instead of resuming them")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--size", type=int, default=128, help="side of the square pairs (default 128)")
     p.add_argument("--splits", nargs="+", default=None,
-                   help="only these splits (train val shift_train shift_test test; default all)")
+                   help="only these splits (train val shift_train shift_test test, with --randomize train val test; "
+                        "default all)")
     p.add_argument("--train-per-world", type=int, default=1000, help="augmented pairs per Depth-* world")
     p.add_argument("--val-per-world", type=int, default=50, help="held-out views per Depth-* world")
-    p.add_argument("--shift-per-world", type=int, default=1000, help="augmented pairs per Shift-* world")
+    p.add_argument("--shift-per-world", type=int, default=1000,
+                   help="augmented pairs per Shift-* world (not with --randomize)")
     p.add_argument("--shift-test-per-world", type=int, default=150, help="held-out views per Shift-* world")
     p.add_argument("--test-per-world", type=int, default=200, help="views per test world Env-1..6")
     p.add_argument("--shard-size", type=int, default=1000, help="pairs per .npz shard")

@@ -18,12 +18,18 @@ both FOVs (:meth:`CameraModel.resized`). Augmented splits apply :mod:`models.dep
 paper's random flip, jitter, brightness, saturation, contrast, sharpness) to every view, each view
 once (the paper augments offline too); held-out splits are never augmented.
 
+Randomised splits (``uav-oa dataset depth --randomize``, :func:`randomized_splits`): the same
+viewpoints, with materials, lights, camera effects and the field of view drawn per pair and each
+image mapped into the network's camera as a real image is (:mod:`models.depth.randomized_views`).
+
 On disk (``<root>/<split>/``):
 
-* ``manifest.json``: ``format = "uav-oa-depth-rgbd"``, ``version = 1``, ``split``, ``count``,
-  ``size`` ``[H, W]``, ``worlds``, ``per_world``, ``seed``, ``augmented``, the camera, viewpoint and
-  augmentation configs, and ``shards``: ``[{"file", "count", "sha256"}]`` (sha256 of the shard's
-  ``rgb`` bytes then ``depth_mm`` bytes, so a same-seed export can be checked bit for bit);
+* ``manifest.json``: ``format = "uav-oa-depth-rgbd"``, ``version`` (2 for a split with a ``valid``
+  mask, else 1; both are read), ``split``, ``count``, ``size`` ``[H, W]``, ``worlds``, ``per_world``,
+  ``seed``, ``pair_size``, ``shard_size``, ``compressed``, ``augmented``, the camera, viewpoint and
+  augmentation (or ``randomize``) configs, ``labelled``, ``extras`` (the optional arrays below), and
+  ``shards``: ``[{"file", "count", "sha256"}]`` (sha256 of the shard's ``rgb`` bytes then
+  ``depth_mm`` bytes, so a same-seed export can be checked bit for bit);
 * ``shard-00000.npz`` ...: ``rgb`` uint8 (N, H, W, 3) sRGB; ``depth_mm`` uint16 (N, H, W) planar
   depth in millimetres, ``0`` = no return within 10 m (``inf``), values below 300 nearer than the
   sensor's minimum (both invalid for metrics); ``world`` int16 (N,) index into ``worlds``; ``pose``
@@ -31,8 +37,18 @@ On disk (``<root>/<split>/``):
   1 near, 2 look; ``aug`` float32 (N, 8) ``flip, scale, crop_x, crop_y, brightness, contrast,
   saturation, sharpness``; ``surface`` uint8 (N, H, W), what each pixel sees
   (:data:`sim.surfaces.SURFACES`: 0 none, 1 floor, 2 ceiling, 3 wall, 4 obstacle, 5 person; through
-  the same resize, crop and flip as the depth). ``surface`` is optional (exports before session 9 lack
+  the same resize, crop and flip as the depth). ``surface`` is optional (exports before 2026-12-17 lack
   it; :func:`load_split` then gives ``None``) and outside the sha256, so older shards still verify.
+  Randomised splits add (also outside the sha256): ``valid`` uint8 (N, H, W), 1 where the pair's camera
+  saw the pixel (around a camera narrower than the network's, 0, with ``depth_mm`` 0 and label
+  ``none``: not seen, never far; :func:`load_split` gives it as ``valid``, and training leaves those
+  pixels out of the L1); ``intrinsics`` float32 (N, 6) ``hfov_deg, vfov_deg, fx, fy, cx, cy`` of the
+  rendered camera; ``effects`` float32 (N, 14), the camera effects
+  (:data:`models.depth.camera_effects.EFFECT_COLUMNS`); :func:`load_extra` reads one of them.
+* ``progress.json`` while a split is being written: the manifest so far. A second export with the same
+  settings resumes after its last shard (replaying the viewpoints before it without rendering), so a
+  killed export finishes with the same bytes as one that ran through; one with other settings is
+  refused unless ``fresh``, and a finished split is left as it is.
 
 Deterministic: view ``k`` of world ``w`` in a split depends only on ``(seed, split name, w, k)`` (and
 the configs), not on how many views are exported, so a smaller export is a prefix of a larger one.
@@ -42,7 +58,7 @@ Default splits (:func:`default_splits`): ``train`` Depth-01..28 x 1000 = 28,000 
 augmented pairs (fine-tuning); ``shift_test`` Shift-01..04 x 150 = 600 held-out views; ``test``
 Env-1..6 x 200 = 1,200 views (metrics only; never trained on). At 128x128 the 35,200 pairs are
 2.9 GB uncompressed, about 1 GB as compressed shards; the export takes about 6.5 min on this
-machine (31,000 pairs of the 24 Depth-* worlds of sessions 2-5: 5.8 min).
+machine (31,000 pairs of 24 Depth-* worlds: 5.8 min).
 """
 
 from __future__ import annotations
@@ -51,12 +67,13 @@ import hashlib
 import json
 import math
 import os
+import sys
 import time
 import zlib
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -66,8 +83,18 @@ from flight.camera import CameraModel
 from models.depth.augment import IDENTITY, AugmentConfig, AugmentParams, augment_pair, draw_params, geometric_labels
 from models.depth.errors import DepthDatasetError
 
+if TYPE_CHECKING:
+    from models.depth.randomize import RandomizeConfig
+
 FORMAT = "uav-oa-depth-rgbd"
-VERSION = 1
+VERSION = 2
+"""Written for a split with a ``valid`` mask (depth 0 there means "not seen", never far); 1 otherwise."""
+VERSIONS = (1, 2)
+"""Versions :func:`read_manifest` reads."""
+PROGRESS = "progress.json"
+"""A split folder's record of the shards written so far, while its export runs (resumes from it)."""
+EXTRA_DTYPES: dict[str, Any] = {"valid": np.uint8, "intrinsics": np.float32, "effects": np.float32}
+"""Optional per-pair arrays of a shard (every pair of a split has the same ones), outside the sha256."""
 KINDS = ("free", "near", "look")
 TEST_WORLDS = ("Env-1", "Env-2", "Env-3", "Env-4", "Env-5", "Env-6")
 
@@ -128,6 +155,8 @@ class ExportConfig:
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     compress: bool = True
     """``np.savez_compressed`` (about half the size; loading takes a few seconds more)."""
+    randomize: RandomizeConfig | None = None
+    """Render every split with this randomisation (:mod:`models.depth.randomized_views`); None: the plain export."""
 
 
 def default_splits(
@@ -147,6 +176,18 @@ def default_splits(
     )
 
 
+def randomized_splits(train_per_world: int = 1000, val_per_world: int = 50,
+                      test_per_world: int = 200) -> tuple[SplitSpec, ...]:
+    """The randomised split set (``uav-oa dataset depth --randomize``): ``train`` (Depth-*, flipped half
+    the time), ``val`` (Depth-*, held out) and ``test`` (Env-1..6, metrics only), the plain splits'
+    viewpoints with randomised appearance, camera and effects."""
+    from sim.worlds.catalog import world_names
+
+    depth = world_names("depth")
+    return (SplitSpec("train", depth, train_per_world, True), SplitSpec("val", depth, val_per_world, False),
+            SplitSpec("test", TEST_WORLDS, test_per_world, False))
+
+
 class View(NamedTuple):
     """One exported pair and where it came from."""
 
@@ -160,6 +201,8 @@ class View(NamedTuple):
     aug: AugmentParams
     surface: U8
     """(S, S) uint8 labels (:mod:`sim.surfaces`), aligned with ``depth_m``."""
+    extra: dict[str, Any] | None = None
+    """Optional per-pair arrays (:data:`EXTRA_DTYPES`), e.g. a randomised pair's ``valid`` mask and camera."""
 
 
 class DepthSplit(NamedTuple):
@@ -174,6 +217,8 @@ class DepthSplit(NamedTuple):
     manifest: dict[str, Any]
     surface: U8 | None = None
     """(N, S, S) uint8 per-pixel labels (:mod:`sim.surfaces`), or None for a split exported without them."""
+    valid: npt.NDArray[np.bool_] | None = None
+    """(N, S, S) True where the pair's camera saw the pixel (randomised splits), or None: every pixel."""
 
 
 # ---- depth encoding ---------------------------------------------------------------------------
@@ -268,6 +313,24 @@ def _sample_pose(
     raise DepthDatasetError(f"{sw.world.name}: no viewpoint with {cfg.min_clearance_m} m clearance found")
 
 
+Pose = tuple[float, float, float, float, float, float]
+
+
+def view_plans(
+    sw: Any, n: int, rng: np.random.Generator, vcfg: ViewpointConfig, augment: AugmentConfig | None
+) -> Iterator[tuple[int, Pose, int, AugmentParams]]:
+    """``(k, pose, kind, augmentation)`` of the ``n`` views of the world in ``sw``, people walked to where
+    view ``k`` sees them when it is yielded. Cheap (no rendering): an export that resumes at view ``k``
+    replays the first ``k`` to reach the same state."""
+    targets = _look_targets(sw.world)
+    sw.reset_people(rng)
+    for k in range(n):
+        sw.crowd.step(float(rng.uniform(*vcfg.walk_s)), rng)
+        pose, kind = _sample_pose(sw, targets, rng, vcfg)
+        params = draw_params(rng, augment) if augment is not None else IDENTITY
+        yield k, pose, kind, params
+
+
 def world_views(
     world_name: str,
     n: int,
@@ -276,8 +339,10 @@ def world_views(
     augment: AugmentConfig | None = None,
     viewpoints: ViewpointConfig | None = None,
     camera: CameraModel | None = None,
+    start: int = 0,
 ) -> Iterator[View]:
-    """``n`` views of one world (augmented when ``augment`` is given), drawn from ``rng``."""
+    """Views ``start..n-1`` of the ``n`` views of one world (augmented when ``augment`` is given), drawn from
+    ``rng`` (the first ``start`` replayed unrendered)."""
     from sim.raycast import hit_buffers, render_rgbd
     from sim.simworld import SimulatedWorld
     from sim.surfaces import static_surfaces, surface_labels
@@ -289,17 +354,14 @@ def world_views(
     with SimulatedWorld(world, camera=camera) as sw:
         cam = sw.camera
         rays = sw.rays(cam.width, cam.height)
-        targets = _look_targets(world)
         static = static_surfaces(world)
         ids, geo = hit_buffers(cam.height, cam.width)  # every pixel is rewritten by each render
-        sw.reset_people(rng)
-        for _ in range(n):
-            sw.crowd.step(float(rng.uniform(*vcfg.walk_s)), rng)
-            pose, kind = _sample_pose(sw, targets, rng, vcfg)
+        for k, pose, kind, params in view_plans(sw, n, rng, vcfg, augment):
+            if k < start:
+                continue
             origin, rot = cam.pose_in_world(pose[:3], pose[3], pose[4], pose[5])
             rgb, depth = render_rgbd(sw.grid, sw.crowd.primitives, sw.planes, sw.light, origin, rot, rays,
                                      cam.max_depth_m, (ids, geo))
-            params = draw_params(rng, augment) if augment is not None else IDENTITY
             r, d = augment_pair(rgb, depth, size, params)
             labels = geometric_labels(surface_labels(ids[..., 0], ids[..., 1], static), size, params)
             yield View(r, d, pose, kind, params, labels)
@@ -335,26 +397,36 @@ class SplitWriter:
 
     Anything in this format can be written with it (e.g. real RGB-D images for fine-tuning):
     ``with SplitWriter(dir, "mine", worlds=("office",)) as w: w.add(rgb, depth_m)``.
+
+    Resuming (``resume=True``): after each shard the folder's :data:`PROGRESS` file lists the shards so
+    far with the writer's settings (split, worlds, shard size, compression and ``meta``). A writer with
+    the same settings keeps those shards and starts at :attr:`count` (the caller skips that many
+    pairs); a finished split with the same settings is :attr:`complete`. Other settings are refused,
+    so a resume never mixes two exports. Without ``resume`` the folder's shards are replaced.
     """
 
     def __init__(
         self, split_dir: str | os.PathLike[str], split: str, worlds: Sequence[str], shard_size: int = 1000,
-        compress: bool = True, **meta: Any,
+        compress: bool = True, resume: bool = False, **meta: Any,
     ) -> None:
         self.dir = Path(split_dir)
         self.dir.mkdir(parents=True, exist_ok=True)
-        for old in self.dir.glob("shard-*.npz"):
-            old.unlink()
-        (self.dir / "manifest.json").unlink(missing_ok=True)
         self.split, self.worlds, self.meta = split, tuple(worlds), meta
         self.shard_size, self.compress = shard_size, compress
         self.shards: list[dict[str, Any]] = []
         self.count = 0
         self.size: tuple[int, int] | None = None
+        self.complete = False
+        """A finished split with these settings was found (nothing to add)."""
         self._t0 = time.perf_counter()
+        self._elapsed0 = 0.0
         self._no_surface = True
+        self._extra_keys: tuple[str, ...] | None = None
         keys = ("rgb", "depth_mm", "world", "pose", "kind", "aug", "surface")
         self._buf: dict[str, list[Any]] = {k: [] for k in keys}
+        self._extra: dict[str, list[Any]] = {}
+        if not (resume and self._resume()):
+            self._clear()
 
     def __enter__(self) -> SplitWriter:
         return self
@@ -363,13 +435,89 @@ class SplitWriter:
         if exc_type is None:
             self.close()
 
+    # ---- resuming ---------------------------------------------------------------------------------
+
+    def settings(self) -> dict[str, Any]:
+        """What a resumed export must share with the one it continues (as JSON values)."""
+        out: dict[str, Any] = json.loads(json.dumps({"split": self.split, "worlds": list(self.worlds),
+                                                     "shard_size": self.shard_size, "compressed": self.compress,
+                                                     **self.meta}))
+        return out
+
+    def _clear(self) -> None:
+        for old in (*self.dir.glob("shard-*.npz"), *self.dir.glob(".shard-*.tmp.npz")):
+            old.unlink()
+        (self.dir / "manifest.json").unlink(missing_ok=True)
+        (self.dir / PROGRESS).unlink(missing_ok=True)
+
+    def _resume(self) -> bool:
+        """Take up the folder's export if it has these settings; False when there is none to take up."""
+        done = self.dir / "manifest.json"
+        path = done if done.is_file() else self.dir / PROGRESS
+        if not path.is_file():
+            return False
+        try:
+            record = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError) as err:
+            raise DepthDatasetError(f"{path}: unreadable ({err}); pass --fresh to export the split again") from err
+        want = self.settings()
+        differ = [k for k in want if record.get(k) != want[k]]
+        if differ:
+            raise DepthDatasetError(f"{self.dir} holds an export with other settings ({', '.join(differ)}); pass "
+                                    "--fresh to replace it, or choose another --out")
+        kept: list[dict[str, Any]] = []
+        for shard in record.get("shards", []):
+            if not (self.dir / shard["file"]).is_file():
+                break
+            kept.append(shard)
+        listed = {s["file"] for s in kept}
+        for f in (*self.dir.glob("shard-*.npz"), *self.dir.glob(".shard-*.tmp.npz")):
+            if f.name not in listed:
+                f.unlink()
+        self.shards = kept
+        self.count = sum(int(s["count"]) for s in kept)
+        self.complete = path == done and len(kept) == len(record.get("shards", []))
+        if not self.complete:
+            done.unlink(missing_ok=True)
+        if kept:
+            self.size = (int(record["size"][0]), int(record["size"][1]))
+            self._no_surface = not record.get("labelled", False)
+            self._extra_keys = tuple(record.get("extras", []))
+        self._elapsed0 = float(record.get("elapsed_s", 0.0)) if kept else 0.0
+        return True
+
+    def _record(self) -> dict[str, Any]:
+        """The manifest's fields so far."""
+        extras = list(self._extra_keys or ())
+        return {
+            "format": FORMAT,
+            "version": VERSION if "valid" in extras else 1,
+            "count": self.count,
+            "size": list(self.size) if self.size else None,
+            "rgb": "uint8 (N, H, W, 3) sRGB",
+            "depth_mm": "uint16 (N, H, W) planar depth in millimetres; 0 = no return within max_depth_m (inf), or "
+                        "where valid is 0 (not seen: neither near nor far); values below min_depth_m*1000 are nearer "
+                        "than the sensor minimum",
+            "kinds": list(KINDS),
+            **self.settings(),
+            "labelled": not self._no_surface,
+            "extras": extras,
+            "shards": self.shards,
+            "elapsed_s": round(self._elapsed0 + time.perf_counter() - self._t0, 2),
+        }
+
+    # ---- writing ----------------------------------------------------------------------------------
+
     def add(
         self, rgb: U8, depth_m: npt.ArrayLike, world: int = 0,
         pose: Sequence[float] = (0.0,) * 6, kind: int = 0, aug: AugmentParams = IDENTITY,
-        surface: npt.ArrayLike | None = None,
+        surface: npt.ArrayLike | None = None, extra: Mapping[str, npt.ArrayLike] | None = None,
     ) -> None:
-        """One pair: RGB uint8 (H, W, 3) and depth in metres (H, W), ``inf`` = no return; optionally its
-        (H, W) surface labels (every pair of a split, or none)."""
+        """One pair: RGB uint8 (H, W, 3) and depth in metres (H, W), ``inf`` = no return (NaN: not seen);
+        optionally its (H, W) surface labels and ``extra`` arrays (:data:`EXTRA_DTYPES`), the same for every
+        pair of a split."""
+        if self.complete:
+            raise DepthDatasetError(f"{self.dir}: the split is complete; nothing can be added")
         d = np.asarray(depth_m, dtype=np.float32)
         if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3 or d.shape != rgb.shape[:2]:
             raise DepthDatasetError(f"a pair needs uint8 RGB (H, W, 3) and depth (H, W), got {rgb.shape} "
@@ -384,7 +532,14 @@ class SplitWriter:
             raise DepthDatasetError(f"surface labels must be uint8 {hw}, got {labels.dtype} {labels.shape}")
         if self.count and (labels is None) != self._no_surface:
             raise DepthDatasetError("surface labels are given for every pair of a split or for none")
-        self._no_surface = labels is None
+        keys = tuple(sorted(extra or {}))
+        unknown = set(keys) - set(EXTRA_DTYPES)
+        if unknown:
+            raise DepthDatasetError(f"unknown per-pair arrays {sorted(unknown)}; known: {', '.join(EXTRA_DTYPES)}")
+        if self.count and keys != self._extra_keys:
+            raise DepthDatasetError(f"every pair of a split has the same extra arrays; got {list(keys)} after "
+                                    f"{list(self._extra_keys or ())}")
+        self._no_surface, self._extra_keys = labels is None, keys
         b = self._buf
         b["rgb"].append(rgb)
         b["depth_mm"].append(depth_m_to_mm(d))
@@ -394,6 +549,8 @@ class SplitWriter:
         b["aug"].append(_aug_row(aug))
         if labels is not None:
             b["surface"].append(labels)
+        for k in keys:
+            self._extra.setdefault(k, []).append(np.asarray((extra or {})[k], dtype=EXTRA_DTYPES[k]))
         self.count += 1
         if len(b["rgb"]) >= self.shard_size:
             self._flush()
@@ -412,6 +569,8 @@ class SplitWriter:
         }
         if b["surface"]:
             arrays["surface"] = np.stack(b["surface"]).astype(np.uint8)
+        for k, rows in self._extra.items():
+            arrays[k] = np.stack(rows).astype(EXTRA_DTYPES[k])
         name = f"shard-{len(self.shards):05d}.npz"
         tmp = self.dir / f".{name}.tmp.npz"
         if self.compress:
@@ -421,66 +580,86 @@ class SplitWriter:
         os.replace(tmp, self.dir / name)
         digest = _shard_hash(arrays["rgb"], arrays["depth_mm"])
         self.shards.append({"file": name, "count": len(b["rgb"]), "sha256": digest})
-        for v in b.values():
+        for v in (*b.values(), *self._extra.values()):
             v.clear()
+        _write_json_atomic(self._record(), self.dir / PROGRESS)
 
     def close(self) -> Path:
         """Write the last shard and the manifest; returns the manifest's path."""
+        path = self.dir / "manifest.json"
+        if self.complete:
+            return path
         self._flush()
         if self.count == 0 or self.size is None:
             raise DepthDatasetError(f"{self.dir}: no pairs were added")
-        manifest = {
-            "format": FORMAT,
-            "version": VERSION,
-            "split": self.split,
-            "count": self.count,
-            "size": list(self.size),
-            "worlds": list(self.worlds),
-            "rgb": "uint8 (N, H, W, 3) sRGB",
-            "depth_mm": "uint16 (N, H, W) planar depth in millimetres; 0 = no return within max_depth_m (inf); "
-                        "values below min_depth_m*1000 are nearer than the sensor minimum",
-            "kinds": list(KINDS),
-            **self.meta,
-            "shards": self.shards,
-            "elapsed_s": round(time.perf_counter() - self._t0, 2),
-        }
-        path = self.dir / "manifest.json"
-        _write_json_atomic(manifest, path)
+        _write_json_atomic(self._record(), path)
+        (self.dir / PROGRESS).unlink(missing_ok=True)
+        self.complete = True
         return path
 
 
-def export_split(cfg: ExportConfig, spec: SplitSpec, progress: bool = True) -> Path:
-    """Write one split; returns its manifest path. An existing split folder is replaced."""
+def export_split(cfg: ExportConfig, spec: SplitSpec, progress: bool = True, fresh: bool = False) -> Path:
+    """Write one split; returns its manifest path. A split folder of the same settings is resumed where it
+    stopped (or left as it is when complete; see :class:`SplitWriter`); ``fresh`` replaces it instead."""
     camera = CameraModel()
-    meta = {
+    rcfg = cfg.randomize
+    meta: dict[str, Any] = {
         "per_world": spec.per_world,
         "seed": cfg.seed,
+        "pair_size": cfg.size,
         "augmented": spec.augment,
         "camera": _config_dict(camera),
         "viewpoints": _config_dict(cfg.viewpoints),
-        "augment": _config_dict(cfg.augment) if spec.augment else None,
+        "augment": _config_dict(cfg.augment) if spec.augment and rcfg is None else None,
     }
-    writer = SplitWriter(Path(cfg.out_dir) / spec.name, spec.name, spec.worlds, cfg.shard_size, cfg.compress, **meta)
-    total = spec.per_world * len(spec.worlds)
-    bar = tqdm(total=total, desc=f"depth data {spec.name}", unit="pair", disable=not progress, dynamic_ncols=True)
+    if rcfg is not None:
+        from models.depth.randomized_views import split_meta
+
+        meta.update(split_meta(rcfg))
+    writer = SplitWriter(Path(cfg.out_dir) / spec.name, spec.name, spec.worlds, cfg.shard_size, cfg.compress,
+                         resume=not fresh, **meta)
+    if writer.complete:
+        if progress:
+            print(f"depth data {spec.name}: complete ({writer.count} pairs), kept", file=sys.stderr)
+        return writer.close()
+    start, total = writer.count, spec.per_world * len(spec.worlds)
+    if start and progress:
+        print(f"depth data {spec.name}: resuming after {start} of {total} pairs", file=sys.stderr)
+    bar = tqdm(total=total, initial=start, desc=f"depth data {spec.name}", unit="pair", disable=not progress,
+               dynamic_ncols=True)
     for wi, name in enumerate(spec.worlds):
+        first = wi * spec.per_world
+        if first + spec.per_world <= start:
+            continue
+        skip = max(0, start - first)
         rng = view_rng(cfg.seed, spec.name, wi)
         aug = cfg.augment if spec.augment else None
-        for view in world_views(name, spec.per_world, rng, cfg.size, aug, cfg.viewpoints, camera):
-            writer.add(view.rgb, view.depth_m, wi, view.pose, view.kind, view.aug, view.surface)
+        if rcfg is None:
+            views = world_views(name, spec.per_world, rng, cfg.size, aug, cfg.viewpoints, camera, start=skip)
+        else:
+            from models.depth.randomized_views import randomized_views
+
+            views = randomized_views(name, spec.per_world, rng, rcfg, seed=cfg.seed, split=spec.name,
+                                     world_index=wi, size=cfg.size, flip=spec.augment, augment=aug,
+                                     viewpoints=cfg.viewpoints, camera=camera, start=skip)
+        for view in views:
+            writer.add(view.rgb, view.depth_m, wi, view.pose, view.kind, view.aug, view.surface, view.extra)
             bar.update(1)
     bar.close()
     return writer.close()
 
 
-def export_dataset(cfg: ExportConfig, progress: bool = True, only: Sequence[str] | None = None) -> dict[str, Path]:
-    """Write every split of ``cfg`` (or those named in ``only``); returns the manifest paths."""
+def export_dataset(
+    cfg: ExportConfig, progress: bool = True, only: Sequence[str] | None = None, fresh: bool = False
+) -> dict[str, Path]:
+    """Write every split of ``cfg`` (or those named in ``only``), resuming or (``fresh``) replacing each;
+    returns the manifest paths."""
     names = [s.name for s in cfg.splits]
     if only:
         unknown = set(only) - set(names)
         if unknown:
             raise DepthDatasetError(f"unknown split(s) {sorted(unknown)}; splits: {', '.join(names)}")
-    return {s.name: export_split(cfg, s, progress) for s in cfg.splits if not only or s.name in only}
+    return {s.name: export_split(cfg, s, progress, fresh) for s in cfg.splits if not only or s.name in only}
 
 
 # ---- loading ----------------------------------------------------------------------------------
@@ -496,8 +675,8 @@ def read_manifest(split_dir: str | os.PathLike[str]) -> dict[str, Any]:
         manifest = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as err:
         raise DepthDatasetError(f"{path}: unreadable manifest: {err}") from err
-    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT or manifest.get("version") != VERSION:
-        raise DepthDatasetError(f"{path}: not a {FORMAT} v{VERSION} manifest")
+    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT or manifest.get("version") not in VERSIONS:
+        raise DepthDatasetError(f"{path}: not a {FORMAT} manifest of version {' or '.join(map(str, VERSIONS))}")
     for shard in manifest.get("shards", []):
         if not (d / shard["file"]).is_file():
             raise DepthDatasetError(f"{d}: shard {shard['file']} listed in the manifest is missing")
@@ -524,6 +703,7 @@ def load_split(
     manifest = read_manifest(d)
     rgbs, depths, worlds = [], [], []
     surfaces: list[U8 | None] = []
+    valids: list[U8 | None] = []
     n = 0
     for shard in manifest["shards"]:
         if limit is not None and n >= limit and not spread:
@@ -532,6 +712,7 @@ def load_split(
             with np.load(d / shard["file"]) as z:
                 rgb, depth, world = z["rgb"], z["depth_mm"], z["world"]
                 surfaces.append(z["surface"] if "surface" in z.files else None)
+                valids.append(z["valid"] if "valid" in z.files else None)
         except (OSError, KeyError, ValueError) as err:
             raise DepthDatasetError(f"{d / shard['file']}: unreadable shard: {err}") from err
         if verify and _shard_hash(rgb, depth) != shard["sha256"]:
@@ -545,8 +726,24 @@ def load_split(
     rgb_all, depth_all, world_all = np.concatenate(rgbs), np.concatenate(depths), np.concatenate(worlds)
     labelled = [x for x in surfaces if x is not None]
     surface_all: U8 | None = np.concatenate(labelled) if len(labelled) == len(surfaces) else None
+    masked = [x for x in valids if x is not None]
+    valid_all = np.concatenate(masked).astype(bool) if masked and len(masked) == len(valids) else None
     if limit is not None and limit < len(rgb_all):
         keep = spread_indices(len(rgb_all), limit) if spread else slice(0, limit)
         rgb_all, depth_all, world_all = rgb_all[keep], depth_all[keep], world_all[keep]
         surface_all = None if surface_all is None else surface_all[keep]
-    return DepthSplit(rgb_all, depth_all, world_all.astype(np.int16), manifest, surface_all)
+        valid_all = None if valid_all is None else valid_all[keep]
+    return DepthSplit(rgb_all, depth_all, world_all.astype(np.int16), manifest, surface_all, valid_all)
+
+
+def load_extra(split_dir: str | os.PathLike[str], key: str) -> npt.NDArray[Any]:
+    """One per-pair array of every shard of a split (:data:`EXTRA_DTYPES`, e.g. ``intrinsics``), in order."""
+    d = Path(split_dir)
+    manifest = read_manifest(d)
+    if key not in manifest.get("extras", []):
+        raise DepthDatasetError(f"{d}: the split has no {key!r} array (it has: {manifest.get('extras', [])})")
+    parts = []
+    for shard in manifest["shards"]:
+        with np.load(d / shard["file"]) as z:
+            parts.append(z[key])
+    return np.concatenate(parts)

@@ -82,7 +82,8 @@ def evaluate_generator(
         y = normalize_depth(torch.from_numpy(true_m)[:, None], gcfg)
         fake = gen(x)  # (B, 1, S, S)
         k = len(sel)
-        l1_sum += float(l1_loss(fake, y)) * k
+        seen = None if split.valid is None else torch.from_numpy(np.ascontiguousarray(split.valid[sel]))[:, None]
+        l1_sum += float(l1_loss(fake, y, seen)) * k
         if disc is not None:
             cgan_sum += float(discriminator_loss(disc(x, y), disc(x, fake)).total) * k
         labels = None if split.surface is None else split.surface[sel]

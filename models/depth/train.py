@@ -3,6 +3,8 @@
 One step (pix2pix): D on a real pair ``(x, y)`` and a generated pair ``(x, G(x))`` (detached),
 ``0.5 * (BCE(real, 1) + BCE(fake, 0))``; then G on ``BCE(D(x, G(x)), 1) + 100 * |y - G(x)|_1``.
 Adam 2e-4, betas (0.5, 0.999) for both, constant rate; batches of 8 (the paper used 4 on a GPU).
+On a split with ``valid`` masks (the randomised export) the L1 counts only the pixels the pair's camera
+saw (:func:`batch_valid`).
 The data order of epoch ``e`` is ``randperm(N)`` from a generator seeded ``(seed, e)``, so a step's
 batch depends only on the step number.
 
@@ -184,6 +186,17 @@ def batch_tensors(split: DepthSplit, idx: np.ndarray, gcfg: GeneratorConfig) -> 
     return normalize_rgb(rgb), normalize_depth(depth, gcfg)
 
 
+def batch_valid(split: DepthSplit, idx: np.ndarray) -> torch.Tensor | None:
+    """(B, 1, S, S) float mask of the pixels a randomised pair's camera saw (None: a split without masks).
+
+    Why: around an image narrower than the network's camera the input is filled and the depth is not
+    known; the L1 there would teach the network to read the fill as far.
+    """
+    if split.valid is None:
+        return None
+    return torch.from_numpy(np.ascontiguousarray(split.valid[idx])).float()[:, None]
+
+
 def _epoch_perm(n: int, seed: int, epoch: int) -> np.ndarray:
     g = torch.Generator().manual_seed(int(seed) * 1_000_003 + int(epoch))
     return torch.randperm(n, generator=g).numpy()
@@ -347,7 +360,9 @@ def train(
                 epoch, offset = divmod(step, steps_per_epoch)
                 if epoch != perm_epoch:
                     perm, perm_epoch = _epoch_perm(n, cfg.seed, epoch), epoch
-                x, y = batch_tensors(train_set, perm[offset * bs : (offset + 1) * bs], gcfg)
+                batch_idx = perm[offset * bs : (offset + 1) * bs]
+                x, y = batch_tensors(train_set, batch_idx, gcfg)
+                seen = batch_valid(train_set, batch_idx)
                 lr = learning_rate(cfg.lr, elapsed, cfg.budget_s, cfg.lr_decay_start)
                 for opt in (opt_g, opt_d):
                     for group in opt.param_groups:
@@ -359,6 +374,8 @@ def train(
                 opt_d.step()
                 opt_g.zero_grad(set_to_none=True)
                 weights = near_pixel_weights(y, near_t, cfg.near_weight) if cfg.near_weight > 0 else None
+                if seen is not None:
+                    weights = seen if weights is None else weights * seen
                 g_losses = generator_loss(disc(x, fake), fake, y, cfg.lambda_l1, weights)
                 g_losses.total.backward()
                 opt_g.step()

@@ -134,14 +134,20 @@ def unembed_depth(depth_model: F32, intr: Intrinsics, width: int, height: int, c
     return np.where(_outside(mx, my, cam.width, cam.height), np.float32(np.nan), out).astype(np.float32)
 
 
+def embed_nearest(values: np.ndarray, intr: Intrinsics, cam: CameraModel, size: int, outside: float) -> np.ndarray:
+    """A per-pixel map of the real image (depth, labels) in the model's frame at ``size x size``, nearest-neighbour
+    both ways (true values, never a blend across an edge); ``outside`` where the real camera does not see."""
+    mx, my = embed_maps(intr, cam)
+    h, w = values.shape[:2]
+    frame = cv2.remap(values, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
+    frame = np.where(_outside(mx, my, w, h), np.asarray(outside, values.dtype), frame).astype(values.dtype)
+    return np.asarray(cv2.resize(frame, (size, size), interpolation=cv2.INTER_NEAREST), values.dtype)
+
+
 def network_pair(pair: RealPair, cam: CameraModel, size: int, fill: str = "edge") -> NetworkPair:
     """``pair`` as a training pair at the network's ``size x size`` input, resized exactly as the simulated
     export resizes (RGB area-averaged, depth nearest-neighbour); masked depth stays NaN (never far)."""
     frame = embed_image(pair.rgb, pair.intrinsics, cam, fill)
     rgb = cv2.resize(frame, (size, size), interpolation=cv2.INTER_AREA)
-    mx, my = embed_maps(pair.intrinsics, cam)
-    h, w = pair.depth_m.shape
-    depth = cv2.remap(pair.depth_m, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
-    depth = np.where(_outside(mx, my, w, h), np.float32(np.nan), depth).astype(np.float32)
-    small = np.asarray(cv2.resize(depth, (size, size), interpolation=cv2.INTER_NEAREST), np.float32)
+    small = embed_nearest(np.asarray(pair.depth_m, np.float32), pair.intrinsics, cam, size, np.nan)
     return NetworkPair(np.ascontiguousarray(rgb, np.uint8), small, np.isfinite(small))

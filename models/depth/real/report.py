@@ -61,7 +61,7 @@ def _colour(depth_m: np.ndarray, max_m: float) -> U8:
     return img
 
 
-def _label(img: U8, text: str) -> None:
+def label_panel(img: U8, text: str) -> None:
     """White text on a black strip at the panel's top left (legible on any image)."""
     (w, h), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, 0.45, 1)
     cv2.rectangle(img, (0, 0), (w + 8, h + base + 6), (0, 0, 0), cv2.FILLED)
@@ -76,9 +76,9 @@ def sample_row(s: Sample) -> U8:
     panels = [np.ascontiguousarray(cv2.resize(img, size, interpolation=interp), dtype=np.uint8)
               for img, interp in ((s.rgb, cv2.INTER_AREA), (_colour(s.pred_m, max_m), cv2.INTER_NEAREST),
                                   (_colour(s.true_m, max_m), cv2.INTER_NEAREST))]
-    _label(panels[0], s.label)
-    _label(panels[1], "predicted")
-    _label(panels[2], f"true (0-{max_m:g} m)")
+    label_panel(panels[0], s.label)
+    label_panel(panels[1], "predicted")
+    label_panel(panels[2], f"true (0-{max_m:g} m)")
     return np.ascontiguousarray(np.concatenate(panels, axis=1), dtype=np.uint8)
 
 
