@@ -27,6 +27,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
 
+from rosbags.rosbag1 import Writer
+
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 ROS1_MAGIC = b"#ROSBAG V2.0\n"
 
@@ -252,8 +254,6 @@ def _ros1_records(buf: bytes, start: int, end: int) -> Iterator[tuple[dict[str, 
 
 def salvage_ros1(src: Path, dst: Path) -> SalvageResult:
     """Rewrite the readable part of ROS 1 bag ``src`` as an indexed bag ``dst``."""
-    from rosbags.rosbag1 import Writer
-
     buf = src.read_bytes()
     result = SalvageResult(src, dst, total_bytes=len(buf))
     if not buf.startswith(ROS1_MAGIC):

@@ -58,7 +58,7 @@ def depth_to_observation(depth_m: npt.ArrayLike, config: ObservationConfig | Non
     clean = np.where(np.isfinite(depth), depth, cfg.max_depth_m).astype(np.float32)
     np.clip(clean, cfg.min_depth_m, cfg.max_depth_m, out=clean)
     if clean.shape != (cfg.size, cfg.size):
-        import cv2  # here, not at the top: `import flight` must not load OpenCV (uav-oa --help in 0.2 s, not 1 s)
+        import cv2  # deferred: `uav-oa --help` imports flight.observation and must load no cv2 (test_cli_startup)
 
         clean = np.asarray(cv2.resize(clean, (cfg.size, cfg.size), interpolation=cv2.INTER_AREA), dtype=np.float32)
     return (clean / np.float32(cfg.max_depth_m)).astype(np.float32)

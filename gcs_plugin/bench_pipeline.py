@@ -35,14 +35,25 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+import torch
 
 from flight.camera import CameraModel
 from flight.commands import CommandConfig
 from flight.safety import Decision as SafetyDecision
 from gcs_plugin.cli_options import add_bench_pipeline_arguments
 from gcs_plugin.controllers import Controller, Decision, make_controller, shipped_weights
+from gcs_plugin.fly import FlyConfig, make_depth_fn
 from gcs_plugin.pipeline import CommandGate, DecisionLoop, DecisionRecord, DepthFn, Perceived, Perception
 from gcs_plugin.video import Frame, FrameSource
+from models.control.checkpoints import export_policy
+from models.control.networks import default_config, make_network
+from models.depth.bench import measure_fps
+from models.depth.estimator import default_weights_path
+from models.depth.networks import build_reference_generator
+from sim.env import UavOAEnv
+from sim.stream.errors import StreamError
+from sim.stream.rtp import find_ffmpeg
+from sim.stream.stamped import read_timestamp, stamped_sender, stop_sender
 
 UNTRAINED = "untrained (same shape)"
 
@@ -90,8 +101,6 @@ def _summary(seconds: list[float]) -> dict[str, float | None]:
 # ---- inputs ---------------------------------------------------------------------------------------
 def render_frames(world: str, count: int, camera: CameraModel, seed: int = 0) -> list[npt.NDArray[np.uint8]]:
     """``count`` camera frames of ``world`` along random-policy flights (people walking), at the camera's size."""
-    from sim.env import UavOAEnv
-
     env = UavOAEnv(world)
     rng = np.random.default_rng(seed)
     frames: list[npt.NDArray[np.uint8]] = []
@@ -112,10 +121,6 @@ def control_for_bench(checkpoint: Path | None, scratch: Path, seed: int = 0) -> 
     path = checkpoint if checkpoint is not None else shipped_weights("darqn")
     if checkpoint is not None or path.exists():
         return make_controller("darqn", path), str(path)
-    import torch
-
-    from models.control.checkpoints import export_policy
-    from models.control.networks import default_config, make_network
 
     torch.manual_seed(seed)
     stand_in = scratch / "darqn-untrained.pt"
@@ -167,8 +172,6 @@ def measure_in_process(
 
 def _since_render(frame: Frame, wall: float) -> float | None:
     """``wall`` minus the render time drawn into the frame (s); None when the barcode did not survive."""
-    from sim.stream.stamped import read_timestamp
-
     stamp = read_timestamp(frame.image)
     return None if stamp is None else ((int(wall * 1000.0) - stamp) & 0xFFFFFFFF) / 1000.0
 
@@ -177,10 +180,6 @@ def measure_glass_to_command(
     depth_fn: DepthFn, controller: Controller, camera: CameraModel, duration_s: float, port: int, fps: float = 30.0
 ) -> dict[str, Any]:
     """The SITL camera over RTP/H.264 (loopback) into the pipeline's threads; render -> command latency."""
-    from sim.stream.errors import StreamError
-    from sim.stream.rtp import find_ffmpeg
-    from sim.stream.stamped import stamped_sender, stop_sender  # the stream benchmark's stamped-RTP sender process
-
     find_ffmpeg()
     os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "8")  # joining mid-GOP: no "non-existing PPS" flood
     ctx = mp.get_context("spawn")
@@ -255,11 +254,6 @@ def measure_glass_to_command(
 
 def reference_ms(seconds: float) -> float:
     """Milliseconds per batch-1 forward of the depth bench's paper-size reference generator (the baseline)."""
-    import torch
-
-    from models.depth.bench import measure_fps  # the depth bench's timing loop
-    from models.depth.networks import build_reference_generator
-
     torch.manual_seed(0)
     return 1000.0 / measure_fps(build_reference_generator(), seconds, min_iters=5)
 
@@ -267,11 +261,6 @@ def reference_ms(seconds: float) -> float:
 # ---- the command ----------------------------------------------------------------------------------
 def bench_pipeline(args: argparse.Namespace) -> dict[str, Any]:
     """Both measurements and the baseline (see the module docstring), as a JSON-ready dict."""
-    import torch
-
-    from gcs_plugin.fly import FlyConfig, make_depth_fn
-    from models.depth.estimator import default_weights_path
-
     camera = CameraModel()
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None  # how shared the machine was
     previous = torch.get_num_threads()

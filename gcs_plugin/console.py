@@ -30,7 +30,7 @@ _MAVSDK_LEVELS = (logging.DEBUG, logging.INFO, logging.WARNING, logging.ERROR)
 
 def _route_mavsdk_logs() -> bool:
     """MAVSDK's log lines into the ``mavsdk`` logger instead of raw stderr; False without MAVSDK."""
-    try:
+    try:  # deferred: the ImportError is the probe for a MAVSDK build without log callbacks
         from mavsdk import log_subscribe
     except ImportError:
         return False
@@ -46,7 +46,7 @@ def _route_mavsdk_logs() -> bool:
 
 
 def _unroute_mavsdk_logs() -> None:
-    try:
+    try:  # deferred: the ImportError is the probe for a MAVSDK build without log callbacks
         from mavsdk import log_unsubscribe
     except ImportError:
         return

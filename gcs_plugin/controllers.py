@@ -15,7 +15,7 @@ import numpy.typing as npt
 from flight.actions import Action
 from flight.policy import make_baseline
 from gcs_plugin.errors import PluginError
-from models.onnx_runtime import DEFAULT_BACKEND
+from models.onnx_runtime import DEFAULT_BACKEND, OnnxRuntimeError
 from models.shipped import shipped_weights
 
 POLICIES = ("darqn", "drqn", "d3qn", "dqn", "straight", "random")
@@ -62,11 +62,12 @@ class NetworkController:
                  backend: str = DEFAULT_BACKEND) -> None:
         """``backend``: ``onnxruntime`` (the whole step traced into one ONNX Runtime call) or ``torch``; with
         ``int8`` the network stays in torch (its quantised layer does not trace)."""
+        # deferred: models.control loads torch, 1.3 s of `uav-oa fly` start-up that a baseline flight (straight,
+        # random) never needs (measured 2026-12-20)
         from models.control.checkpoints import load_policy
         from models.control.errors import CheckpointError
         from models.control.incremental import IncrementalPolicy
         from models.control.quantize import quantize_for_inference
-        from models.onnx_runtime import OnnxRuntimeError
 
         path = checkpoint if checkpoint is not None else shipped_weights(name)
         if not path.exists():

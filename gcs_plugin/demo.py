@@ -22,7 +22,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from gcs_plugin.cli_options import (
     DEMO_API_PORT,
@@ -32,15 +32,18 @@ from gcs_plugin.cli_options import (
     DEMO_WORLD,
     RECORD_CHOICES,
 )
+from gcs_plugin.console import FlightConsole
 from gcs_plugin.controllers import NETWORK_POLICIES, POLICIES, make_controller, shipped_weights
 from gcs_plugin.errors import PluginError
+from gcs_plugin.flight_map import draw_flight_map
+from gcs_plugin.fly import FlightSummary, FlyConfig, install_signal_stop, run_flight
 from gcs_plugin.folders import folder_problem
+from gcs_plugin.link import LinkConfig
 from gcs_plugin.sitl_child import SitlChild, sitl_command
+from models.depth.estimator import default_weights_path
 from models.onnx_runtime import DEFAULT_BACKEND
-
-if TYPE_CHECKING:  # the flight's modules load with the command, not with the parser (which reads the constants)
-    from gcs_plugin.fly import FlightSummary, FlyConfig
-    from sim.scene import World
+from sim.scene import World
+from sim.worlds.catalog import resolve_world
 
 log = logging.getLogger(__name__)
 
@@ -124,13 +127,11 @@ def preflight(cfg: DemoConfig) -> World:
     if not (math.isfinite(cfg.duration_s) and 0 < cfg.duration_s < 1e6):
         raise ValueError(f"--duration must be > 0 seconds, got {cfg.duration_s}")
     controller_weights(cfg.policy, cfg.checkpoint)
-    from models.depth.estimator import default_weights_path
 
     depth = default_weights_path()
     if not depth.exists():
         raise PluginError(f"the depth network's weights are missing at {depth}: reinstall the package "
                           "(they ship with it) or train them (`uav-oa train depth`, then `uav-oa depth ship`)")
-    from sim.worlds.catalog import resolve_world
 
     world = resolve_world(cfg.world)
     make_controller(cfg.policy, cfg.checkpoint, cfg.seed, backend=cfg.backend)  # a bad file fails here, not mid-air
@@ -145,9 +146,6 @@ def preflight(cfg: DemoConfig) -> World:
 
 def fly_config(cfg: DemoConfig, bag: Path) -> FlyConfig:
     """The flight against the demo's SITL child: loopback links, predicted depth, a bag."""
-    from gcs_plugin.fly import FlyConfig
-    from gcs_plugin.link import LinkConfig
-
     return FlyConfig(
         link=LinkConfig(url=f"udpin://127.0.0.1:{cfg.api_port}", connect_timeout_s=30.0),
         video_url=f"jpeg+udp://127.0.0.1:{cfg.video_port}",
@@ -177,9 +175,6 @@ class DemoResult:
 
 def run_demo(cfg: DemoConfig) -> DemoResult:
     """Preflight, SITL child, flight, landing, child stopped, trajectory drawn. Call from the main thread."""
-    from gcs_plugin.console import FlightConsole
-    from gcs_plugin.fly import install_signal_stop, run_flight
-
     world = preflight(cfg)
     out = cfg.out if cfg.out is not None else default_out()
     bag = out / "flight"
@@ -210,8 +205,6 @@ def run_demo(cfg: DemoConfig) -> DemoResult:
 
 
 def _draw(world: World, bag: Path, png: Path, collided: bool) -> Path | None:
-    from gcs_plugin.flight_map import draw_flight_map
-
     try:
         return draw_flight_map(world, bag, png, collided)
     except Exception as err:  # the flight happened; a drawing problem must not hide its summary

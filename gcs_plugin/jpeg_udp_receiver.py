@@ -10,14 +10,12 @@ from __future__ import annotations
 import socket
 import time
 from types import TracebackType
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import Any, NamedTuple
 
 import numpy.typing as npt
 
 from gcs_plugin.errors import VideoError
-
-if TYPE_CHECKING:
-    from sim.stream.jpeg_udp import FrameUrl
+from sim.stream.jpeg_udp import FrameUrl, decode_payload, parse_datagram, parse_frame_url
 
 
 class ReceivedFrame(NamedTuple):
@@ -64,8 +62,6 @@ class JpegUdpReceiver:
     """Frames reassembled at once; an older incomplete frame is dropped when a fifth begins."""
 
     def __init__(self, url: str = "jpeg+udp://127.0.0.1:5601", rcvbuf_bytes: int = 4 << 20) -> None:
-        from sim.stream.jpeg_udp import parse_frame_url  # the wire format lives with the sender
-
         try:
             self.url: FrameUrl = parse_frame_url(url)
         except ValueError as e:
@@ -127,8 +123,6 @@ class JpegUdpReceiver:
 
     def _feed(self, datagram: bytes) -> tuple[int, float, int, bytes] | None:
         """Take one datagram; returns (seq, capture_time, stream_id, data) when it completes a frame."""
-        from sim.stream.jpeg_udp import parse_datagram
-
         parsed = parse_datagram(datagram)
         if parsed is None:
             self.garbage += 1
@@ -178,8 +172,6 @@ class JpegUdpReceiver:
 
     def receive(self, timeout_s: float) -> ReceivedFrame | None:
         """The next complete frame (the newest one waiting), or ``None`` after ``timeout_s`` without one."""
-        from sim.stream.jpeg_udp import decode_payload
-
         if self._sock is None:
             raise VideoError(self.url, "receiver is closed")
         sock = self._sock

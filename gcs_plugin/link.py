@@ -31,6 +31,13 @@ from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.param import ParamAsync
+from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+from mavsdk.plugins.action import Action
+from mavsdk.plugins.offboard import Offboard, VelocityBodyYawspeed
+
 from flight.actions import VelocityCommand
 from flight.authority import MODE_GRACE_S, Authority, ModeAuthority
 from gcs_plugin.errors import LinkError, PilotTookOverError
@@ -185,13 +192,6 @@ class VehicleLink:
 
     async def open(self) -> None:
         """Connect and lock onto the autopilot; raises LinkError naming the URL on failure."""
-        from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
-        from mavsdk.asyncio.plugins.action import ActionAsync
-        from mavsdk.asyncio.plugins.param import ParamAsync
-        from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
-        from mavsdk.plugins.action import Action
-        from mavsdk.plugins.offboard import Offboard
-
         cfg = self.config
         try:
             self._sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
@@ -505,8 +505,6 @@ class VehicleLink:
         Non-finite commands are refused: a vehicle never receives NaN from us. Once the pilot has the
         vehicle nothing is sent (MAVSDK would restart its setpoint stream on any ``set_*`` call).
         """
-        from mavsdk.plugins.offboard import VelocityBodyYawspeed
-
         if self.authority.taken:
             if not self._silenced_logged:
                 self._silenced_logged = True

@@ -25,6 +25,7 @@ from types import TracebackType
 from typing import IO
 
 from gcs_plugin.errors import PluginError
+from sim.child_process import parent_death_preexec
 
 log = logging.getLogger(__name__)
 
@@ -88,8 +89,6 @@ class SitlChild:
     def start(self) -> SitlChild:
         """Spawn the child (call from the main thread: the death signal follows the forking thread) and
         wait for its ready line; PluginError with its stderr tail if it dies or takes too long."""
-        from sim.child_process import parent_death_preexec
-
         try:
             self.proc = subprocess.Popen(
                 self.command, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,

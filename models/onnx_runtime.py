@@ -44,7 +44,7 @@ def check_backend(backend: str) -> str:
 
 
 def _session_options(threads: int, spinning: bool) -> Any:
-    import onnxruntime as ort
+    import onnxruntime as ort  # deferred with OnnxModule's import below (a missing package is an OnnxRuntimeError)
 
     so = ort.SessionOptions()
     so.intra_op_num_threads = threads
@@ -73,11 +73,12 @@ class OnnxModule:
         spinning: bool = False,
         what: str = "network",
     ) -> None:
+        # deferred: importers that read DEFAULT_BACKEND (gcs_plugin.fly) would pay 1.2 s for torch (measured 2026-12-20)
         import torch
 
         if threads < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
-        try:
+        try:  # deferred: a missing onnxruntime becomes an OnnxRuntimeError that names the torch backend
             import onnxruntime as ort
         except ImportError as err:  # pragma: no cover - a dependency of the package
             raise OnnxRuntimeError(f"{what}: the onnxruntime backend needs `pip install onnxruntime` ({err}); "

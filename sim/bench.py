@@ -18,6 +18,11 @@ from typing import Any
 
 import numpy as np
 
+from sim.env import UavOAEnv
+from sim.noise import degrade_depth
+from sim.raycast import render_depth, render_depth_bruteforce
+from sim.scene import compile_primitives
+
 
 @dataclass(frozen=True)
 class BenchSimConfig:
@@ -42,12 +47,6 @@ def _pin_one_core() -> int | None:
 
 def bench_world(name: str, cfg: BenchSimConfig) -> dict[str, Any]:
     """Measure one world."""
-    import sim  # noqa: F401
-    from sim.env import UavOAEnv
-    from sim.noise import degrade_depth
-    from sim.raycast import render_depth, render_depth_bruteforce
-    from sim.scene import compile_primitives
-
     env = UavOAEnv(name)
     rng = np.random.default_rng(cfg.seed)
     try:

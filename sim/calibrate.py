@@ -16,6 +16,8 @@ from typing import Any
 import numpy as np
 
 from flight.policy import make_baseline
+from sim.env import UavOAEnv
+from sim.episodes import fly_episodes
 
 PAPER_STEPS: dict[str, dict[str, float]] = {
     "straight": {"Env-1": 61, "Env-2": 58, "Env-3": 76, "Env-4": 65, "Env-5": 42, "Env-6": 27},
@@ -42,9 +44,6 @@ class CalibrateConfig:
 
 def steps_until_collision(world: str, policy_name: str, episodes: int, seed: int) -> list[int]:
     """Steps of each episode (collision step, or the truncation length)."""
-    from sim.env import UavOAEnv
-    from sim.episodes import fly_episodes
-
     env = UavOAEnv(world)
     try:
         results = fly_episodes(env, make_baseline(policy_name, seed=seed), episodes, seed, f"{policy_name:>8s} {world}")

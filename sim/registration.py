@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import gymnasium
 
+from sim.worlds.catalog import CATALOG
+
 ENTRY_POINT = "sim.env:UavOAEnv"
 NAMESPACE = "UavOA"
 
@@ -15,8 +17,6 @@ def env_id(world_name: str) -> str:
 
 def register_envs() -> list[str]:
     """Register every id once (idempotent); returns the ids of the shipped worlds."""
-    from sim.worlds.catalog import CATALOG
-
     ids = []
     for name in CATALOG:
         eid = env_id(name)

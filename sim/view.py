@@ -13,10 +13,18 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import cv2
+import gymnasium
+import matplotlib
 import numpy as np
 
 from flight.actions import Action
 from flight.policy import make_baseline
+from sim.env import UavOAEnv
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+from matplotlib.patches import Circle, Polygon, Rectangle
 
 ACTION_COLORS = {Action.STRAIGHT: "tab:green", Action.LEFT: "tab:blue", Action.RIGHT: "tab:red"}
 
@@ -89,12 +97,6 @@ def fly(env: Any, cfg: ViewConfig, snap_at: set[int] | None = None) -> Flight:
 
 def draw_map(world: Any, flight: Flight | None, path: Path, crowd_positions: np.ndarray | None = None) -> None:
     """Top-down map of a world (and a flight) as PNG."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.patches import Circle, Polygon, Rectangle
-
     band = (0.9, 1.5)
     fig, ax = plt.subplots(figsize=(8, 8), dpi=110)
     for b in world.boxes:
@@ -150,8 +152,6 @@ def draw_map(world: Any, flight: Flight | None, path: Path, crowd_positions: np.
 
 def depth_to_color(depth: np.ndarray, max_depth: float = 10.0) -> np.ndarray:
     """Metric depth -> uint8 RGB (near = dark red/blue... jet-like via matplotlib's turbo)."""
-    import matplotlib
-
     d = np.where(np.isfinite(depth), depth, max_depth)
     norm = np.clip(d / max_depth, 0.0, 1.0)
     rgba = matplotlib.colormaps["turbo"](norm)
@@ -160,12 +160,6 @@ def depth_to_color(depth: np.ndarray, max_depth: float = 10.0) -> np.ndarray:
 
 def run(cfg: ViewConfig) -> dict[str, Any]:
     """Write the PNGs; returns a summary (also printed as one JSON line)."""
-    import cv2
-    import gymnasium
-
-    import sim  # noqa: F401  (registers the ids)
-    from sim.env import UavOAEnv
-
     env = gymnasium.make("UavOA/World-v0", world=cfg.world)
     base: UavOAEnv = env.unwrapped  # type: ignore[assignment]
     try:

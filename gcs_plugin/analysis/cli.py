@@ -67,6 +67,7 @@ def _times(text: str | None) -> list[float] | None:
 def _analyze(
     bag: Bag, args: argparse.Namespace, overrides: dict[str, str], prepared: dict[str, Any]
 ) -> dict[str, Any]:
+    # deferred to the subcommand: metrics/plots load scipy and matplotlib (0.5-0.7 s), replay torch (1.2 s)
     from gcs_plugin.analysis.metrics import compute
     from gcs_plugin.analysis.report import summary
     from gcs_plugin.analysis.series import load_flight
@@ -154,6 +155,7 @@ def main_analyze(args: argparse.Namespace) -> int:
 
 
 def _main(args: argparse.Namespace) -> int:
+    # deferred to the subcommand: --help loads none of the bag readers or torch
     from bags.kinds import parse_topic_overrides
     from bags.reader import read_bag
     from gcs_plugin.analysis import report

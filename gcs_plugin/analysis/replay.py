@@ -305,7 +305,7 @@ class NetworkController:
         return None
 
     def act(self, observation: History) -> Action:
-        import torch
+        import torch  # deferred: torch costs 1.2 s of `uav-oa analyze --replay` with a baseline (measured 2026-12-20)
 
         frames = torch.from_numpy(observation.frames[None])  # (1, L, H, W)
         mask = torch.from_numpy(observation.mask[None])  # (1, L)
@@ -329,6 +329,7 @@ def load_controller(name: str, checkpoint: Path | None = None, seed: int = 0) ->
         raise AnalysisError(f"--policy {name} needs --checkpoint PATH (a policy file or checkpoint of that network)")
     if not checkpoint.exists():
         raise AnalysisError(f"--checkpoint {checkpoint}: no such file or folder")
+    # deferred: models.control loads torch, 1.2 s of `uav-oa analyze --replay --policy straight` (measured 2026-12-20)
     from models.control.checkpoints import load_policy
     from models.control.errors import CheckpointError
 

@@ -114,8 +114,10 @@ from models.control.schedule import EpsilonSchedule
 from models.control.serde import from_dict, to_dict
 from models.control.targets import GAMMA, TARGET_KINDS, td_loss, td_target
 from models.control.training_log import JsonlLog, plot_learning_curves, progress_bar, read_log
+from sim.env import EnvConfig, UavOAEnv
 from sim.episodes import Step, fly_episode
 from sim.stall import StallConfig
+from sim.wrappers import DepthNoise, StallTermination
 
 TRAIN_WORLDS: tuple[str, ...] = tuple(f"Train-{i:02d}" for i in range(1, 13))
 """The training worlds, in curriculum order."""
@@ -406,9 +408,6 @@ def episode_seed(seed: int, episode: int) -> int:
 def make_env(world: str, config: TrainConfig, noise: bool | None = None, stall: bool = False) -> Any:
     """``UavOAEnv(world)`` with the run's step limit, wrapped in :class:`sim.wrappers.DepthNoise`, and with
     ``stall`` (training rollouts only) in the run's :class:`sim.wrappers.StallTermination`."""
-    from sim.env import EnvConfig, UavOAEnv
-    from sim.wrappers import DepthNoise, StallTermination
-
     env: Any = UavOAEnv(world, EnvConfig(max_episode_steps=config.max_episode_steps))
     if config.depth_noise if noise is None else noise:
         env = DepthNoise(env)

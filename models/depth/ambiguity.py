@@ -28,6 +28,9 @@ from collections.abc import Sequence
 import numpy as np
 import numpy.typing as npt
 
+from sim.scene import Texture
+from sim.worldgen.looks import WALL_PERIOD_RANGE_M, WALL_TEXTURES
+
 
 def _best_window(x: npt.NDArray[np.float64], mass: npt.NDArray[np.float64], width: float) -> npt.NDArray[np.float64]:
     """Largest total ``mass`` (..., N) of points ``x`` (sorted, N) inside any window ``[x_i, x_i + width)``."""
@@ -87,9 +90,6 @@ def generator_wall_ceiling(view_depths_m: Sequence[float], weights: Sequence[flo
     """:func:`scale_ambiguity_ceiling` under the world generator's walls of the default texture set (the
     test worlds Env-*, and the Depth-* worlds but Depth-09, whose walls are all plain):
     :data:`sim.worldgen.looks.WALL_TEXTURES`, :data:`~sim.worldgen.looks.WALL_PERIOD_RANGE_M`; NaN for no views."""
-    from sim.scene import Texture
-    from sim.worldgen.looks import WALL_PERIOD_RANGE_M, WALL_TEXTURES
-
     if len(view_depths_m) == 0:
         return math.nan
     plain = WALL_TEXTURES.count(Texture.PLAIN) / len(WALL_TEXTURES)

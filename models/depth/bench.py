@@ -26,6 +26,9 @@ from typing import Any
 import numpy as np
 import torch
 
+from models.depth.dataset import TEST_WORLDS, view_rng, world_views
+from models.depth.estimator import DepthEstimator, default_weights_path
+from models.depth.metrics import MetricAccumulator
 from models.depth.networks import UNetGenerator, build_generator, build_reference_generator, parameter_count
 from models.onnx_runtime import OnnxModule
 
@@ -82,9 +85,6 @@ def alternating_rates(runners: dict[str, Runner], seconds: float, rounds: int = 
 
 def env_views_delta1(estimator: Any, views_per_world: int = 50, seed: int = 0) -> tuple[float, int]:
     """delta1 of an estimator on the first views of each test world (the ``test`` split's views)."""
-    from models.depth.dataset import TEST_WORLDS, view_rng, world_views
-    from models.depth.metrics import MetricAccumulator
-
     cfg = estimator.generator.config
     acc = MetricAccumulator(cfg.min_depth_m, cfg.max_depth_m)
     n = 0
@@ -104,8 +104,6 @@ def bench_depth(
     seed: int = 0,
 ) -> dict[str, Any]:
     """Measure (see the module docstring). ``checkpoint=None`` uses the shipped weights if present."""
-    from models.depth.estimator import DepthEstimator, default_weights_path
-
     old_threads = torch.get_num_threads()
     torch.set_num_threads(threads)
     try:

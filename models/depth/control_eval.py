@@ -24,6 +24,9 @@ from gymnasium import spaces
 from flight.observation import depth_to_observation
 from flight.policy import Policy
 from models.depth.estimator import DepthEstimator
+from sim.env import EnvConfig, UavOAEnv
+from sim.episodes import fly_episodes
+from sim.wrappers import FrameHistory
 
 TEST_WORLDS = ("Env-1", "Env-2", "Env-3", "Env-4", "Env-5", "Env-6")
 
@@ -49,8 +52,6 @@ class PredictedDepth(gym.ObservationWrapper[Any, Any, Any]):
 
 
 def _fly(env: gym.Env[Any, Any], policy: Policy, episodes: int, seed: int, label: str) -> list[int]:
-    from sim.episodes import fly_episodes
-
     return [r.steps for r in fly_episodes(env, policy, episodes, seed, label)]
 
 
@@ -64,9 +65,6 @@ def steps_until_collision(
     rgb_size: tuple[int, int] = (320, 240),
 ) -> dict[str, Any]:
     """Mean (and std) steps until collision per world, with true and with predicted depth."""
-    from sim.env import EnvConfig, UavOAEnv
-    from sim.wrappers import FrameHistory
-
     result: dict[str, Any] = {}
     for world in worlds:
         row: dict[str, Any] = {}

@@ -22,6 +22,7 @@ import numpy as np
 from models.depth.dataset import depth_m_to_mm
 from models.depth.errors import DepthInputError
 from models.depth.estimator import DepthEstimator
+from sim.view import depth_to_color
 
 
 def read_rgb(path: str | os.PathLike[str]) -> np.ndarray:
@@ -50,8 +51,6 @@ def predict_images(
 
     All inputs are read (and their stems checked to be unique) before anything is written.
     """
-    from sim.view import depth_to_color
-
     if not paths:
         raise DepthInputError("no input images given")
     stems: dict[str, Path] = {}

@@ -19,13 +19,26 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+import matplotlib
 import numpy as np
 import numpy.typing as npt
 from tqdm import tqdm
 
+from flight.camera import CameraModel
+from models.depth.augment import IDENTITY, augment_pair
 from models.depth.dataset import DepthSplit, depth_mm_to_m, load_split
 from models.depth.errors import DepthDatasetError
+from models.depth.estimator import DepthEstimator
 from models.depth.metrics import DELTA_BASE, WALL_FILLED_SHARE, valid_mask
+from sim.raycast import SRC_STATIC, build_grid, hit_buffers, render_rgbd
+from sim.scene import compile_primitives
+from sim.simworld import SimulatedWorld
+from sim.surfaces import WALL, static_surfaces
+from sim.world_io import load_world
+from sim.worlds.catalog import world_path
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
 
 PERIOD_BANDS_M = (0.3, 0.5, 0.7, 0.9, 1.21)
 """Edges of the period bands of the summary (m); the generator draws wall periods in 0.3-1.2 m."""
@@ -129,8 +142,6 @@ def _stored_poses(split: DepthSplit, split_dir: Path) -> npt.NDArray[np.float64]
 
 def _split_camera(split: DepthSplit, split_dir: Path) -> Any:
     """The camera the split was rendered with (its manifest's), or None for the default one."""
-    from flight.camera import CameraModel
-
     cfg = split.manifest.get("camera")
     try:
         return CameraModel(**cfg) if isinstance(cfg, dict) else None
@@ -150,14 +161,6 @@ def wall_views(
         DepthDatasetError: a split without surface labels or stored poses, or an augmented one (its views
             are cropped, zoomed and flipped from what its poses render).
     """
-    from models.depth.augment import IDENTITY, augment_pair
-    from sim.raycast import SRC_STATIC, build_grid, hit_buffers, render_rgbd
-    from sim.scene import compile_primitives
-    from sim.simworld import SimulatedWorld
-    from sim.surfaces import WALL, static_surfaces
-    from sim.world_io import load_world
-    from sim.worlds.catalog import world_path
-
     if split.surface is None:
         raise DepthDatasetError(f"{split_dir}: the split has no surface labels (export it again)")
     if split.manifest.get("augmented"):
@@ -222,11 +225,6 @@ def wall_views(
 def plot(views: list[WallView], path: Path, period_factors: tuple[float, ...] = ()) -> None:
     """Median log error against the wall's period, one colour per texture; beside it, with
     ``period_factors``, how far each view's prediction moves when every period is scaled."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     panels = 2 if period_factors else 1
     fig, axes = plt.subplots(1, panels, figsize=(7 * panels, 4.5), dpi=110, squeeze=False)
     ax = axes[0, 0]
@@ -289,8 +287,6 @@ def markdown(summary: dict[str, Any]) -> str:
 def main(checkpoint: str | None, data_dir: str, split_name: str, out_dir: str, threads: int = 1,
          as_json: bool = False, period_factors: tuple[float, ...] = (0.5, 2.0)) -> int:
     """Entry point of ``uav-oa depth walls``."""
-    from models.depth.estimator import DepthEstimator
-
     split_dir = Path(data_dir) / split_name
     split = load_split(split_dir)
     est = DepthEstimator.load(checkpoint, threads=threads)

@@ -19,13 +19,22 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+import matplotlib
 import numpy as np
+import torch
 
-if TYPE_CHECKING:
-    from models.control.incremental import IncrementalPolicy
-    from sim.env import UavOAEnv
+from models.control.checkpoints import load_policy
+from models.control.incremental import IncrementalPolicy
+from models.onnx_runtime import DEFAULT_BACKEND
+from models.shipped import shipped_weights
+from sim.env import EnvConfig, UavOAEnv
+from sim.episodes import evaluation_episode_seed, fly_episodes
+from sim.wrappers import DepthNoise
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
 
 L_DEFAULT = 10
 
@@ -120,10 +129,6 @@ class CrossingWatch:
 
     def act(self, obs: Any) -> int:
         """The greedy action at ``obs``, after looking for a person crossing ahead right now."""
-        import torch
-
-        from sim.episodes import evaluation_episode_seed
-
         step = self.policy.steps
         self.window = [*self.window, np.asarray(obs, dtype=np.float32)][-self.policy.L:]
         with torch.no_grad():
@@ -158,14 +163,6 @@ def find_moment(checkpoint: Path | None = None, world: str = "Env-6", seed: int 
                 max_episode_steps: int = 1000) -> AttentionMoment:
     """Fly DARQN episodes (:func:`sim.episodes.evaluation_episode_seed` ``(seed, 0)``, ``(seed, 1)``, ...) until a
     person crosses in front."""
-    from models.control.checkpoints import load_policy
-    from models.control.incremental import IncrementalPolicy
-    from models.onnx_runtime import DEFAULT_BACKEND
-    from models.shipped import shipped_weights
-    from sim.env import EnvConfig, UavOAEnv
-    from sim.episodes import fly_episodes
-    from sim.wrappers import DepthNoise
-
     rule = rule or CrossingRule()
     path = checkpoint or shipped_weights("darqn")
     if not path.exists():
@@ -191,11 +188,6 @@ def find_moment(checkpoint: Path | None = None, world: str = "Env-6", seed: int 
 
 def plot_moment(moment: AttentionMoment, path: Path) -> Path:
     """PNG: the L depth frames (oldest left, near = dark) above a bar chart of their attention weights."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     n = len(moment.frames)
     fig = plt.figure(figsize=(1.4 * n, 3.4))
     grid = fig.add_gridspec(2, n, height_ratios=(1.0, 0.8), hspace=0.35)

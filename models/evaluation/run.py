@@ -34,10 +34,27 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
+import matplotlib
 import numpy as np
 
 from flight.metrics import flight_metrics
+from flight.policy import make_baseline
+from models.control.checkpoints import load_policy
+from models.control.incremental import IncrementalPolicy
+from models.depth.control_eval import PredictedDepth
+from models.depth.estimator import DepthEstimator
+from models.evaluation.attention import write_attention_figure
+from models.onnx_runtime import DEFAULT_BACKEND
+from models.shipped import DEPTH_NAME, shipped_weights
+from sim.env import EnvConfig, UavOAEnv
 from sim.episodes import Step, evaluation_episode_seed, fly_episodes
+from sim.world_io import load_world
+from sim.worlds.catalog import resolve_world, world_path
+from sim.wrappers import DepthNoise
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
 
 BASELINES = ("straight", "random")
 """Policies without weights."""
@@ -86,16 +103,9 @@ class _Agent:
     def __init__(self, name: str, checkpoint: Path | None, seed: int) -> None:
         self.name = name
         if name in BASELINES:
-            from flight.policy import make_baseline
-
             self._baseline: Any = make_baseline(name, seed)
             self._net: Any = None
         else:
-            from models.control.checkpoints import load_policy
-            from models.control.incremental import IncrementalPolicy
-            from models.onnx_runtime import DEFAULT_BACKEND
-            from models.shipped import shipped_weights
-
             path = checkpoint or shipped_weights(name)
             if not path.exists():
                 raise FileNotFoundError(f"eval: no weights for {name!r} at {path}; pass --checkpoint {name}=PATH")
@@ -116,15 +126,7 @@ class _Agent:
 
 
 def _make_env(world: str, cfg: EvalConfig) -> Any:
-    from sim.env import EnvConfig, UavOAEnv
-    from sim.wrappers import DepthNoise
-
     if cfg.predicted_depth:
-        import gymnasium as gym
-
-        from models.depth.control_eval import PredictedDepth
-        from models.depth.estimator import DepthEstimator
-
         env: Any = UavOAEnv(world, EnvConfig(max_episode_steps=cfg.max_episode_steps, rgb_size=(320, 240)))
         env = PredictedDepth(env, DepthEstimator.load(cfg.depth_checkpoint))
         return gym.wrappers.TransformObservation(env, lambda o: o["depth"], env.observation_space["depth"])
@@ -159,7 +161,6 @@ def fingerprint(policy: str, cfg: EvalConfig) -> dict[str, str | None]:
     do not change a single step they fly and their shards stay valid."""
     if policy in BASELINES:
         return {"weights": None, "depth_weights": None}
-    from models.shipped import DEPTH_NAME, shipped_weights
 
     path = cfg.checkpoints.get(policy) or shipped_weights(policy)
     weights = _file_id(path) if path.exists() else None
@@ -328,11 +329,6 @@ def csv_text(result: dict[str, Any]) -> str:
 
 
 def bar_chart(result: dict[str, Any], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     table = result["steps_until_collision"]
     policies = list(table)
     worlds = sorted({w for row in table.values() for w in row})
@@ -360,16 +356,12 @@ def preflight(cfg: EvalConfig) -> None:
     Raises:
         SimError (unknown world, bad world file), FileNotFoundError, ControlError or DepthError.
     """
-    from sim.worlds.catalog import resolve_world
-
     for world in cfg.worlds:
         resolve_world(world)
     for policy in cfg.policies:
         if policy not in BASELINES:
             _Agent(policy, cfg.checkpoints.get(policy), cfg.seed)
     if cfg.predicted_depth:
-        from models.depth.estimator import DepthEstimator
-
         DepthEstimator.load(cfg.depth_checkpoint)
 
 
@@ -424,8 +416,6 @@ def run(cfg: EvalConfig, out: Path) -> dict[str, Any]:
     if energy:
         energy_paths_png(energy, out / f"hallway_paths{suffix}.png")
     if cfg.attention and "darqn" in cfg.policies and "Env-6" in cfg.worlds and not suffix:
-        from models.evaluation.attention import write_attention_figure
-
         write_attention_figure(out, cfg.checkpoints.get("darqn"), "Env-6", cfg.seed, cfg.noise)
     return result
 
@@ -447,14 +437,6 @@ def output_suffix(cfg: EvalConfig) -> str:
 
 def energy_paths_png(energy: Sequence[dict[str, Any]], path: Path) -> None:
     """The flown paths in the energy hallway, one colour per policy."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from sim.world_io import load_world
-    from sim.worlds.catalog import world_path
-
     world = load_world(world_path("Hallway"))
     fig, ax = plt.subplots(figsize=(8, 6), dpi=110)
     for b in world.boxes:

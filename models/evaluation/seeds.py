@@ -30,6 +30,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import matplotlib
+import numpy as np
+
+from models.control.checkpoints import CHECKPOINT_FORMAT, checkpoint_dirs, load_tagged
+from models.control.errors import CheckpointError
 from models.evaluation.across_seeds import across_seeds, with_flies
 from models.evaluation.run import (
     BASELINES,
@@ -43,6 +48,10 @@ from models.evaluation.run import (
     shard_dir,
     summarise,
 )
+from models.shipped import shipped_weights
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
 
 DEFAULT_SEEDS = (0, 1, 2)
 DEFAULT_RUNS_ROOT = Path("runs") / "control"
@@ -125,8 +134,6 @@ def weights_problem(algo: str, seed: int, info: Mapping[str, Any], require_finis
 
 def _weights_file(path: Path) -> Path:
     """The file to fly and fingerprint: the path itself, a checkpoint folder's ``state.pt``, or a run's newest."""
-    from models.control.checkpoints import checkpoint_dirs
-
     if path.is_dir():
         if (path / "state.pt").is_file():
             return path / "state.pt"
@@ -141,8 +148,6 @@ def _weights_file(path: Path) -> Path:
 
 def _weights_info(file: Path) -> dict[str, Any]:
     """What a checkpoint or policy file records of its network and training."""
-    from models.control.checkpoints import CHECKPOINT_FORMAT, load_tagged
-
     data = load_tagged(file)
     if data["format"] == CHECKPOINT_FORMAT:
         train_cfg = data.get("train_config", {})
@@ -159,9 +164,6 @@ def resolve_weights(networks: Sequence[str], seeds: Sequence[int], runs_root: Pa
     Raises:
         ValueError: one line naming every (network, seed) without usable weights.
     """
-    from models.control.errors import CheckpointError
-    from models.shipped import shipped_weights
-
     found: dict[str, dict[int, SeedWeights]] = {}
     problems = []
     missing: list[tuple[str, int]] = []
@@ -333,12 +335,6 @@ def csv_text(result: Mapping[str, Any]) -> str:
 
 def seeds_chart(result: Mapping[str, Any], path: Path) -> None:
     """One panel per world: the mean over seeds (bar) +- the standard error, each seed's mean as a point."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
     table = result["steps_until_collision"]
     policies = list(table)
     worlds = sorted({w for row in table.values() for w in row})

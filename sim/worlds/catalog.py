@@ -31,7 +31,7 @@ from typing import Any
 
 from sim.errors import UnknownWorldError
 from sim.scene import World
-from sim.world_io import save_world
+from sim.world_io import load_world, save_world
 from sim.worldgen import generate, with_name
 from sim.worldgen.looks import floor_material
 
@@ -189,8 +189,6 @@ def resolve_world(world: str | os.PathLike[str] | World) -> World:
     Raises:
         UnknownWorldError: no such shipped world (the message lists them); SimError: a bad world file.
     """
-    from sim.world_io import load_world
-
     if isinstance(world, World):
         return world
     text = os.fspath(world)

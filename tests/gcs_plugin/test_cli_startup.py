@@ -37,7 +37,8 @@ def _probe(*argv: str) -> dict[str, object]:
 
 
 @pytest.mark.parametrize("argv", [("--help",), ("sim", "list"), ("fly", "--help"), ("eval", "--help"),
-                                  ("cosim", "--help")])
+                                  ("cosim", "--help"), ("analyze", "--help"), ("demo", "--help"),
+                                  ("sitl", "--help"), ("train", "control", "--help")])
 def test_help_and_listing_load_no_heavy_library(argv: tuple[str, ...]) -> None:
     t0 = time.perf_counter()
     r = _probe(*argv)
