@@ -305,10 +305,9 @@ class RtpH264Streamer:
         if stream is None:
             return
         try:
-            for line in stream:
-                self._stderr_tail.append(line.decode("utf-8", "replace").rstrip())
-        except (OSError, ValueError):
-            pass
+            with contextlib.suppress(OSError, ValueError):  # the pipe closes with ffmpeg: nothing more to read
+                for line in stream:
+                    self._stderr_tail.append(line.decode("utf-8", "replace").rstrip())
         finally:
             with contextlib.suppress(OSError):
                 stream.close()
