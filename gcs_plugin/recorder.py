@@ -52,6 +52,7 @@ from __future__ import annotations
 import atexit
 import collections
 import contextlib
+import json
 import math
 import os
 import shutil
@@ -60,7 +61,6 @@ import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from io import StringIO
 from pathlib import Path
 from types import FrameType, TracebackType
 from typing import Any, Literal, NamedTuple
@@ -476,6 +476,10 @@ class BagRecorder:
         self._write_metadata()
 
     def _write_metadata(self) -> None:
+        """``metadata.yaml`` listing every closed segment, rewritten atomically. Written as JSON, which is YAML
+        (every YAML 1.2 reader, rosbags' and ROS 2's, reads it): its C encoder takes ~1 ms for 350 segments
+        where ruamel.yaml's pure-Python dump took 180 ms holding the GIL, every 5 s, late in a 30-minute flight
+        (the decision latency's p99 grew with the flight's length; docs/performance.md)."""
         files = self._segments
         count = sum(int(f["message_count"]) for f in files)
         start = min((int(f["starting_time"]["nanoseconds_since_epoch"]) for f in files), default=0)
@@ -500,14 +504,11 @@ class BagRecorder:
             "custom_data": {"writer": "uav-oa BagRecorder", "segment_s": str(self.config.segment_s)},
             "ros_distro": "rosbags",
         }
-        yaml = YAML(typ="safe")
-        yaml.default_flow_style = False
-        text = StringIO()
-        yaml.dump({"rosbag2_bagfile_information": info}, text)
+        text = json.dumps({"rosbag2_bagfile_information": info}) + "\n"
         target = self.path / "metadata.yaml"
         tmp = target.with_suffix(".yaml.tmp")
         with tmp.open("w", encoding="utf8") as fh:
-            fh.write(text.getvalue())
+            fh.write(text)
             fh.flush()
             if self.config.fsync:
                 os.fsync(fh.fileno())
