@@ -120,8 +120,9 @@ def test_drawn_effects_stay_in_their_ranges_and_images_stay_bounded() -> None:
         assert out.dtype == np.uint8 and out.shape == x.shape and 5 < out.mean() < 250
 
 
-@pytest.mark.skipif(shutil.which("ffmpeg") is None, reason="needs ffmpeg")
 def test_h264_codes_each_frame_on_its_own() -> None:
+    """The set-up command installs ffmpeg, so a missing one fails here rather than skipping the H.264 path."""
+    assert shutil.which("ffmpeg") is not None, "ffmpeg is not installed (the README's set-up installs it)"
     from models.depth.h264 import h264_frames, h264_roundtrip
 
     frames = [apply_effects(_scene(s, 48, 64), NO_EFFECTS) for s in range(3)]
