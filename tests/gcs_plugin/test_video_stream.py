@@ -53,7 +53,14 @@ from sim.stream.rtp import RtpH264Streamer
 from sim.stream.stamped import embed_timestamp, read_timestamp
 
 ROOT = Path(__file__).resolve().parents[2]
-needs_ffmpeg = pytest.mark.skipif(shutil.which("ffmpeg") is None, reason="Debian's ffmpeg (with libx264) not installed")
+
+
+def require_ffmpeg() -> None:
+    """The set-up command installs Debian's ffmpeg (with libx264), so a missing one fails the RTP/H.264 tests
+    rather than skipping the camera stream a real SITL flight uses."""
+    assert shutil.which("ffmpeg") is not None, "ffmpeg is not installed (the README's set-up installs it)"
+
+
 W, H = 320, 240
 
 
@@ -142,6 +149,7 @@ def match_psnr(received: list[np.ndarray], reference: list[np.ndarray]) -> list[
 @pytest.fixture()
 def rtp(tmp_path: Path, indexed: list[np.ndarray]) -> Iterator[tuple[RtpH264Streamer, Pump]]:
     """A running RTP/H.264 streamer fed by a pump cycling through the indexed frames (each held 2 frames)."""
+    require_ffmpeg()
     port = free_udp_port(pair=True)
     with RtpH264Streamer(W, H, 30, port=port, sdp_path=tmp_path / "cam.sdp") as streamer:
         pump = Pump(lambda i: streamer.send(indexed[(i // 2) % len(indexed)])).start()
@@ -152,7 +160,6 @@ def rtp(tmp_path: Path, indexed: list[np.ndarray]) -> Iterator[tuple[RtpH264Stre
 
 
 # ---- RTP / H.264 ---------------------------------------------------------------------------------
-@needs_ffmpeg
 def test_rtp_h264_received_by_opencv_matches_rendered(rtp: tuple[RtpH264Streamer, Pump], indexed: list) -> None:
     streamer, _ = rtp
     sdp = streamer.sdp_path.read_text()
@@ -176,7 +183,6 @@ def test_rtp_h264_received_by_opencv_matches_rendered(rtp: tuple[RtpH264Streamer
     assert streamer.sent > 45 and streamer.running
 
 
-@needs_ffmpeg
 def test_rtp_frame_source_reports_a_stopped_stream_and_recovers(rtp: tuple[RtpH264Streamer, Pump]) -> None:
     streamer, pump = rtp
     src = FrameSource(streamer.sdp_path, open_timeout_s=8.0, read_timeout_s=0.5, reconnect_delay_s=0.2,
@@ -206,8 +212,8 @@ def test_rtp_frame_source_reports_a_stopped_stream_and_recovers(rtp: tuple[RtpH2
         assert frame.age() < 1.0 and src.reconnects >= 1 and src.error is None
 
 
-@needs_ffmpeg
 def test_rtp_send_never_blocks_and_close_reaps_ffmpeg(tmp_path: Path, indexed: list) -> None:
+    require_ffmpeg()
     streamer = RtpH264Streamer(W, H, 30, port=free_udp_port(pair=True), sdp_path=tmp_path / "a.sdp").start()
     pid = streamer.pid
     assert pid is not None and alive(pid) and streamer.sdp_path.is_file()
@@ -230,8 +236,8 @@ def test_rtp_send_never_blocks_and_close_reaps_ffmpeg(tmp_path: Path, indexed: l
     streamer.close()  # idempotent
 
 
-@needs_ffmpeg
 def test_rtp_ffmpeg_ends_when_its_parent_is_killed(tmp_path: Path) -> None:
+    require_ffmpeg()
     code = textwrap.dedent(f"""
         import sys, time
         sys.path.insert(0, {str(ROOT)!r})
@@ -275,8 +281,8 @@ def test_rtp_streamer_errors(tmp_path: Path) -> None:
 
 
 # ---- MPEG-TS over UDP ----------------------------------------------------------------------------
-@needs_ffmpeg
 def test_mpegts_udp_received_by_open_capture(indexed: list) -> None:
+    require_ffmpeg()
     port = free_udp_port()
     cmd = [
         "ffmpeg", "-hide_banner", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24", "-video_size",
