@@ -18,13 +18,16 @@ written as ``control_eval.json`` (one line, the contract below), ``control_eval.
 ``control_eval.csv`` (the paper's table layout) and ``steps_until_collision.png``; with DARQN and Env-6
 evaluated, also the attention figure ``attention_Env-6.png`` (:mod:`models.evaluation.attention`).
 
-JSON: ``{"steps_until_collision": {policy: {world: {"mean", "std", "episodes", "truncated", "distance_m",
+JSON (:class:`~models.evaluation.results.EvalSummary`; the shards are
+:class:`~models.evaluation.results.StepsShard` and :class:`~models.evaluation.results.EnergyShard`):
+``{"steps_until_collision": {policy: {world: {"mean", "std", "episodes", "truncated", "distance_m",
 "reach_m", "straight_fraction", "circled"}}},
 "energy_wh_per_m": {policy: x}, "wobble_count": {policy: n}, "seed": s, "noise": bool}``.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -32,7 +35,7 @@ import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import gymnasium as gym
 import matplotlib
@@ -45,6 +48,16 @@ from models.control.incremental import IncrementalPolicy
 from models.depth.control_eval import PredictedDepth
 from models.depth.estimator import DepthEstimator
 from models.evaluation.attention import write_attention_figure
+from models.evaluation.results import (
+    CIRCLE_REACH_M,
+    EnergyRun,
+    EnergyShard,
+    EvalSummary,
+    Fingerprint,
+    StepsCell,
+    StepsShard,
+    circled_episodes,
+)
 from models.onnx_runtime import DEFAULT_BACKEND
 from models.shipped import DEPTH_NAME, shipped_weights
 from sim.env import EnvConfig, UavOAEnv
@@ -139,6 +152,9 @@ def depth_tag(cfg: EvalConfig) -> str:
     return "predicted" if cfg.predicted_depth else ("noisy" if cfg.noise else "clean")
 
 
+_Shard = TypeVar("_Shard", StepsShard, EnergyShard)
+
+
 def _atomic_json(obj: Any, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
@@ -147,12 +163,10 @@ def _atomic_json(obj: Any, path: Path) -> None:
 
 
 def _file_id(path: Path) -> str:
-    import hashlib
-
     return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
 
 
-def fingerprint(policy: str, cfg: EvalConfig) -> dict[str, str | None]:
+def fingerprint(policy: str, cfg: EvalConfig) -> Fingerprint:
     """What a shard's numbers depend on besides the config in its folder name: the policy's weights (and
     the depth network's, on predicted depth), as content hashes. A shard whose fingerprint differs from
     the files now in place is stale (the weights were retrained) and is flown again.
@@ -171,9 +185,9 @@ def fingerprint(policy: str, cfg: EvalConfig) -> dict[str, str | None]:
     return {"weights": weights, "depth_weights": depth}
 
 
-def _load_shard(path: Path, expected: dict[str, str | None], seed: int) -> dict[str, Any] | None:
-    """A finished shard that still matches ``expected`` and was flown from base ``seed``'s episode seeds,
-    else None (missing, unreadable or stale).
+def _load_shard(path: Path, expected: Fingerprint, seed: int, kind: type[_Shard]) -> _Shard | None:
+    """A finished shard of ``kind`` that still matches ``expected`` and was flown from base ``seed``'s episode
+    seeds, else None (missing, unreadable or stale).
 
     A shard records its first episode's reset seed (``first_episode_seed``). Shards older than that key
     were flown with ``seed + i``: the same episodes for seed 0, other ones for any other seed, which are
@@ -194,10 +208,14 @@ def _load_shard(path: Path, expected: dict[str, str | None], seed: int) -> dict[
         print(f"eval: {path.name} was flown from other start poses (episode seeds from {first}); flying it again",
               file=sys.stderr)
         return None
-    return shard
+    try:
+        return kind.from_dict(shard)
+    except (KeyError, TypeError) as exc:
+        print(f"eval: {path} is not a {kind.__name__} (no {exc}); flying it again", file=sys.stderr)
+        return None
 
 
-def steps_shard(policy: str, world: str, cfg: EvalConfig, weights: dict[str, str | None]) -> dict[str, Any]:
+def steps_shard(policy: str, world: str, cfg: EvalConfig, weights: Fingerprint) -> StepsShard:
     """Episodes of one (policy, world): steps of each, whether it collided; ``weights`` is its
     :func:`fingerprint`."""
     agent = _Agent(policy, cfg.checkpoints.get(policy), cfg.seed)
@@ -206,14 +224,14 @@ def steps_shard(policy: str, world: str, cfg: EvalConfig, weights: dict[str, str
         results = fly_episodes(env, agent, cfg.episodes, cfg.seed, f"{policy:>8s} {world}", cfg.progress)
     finally:
         env.close()
-    return {"policy": policy, "world": world, "steps": [r.steps for r in results],
-            "collided": [r.collided for r in results], "distance_m": [round(r.distance_m, 3) for r in results],
-            "reach_m": [round(r.reach_m, 3) for r in results],
-            "straight_fraction": [round(r.straight_fraction, 4) for r in results], "seed": cfg.seed,
-            "first_episode_seed": evaluation_episode_seed(cfg.seed, 0), "noise": cfg.noise, "fingerprint": weights}
+    return StepsShard(
+        policy, world, steps=[r.steps for r in results], collided=[r.collided for r in results],
+        distance_m=[round(r.distance_m, 3) for r in results], reach_m=[round(r.reach_m, 3) for r in results],
+        straight_fraction=[round(r.straight_fraction, 4) for r in results], seed=cfg.seed,
+        first_episode_seed=evaluation_episode_seed(cfg.seed, 0), noise=cfg.noise, fingerprint=weights)
 
 
-def energy_shard(policy: str, cfg: EvalConfig, weights: dict[str, str | None]) -> dict[str, Any]:
+def energy_shard(policy: str, cfg: EvalConfig, weights: Fingerprint) -> EnergyShard:
     """The energy hallway, start to goal: Wh/m and wobbles per episode (failed runs are marked)."""
     agent = _Agent(policy, cfg.checkpoints.get(policy), cfg.seed)
     env = _make_env("Hallway", cfg)
@@ -233,53 +251,41 @@ def energy_shard(policy: str, cfg: EvalConfig, weights: dict[str, str | None]) -
     runs = []
     for result, (actions, positions) in zip(results, flights, strict=True):
         m = flight_metrics(actions, np.asarray(positions), result.info["energy_wh"])
-        runs.append({"reached_goal": bool(result.info.get("goal_reached")), "energy_wh": m.energy_wh,
-                     "wh_per_m": m.energy_wh_per_m, "wobble_count": m.wobble_count,
-                     "path_m": m.path_length_m, "steps": m.steps,
-                     "path": np.asarray(positions)[:, :2].round(3).tolist()})
-    return {"policy": policy, "runs": runs, "first_episode_seed": evaluation_episode_seed(cfg.seed, 0),
-            "fingerprint": weights}
+        runs.append(EnergyRun(reached_goal=bool(result.info.get("goal_reached")), energy_wh=m.energy_wh,
+                              wh_per_m=m.energy_wh_per_m, wobble_count=m.wobble_count, path_m=m.path_length_m,
+                              steps=m.steps, path=np.asarray(positions)[:, :2].round(3).tolist()))
+    return EnergyShard(policy, runs, first_episode_seed=evaluation_episode_seed(cfg.seed, 0), fingerprint=weights)
 
 
-CIRCLE_REACH_M = 3.0
-"""An episode that lasts to the step limit without ever getting this far from its start circled on the spot."""
+def _mean_or_none(values: Sequence[float]) -> float | None:
+    return float(np.mean(values)) if values else None
 
 
-def circled_episodes(steps: Sequence[int], reach_m: Sequence[float], max_steps: int) -> int:
-    """Episodes that reached the step limit without leaving a :data:`CIRCLE_REACH_M` disc around the start:
-    they count as surviving by the paper's measure but avoided nothing (pure)."""
-    return sum(1 for n, r in zip(steps, reach_m, strict=True) if n >= max_steps and r < CIRCLE_REACH_M)
-
-
-def summarise(shards: Sequence[dict[str, Any]], energy: Sequence[dict[str, Any]], cfg: EvalConfig) -> dict[str, Any]:
-    """The JSON contract from the shards."""
-    table: dict[str, dict[str, Any]] = {}
+def summarise(shards: Sequence[StepsShard], energy: Sequence[EnergyShard], cfg: EvalConfig) -> EvalSummary:
+    """The table from the shards."""
+    table: dict[str, dict[str, StepsCell]] = {}
     for sh in shards:
-        s = np.asarray(sh["steps"], dtype=float)
-        cell: dict[str, Any] = {
-            "mean": float(s.mean()), "std": float(s.std(ddof=1)) if len(s) > 1 else 0.0,
-            "episodes": len(s), "truncated": int(np.sum(s >= cfg.max_episode_steps)),
-        }
-        for key in ("distance_m", "reach_m", "straight_fraction"):  # absent from shards of older runs
-            if key in sh:
-                cell[key] = float(np.mean(sh[key]))
-        if "reach_m" in sh:
-            cell["circled"] = circled_episodes(sh["steps"], sh["reach_m"], cfg.max_episode_steps)
-        table.setdefault(sh["policy"], {})[sh["world"]] = cell
+        s = np.asarray(sh.steps, dtype=float)
+        circled = None if sh.reach_m is None else circled_episodes(sh.steps, sh.reach_m, cfg.max_episode_steps)
+        table.setdefault(sh.policy, {})[sh.world] = StepsCell(
+            mean=float(s.mean()), std=float(s.std(ddof=1)) if len(s) > 1 else 0.0, episodes=len(s),
+            truncated=int(np.sum(s >= cfg.max_episode_steps)),
+            distance_m=None if sh.distance_m is None else float(np.mean(sh.distance_m)),
+            reach_m=None if sh.reach_m is None else float(np.mean(sh.reach_m)),
+            straight_fraction=None if sh.straight_fraction is None else float(np.mean(sh.straight_fraction)),
+            circled=circled)
     wh: dict[str, float | None] = {}
     wobble: dict[str, float | None] = {}
     for en in energy:
-        ok = [r for r in en["runs"] if r["reached_goal"] and r["wh_per_m"] is not None]
-        wh[en["policy"]] = float(np.mean([r["wh_per_m"] for r in ok])) if ok else None
-        wobble[en["policy"]] = float(np.mean([r["wobble_count"] for r in en["runs"]])) if en["runs"] else None
-    return {"steps_until_collision": table, "energy_wh_per_m": wh, "wobble_count": wobble, "seed": cfg.seed,
-            "noise": cfg.noise and not cfg.predicted_depth, "depth": depth_tag(cfg), "episodes": cfg.episodes,
-            "max_episode_steps": cfg.max_episode_steps}
+        wh[en.policy] = _mean_or_none([r.wh_per_m for r in en.runs if r.reached_goal and r.wh_per_m is not None])
+        wobble[en.policy] = _mean_or_none([r.wobble_count for r in en.runs])
+    return EvalSummary(table, wh, wobble, seed=cfg.seed, noise=cfg.noise and not cfg.predicted_depth,
+                       depth=depth_tag(cfg), episodes=cfg.episodes, max_episode_steps=cfg.max_episode_steps)
 
 
-def markdown(result: dict[str, Any]) -> str:
+def markdown(result: EvalSummary) -> str:
     """The paper's table layout: rows policies, columns worlds, mean +- std (paper's figure)."""
-    table = result["steps_until_collision"]
+    table = result.steps_until_collision
     worlds = sorted({w for row in table.values() for w in row})
     lines = ["| policy | " + " | ".join(worlds) + " | Wh/m (hallway) | wobbles |",
              "|---|" + "---|" * (len(worlds) + 2)]
@@ -292,57 +298,59 @@ def markdown(result: dict[str, Any]) -> str:
                 continue
             paper = PAPER_TABLE.get(policy)
             ref = f" ({paper[TEST_WORLDS.index(w)]})" if paper and w in TEST_WORLDS else ""
-            trunc = f", {r['truncated']} at {result.get('max_episode_steps', 1000)}" if r["truncated"] else ""
-            cells.append(f"{r['mean']:.0f} +- {r['std']:.0f}{ref}{trunc}")
-        e = result["energy_wh_per_m"].get(policy)
-        wob = result["wobble_count"].get(policy)
+            trunc = f", {r.truncated} at {result.max_episode_steps}" if r.truncated else ""
+            cells.append(f"{r.mean:.0f} +- {r.std:.0f}{ref}{trunc}")
+        e = result.energy_wh_per_m.get(policy)
+        wob = result.wobble_count.get(policy)
         cells.append("" if e is None else f"{e:.4f}")
         cells.append("" if wob is None else f"{wob:.1f}")
         lines.append(f"| {policy} | " + " | ".join(cells) + " |")
-    noise = result.get("depth") or ("noisy" if result.get("noise") else "clean")
-    text = "\n".join(lines) + (f"\n\nMean +- std of steps until collision over {result.get('episodes')} episodes per "
-                               f"world ({noise} depth, seed {result['seed']}); the paper's mean in parentheses.\n")
-    if any("reach_m" in r for row in table.values() for r in row.values()):
+    text = "\n".join(lines) + (f"\n\nMean +- std of steps until collision over {result.episodes} episodes per "
+                               f"world ({result.depth} depth, seed {result.seed}); the paper's mean in parentheses.\n")
+    if any(r.reach_m is not None for row in table.values() for r in row.values()):
         how = ["| policy | " + " | ".join(worlds) + " |", "|---|" + "---|" * len(worlds)]
         for policy, row in table.items():
             cells = []
             for w in worlds:
-                r = row.get(w, {})
-                flown = f"{r['distance_m']:.0f} m, reach {r['reach_m']:.1f} m" if "reach_m" in r else ""
-                circled = f", {r['circled']} circled" if r.get("circled") else ""
-                cells.append(f"{flown}, {100 * r['straight_fraction']:.0f} % S{circled}" if flown else "")
+                c = row.get(w)
+                if c is None or c.reach_m is None or c.distance_m is None or c.straight_fraction is None:
+                    cells.append("")
+                    continue
+                circled = f", {c.circled} circled" if c.circled else ""
+                cells.append(f"{c.distance_m:.0f} m, reach {c.reach_m:.1f} m, {100 * c.straight_fraction:.0f} % S"
+                             f"{circled}")
             how.append(f"| {policy} | " + " | ".join(cells) + " |")
         text += ("\nHow they flew: mean path length per episode, mean reach (farthest from the start; a policy "
                  "circling on the spot stays under ~1.3 m), the share of \"go straight\" actions, and how many "
-                 f"episodes circled (lasted {result.get('max_episode_steps', 1000)} steps without getting "
+                 f"episodes circled (lasted {result.max_episode_steps} steps without getting "
                  f"{CIRCLE_REACH_M:g} m from the start).\n\n"
                  + "\n".join(how) + "\n")
     return text
 
 
-def csv_text(result: dict[str, Any]) -> str:
+def csv_text(result: EvalSummary) -> str:
     rows = ["policy,world,mean,std,episodes,truncated"]
-    for policy, row in result["steps_until_collision"].items():
+    for policy, row in result.steps_until_collision.items():
         for world, r in row.items():
-            rows.append(f"{policy},{world},{r['mean']:.3f},{r['std']:.3f},{r['episodes']},{r['truncated']}")
+            rows.append(f"{policy},{world},{r.mean:.3f},{r.std:.3f},{r.episodes},{r.truncated}")
     return "\n".join(rows) + "\n"
 
 
-def bar_chart(result: dict[str, Any], path: Path) -> None:
-    table = result["steps_until_collision"]
+def bar_chart(result: EvalSummary, path: Path) -> None:
+    table = result.steps_until_collision
     policies = list(table)
     worlds = sorted({w for row in table.values() for w in row})
     fig, ax = plt.subplots(figsize=(10, 4.5), dpi=110)
     width = 0.8 / max(len(policies), 1)
     for k, p in enumerate(policies):
-        means = [table[p].get(w, {}).get("mean", math.nan) for w in worlds]
-        stds = [table[p].get(w, {}).get("std", 0.0) for w in worlds]
+        cells = [table[p].get(w) for w in worlds]
+        means = [math.nan if c is None else c.mean for c in cells]
+        stds = [0.0 if c is None else c.std for c in cells]
         ax.bar(np.arange(len(worlds)) + k * width, means, width, yerr=stds, capsize=2, label=p)
     ax.set_xticks(np.arange(len(worlds)) + width * (len(policies) - 1) / 2, worlds)
     ax.set_ylabel("steps until collision")
     ax.legend(ncol=len(policies), fontsize=8)
-    depth = result.get("depth") or ("noisy" if result.get("noise") else "clean")
-    ax.set_title(f"Steps until collision ({depth} depth)")
+    ax.set_title(f"Steps until collision ({result.depth} depth)")
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
@@ -371,7 +379,7 @@ def shard_dir(cfg: EvalConfig, out: Path) -> Path:
     return out / "shards" / f"{depth_tag(cfg)}-seed{cfg.seed}-n{cfg.episodes}{trunc}"
 
 
-def fly_shards(cfg: EvalConfig, folder: Path, label: str = "") -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+def fly_shards(cfg: EvalConfig, folder: Path, label: str = "") -> tuple[list[StepsShard], list[EnergyShard]]:
     """The steps shards and energy shards of ``cfg`` in ``folder``: finished ones read back, the rest flown and
     written as each completes. ``label`` is added to the progress lines (``uav-oa eval --seeds`` names the seed)."""
     shards = []
@@ -380,36 +388,36 @@ def fly_shards(cfg: EvalConfig, folder: Path, label: str = "") -> tuple[list[dic
         expected = prints[policy]
         for world in cfg.worlds:
             path = folder / f"{policy}__{world}.json"
-            done = _load_shard(path, expected, cfg.seed)
+            done = _load_shard(path, expected, cfg.seed, StepsShard)
             if done is not None:
                 shards.append(done)
                 continue
             print(f"eval: {policy}{label} in {world} ({cfg.episodes} episodes)", file=sys.stderr)
             shard = steps_shard(policy, world, cfg, expected)
-            _atomic_json(shard, path)
+            _atomic_json(shard.as_dict(), path)
             shards.append(shard)
     energy = []
     if cfg.energy:
         for policy in cfg.policies:
             path = folder / f"{policy}__Hallway-energy.json"
-            done = _load_shard(path, prints[policy], cfg.seed)
-            if done is not None:
-                energy.append(done)
+            flown = _load_shard(path, prints[policy], cfg.seed, EnergyShard)
+            if flown is not None:
+                energy.append(flown)
                 continue
             en = energy_shard(policy, cfg, prints[policy])
-            _atomic_json(en, path)
+            _atomic_json(en.as_dict(), path)
             energy.append(en)
     return shards, energy
 
 
-def run(cfg: EvalConfig, out: Path) -> dict[str, Any]:
+def run(cfg: EvalConfig, out: Path) -> EvalSummary:
     """Every shard (resuming finished ones), then the tables, the chart and the JSON."""
     preflight(cfg)
     shards, energy = fly_shards(cfg, shard_dir(cfg, out))
     result = summarise(shards, energy, cfg)
     out.mkdir(parents=True, exist_ok=True)
     suffix = output_suffix(cfg)
-    (out / f"control_eval{suffix}.json").write_text(json.dumps(result) + "\n")
+    (out / f"control_eval{suffix}.json").write_text(json.dumps(result.as_dict()) + "\n")
     (out / f"control_eval{suffix}.md").write_text(markdown(result))
     (out / f"control_eval{suffix}.csv").write_text(csv_text(result))
     bar_chart(result, out / f"steps_until_collision{suffix}.png")
@@ -435,7 +443,7 @@ def output_suffix(cfg: EvalConfig) -> str:
     return "".join(f"_{p}" for p in parts)
 
 
-def energy_paths_png(energy: Sequence[dict[str, Any]], path: Path) -> None:
+def energy_paths_png(energy: Sequence[EnergyShard], path: Path) -> None:
     """The flown paths in the energy hallway, one colour per policy."""
     world = load_world(world_path("Hallway"))
     fig, ax = plt.subplots(figsize=(8, 6), dpi=110)
@@ -446,9 +454,9 @@ def energy_paths_png(energy: Sequence[dict[str, Any]], path: Path) -> None:
         ys = [b.center[1] + s * u + c * v for u, v in ((-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy), (-hx, -hy))]
         ax.fill(xs, ys, color="0.6")
     for k, en in enumerate(energy):
-        for j, r in enumerate(en["runs"]):
-            p = np.asarray(r["path"])
-            ax.plot(p[:, 0], p[:, 1], color=f"C{k}", lw=1.2, alpha=0.8, label=en["policy"] if j == 0 else None)
+        for j, r in enumerate(en.runs):
+            p = np.asarray(r.path)
+            ax.plot(p[:, 0], p[:, 1], color=f"C{k}", lw=1.2, alpha=0.8, label=en.policy if j == 0 else None)
     if world.goal is not None:
         ax.plot(world.goal.x, world.goal.y, "*", color="gold", ms=16, label="goal")
     ax.set_aspect("equal")
@@ -466,5 +474,5 @@ def main(cfg: EvalConfig, out: Path, as_json: bool = False) -> int:
     print(text, file=sys.stderr if as_json else sys.stdout)
     print(f"eval: wrote {out}/control_eval{output_suffix(cfg)}.json, .md, .csv and PNGs", file=sys.stderr)
     if as_json:
-        print(json.dumps(result))
+        print(json.dumps(result.as_dict()))
     return 0

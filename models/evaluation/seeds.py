@@ -28,14 +28,15 @@ import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import matplotlib
 import numpy as np
 
 from models.control.checkpoints import CHECKPOINT_FORMAT, checkpoint_dirs, load_tagged
 from models.control.errors import CheckpointError
-from models.evaluation.across_seeds import across_seeds, with_flies
+from models.evaluation.across_seeds import SeedsTable, Spread, across_seeds, with_flies
+from models.evaluation.results import EnergyShard, EvalSummary, StepsShard
 from models.evaluation.run import (
     BASELINES,
     PAPER_TABLE,
@@ -52,6 +53,8 @@ from models.shipped import shipped_weights
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+
+_Shard = TypeVar("_Shard", StepsShard, EnergyShard)
 
 DEFAULT_SEEDS = (0, 1, 2)
 DEFAULT_RUNS_ROOT = Path("runs") / "control"
@@ -216,12 +219,41 @@ def weights_shard_dir(base: Path, seed: int) -> Path:
     return base.with_name(f"{base.name}-weights-seed{seed}")
 
 
-def _ordered(items: Sequence[dict[str, Any]], policies: Sequence[str]) -> list[dict[str, Any]]:
-    return sorted(items, key=lambda sh: policies.index(sh["policy"]))
+def _ordered(items: Sequence[_Shard], policies: Sequence[str]) -> list[_Shard]:
+    return sorted(items, key=lambda sh: policies.index(sh.policy))
+
+
+@dataclass(frozen=True)
+class SeedsResult:
+    """``control_eval_seeds*.json`` (:meth:`as_dict`: these fields in order, the table's three flattened in)."""
+
+    training_seeds: list[int]
+    evaluation_seed: int
+    """The start poses every seed flies (the evaluation's ``--seed``)."""
+    depth: str
+    noise: bool
+    episodes: int
+    max_episode_steps: int
+    energy_episodes: int
+    """Hallway runs per seed (0: not flown)."""
+    baselines_flown_once: list[str]
+    table: SeedsTable
+    weights: dict[str, dict[str, SeedWeights]]
+    """network -> seed -> where its weights came from."""
+    per_seed: dict[str, EvalSummary]
+    """Each seed's own summary, with "flies"."""
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"training_seeds": self.training_seeds, "evaluation_seed": self.evaluation_seed, "depth": self.depth,
+                "noise": self.noise, "episodes": self.episodes, "max_episode_steps": self.max_episode_steps,
+                "energy_episodes": self.energy_episodes, "baselines_flown_once": self.baselines_flown_once,
+                **self.table.as_dict(),
+                "weights": {a: {s: w.as_dict() for s, w in per.items()} for a, per in self.weights.items()},
+                "per_seed": {s: summary.as_dict() for s, summary in self.per_seed.items()}}
 
 
 def run_seeds(cfg: EvalConfig, seeds: Sequence[int], weights: Mapping[str, Mapping[int, SeedWeights]],
-              out: Path) -> dict[str, Any]:
+              out: Path) -> SeedsResult:
     """Fly (or read back) every seed's shards, then the per-seed summaries and the table across seeds."""
     networks = tuple(p for p in cfg.policies if p not in BASELINES)
     baselines = tuple(p for p in cfg.policies if p in BASELINES)
@@ -247,28 +279,28 @@ def run_seeds(cfg: EvalConfig, seeds: Sequence[int], weights: Mapping[str, Mappi
                 energy += more[1]
         shards, energy = _ordered(shards, cfg.policies), _ordered(energy, cfg.policies)
         summaries[seed] = with_flies(summarise(shards, energy, cfg), shards)
-    return {"training_seeds": list(seeds), "evaluation_seed": cfg.seed, "depth": depth_tag(cfg),
-            "noise": cfg.noise and not cfg.predicted_depth, "episodes": cfg.episodes,
-            "max_episode_steps": cfg.max_episode_steps, "energy_episodes": cfg.energy_episodes if cfg.energy else 0,
-            "baselines_flown_once": list(baselines), **across_seeds(summaries),
-            "weights": {a: {str(s): weights[a][s].as_dict() for s in seeds} for a in networks},
-            "per_seed": {str(s): summaries[s] for s in seeds}}
+    return SeedsResult(
+        training_seeds=list(seeds), evaluation_seed=cfg.seed, depth=depth_tag(cfg),
+        noise=cfg.noise and not cfg.predicted_depth, episodes=cfg.episodes, max_episode_steps=cfg.max_episode_steps,
+        energy_episodes=cfg.energy_episodes if cfg.energy else 0, baselines_flown_once=list(baselines),
+        table=across_seeds(summaries), weights={a: {str(s): weights[a][s] for s in seeds} for a in networks},
+        per_seed={str(s): summaries[s] for s in seeds})
 
 
 def _num(x: float | None, fmt: str = ".0f", missing: str = "-") -> str:
     return missing if x is None else format(x, fmt)
 
 
-def _spread_text(cell: Mapping[str, Any], fmt: str = ".0f") -> str:
-    se = cell.get("se")
-    per = " / ".join(_num(v, fmt) for v in cell["per_seed"].values())
-    return f"{_num(cell['mean'], fmt)}{'' if se is None else ' +- ' + format(se, fmt)} ({per})"
+def _spread_text(cell: Spread, fmt: str = ".0f") -> str:
+    se = cell.se
+    per = " / ".join(_num(v, fmt) for v in cell.per_seed.values())
+    return f"{_num(cell.mean, fmt)}{'' if se is None else ' +- ' + format(se, fmt)} ({per})"
 
 
-def markdown(result: Mapping[str, Any]) -> str:
+def markdown(result: SeedsResult) -> str:
     """Three tables: steps until collision, "flies", and the hallway's energy, each across and per seed."""
-    table = result["steps_until_collision"]
-    seeds = " / ".join(str(s) for s in result["training_seeds"])
+    table = result.table.steps_until_collision
+    seeds = " / ".join(str(s) for s in result.training_seeds)
     worlds = sorted({w for row in table.values() for w in row})
     head = ["| policy | " + " | ".join(worlds) + " |", "|---|" + "---|" * len(worlds)]
     steps, fly = list(head), list(head)
@@ -282,86 +314,87 @@ def markdown(result: Mapping[str, Any]) -> str:
                 fcells.append("")
                 continue
             ref = f" [{paper[TEST_WORLDS.index(w)]}]" if paper and w in TEST_WORLDS else ""
-            cells.append(_spread_text(c) + ref)
-            counts = list(c["circled"]["per_seed"].values())
+            cells.append(_spread_text(c.steps) + ref)
+            counts = list(c.circled.per_seed.values())
             circled = f", circled {' / '.join(str(k) for k in counts)}" if any(counts) else ""
-            fcells.append(_spread_text(c["flies"]) + circled)
+            fcells.append(_spread_text(c.flies) + circled)
         steps.append(f"| {policy} | " + " | ".join(cells) + " |")
         fly.append(f"| {policy} | " + " | ".join(fcells) + " |")
-    n, limit = result["episodes"], result["max_episode_steps"]
+    n, limit = result.episodes, result.max_episode_steps
     text = (f"## Steps until collision across training seeds {seeds}\n\n" + "\n".join(steps) + "\n\n"
             f"Mean over the training seeds of each seed's mean steps until collision ({n} episodes per world, "
-            f"{result['depth']} depth, the same start poses for every seed: evaluation seed "
-            f"{result['evaluation_seed']}) +- the standard error across seeds, the per-seed means in parentheses "
-            f"(seeds {seeds}), the paper's mean in brackets. Baselines ({', '.join(result['baselines_flown_once'])})"
+            f"{result.depth} depth, the same start poses for every seed: evaluation seed "
+            f"{result.evaluation_seed}) +- the standard error across seeds, the per-seed means in parentheses "
+            f"(seeds {seeds}), the paper's mean in brackets. Baselines ({', '.join(result.baselines_flown_once)})"
             " have no weights: flown once, the same for every seed.\n\n"
             f"## Flies: the episodes that did not circle\n\n" + "\n".join(fly) + "\n\n"
             f"The same over the episodes that did not circle (lasted {limit} steps without getting 3 m from their "
             "start); the circled episodes are counted apart, per seed (shown where any circled).\n")
-    if result["energy_wh_per_m"]:
-        cols = [f"seed {s}" for s in result["training_seeds"]]
+    energy = result.table.energy_wh_per_m
+    if energy:
+        cols = [f"seed {s}" for s in result.training_seeds]
         en = ["| policy | " + " | ".join(cols) + " | mean +- se | wobbles |", "|---|" + "---|" * (len(cols) + 2)]
-        for policy, e in result["energy_wh_per_m"].items():
-            per = [_num(v, ".4f", "never reached the goal") for v in e["per_seed"].values()]
-            se = "" if e["se"] is None else f" +- {e['se']:.4f}"
-            wob = result["wobble_count"].get(policy, {}).get("mean")
-            en.append(f"| {policy} | " + " | ".join(per) + f" | {_num(e['mean'], '.4f')}{se} | {_num(wob, '.1f')} |")
+        for policy, e in energy.items():
+            per = [_num(v, ".4f", "never reached the goal") for v in e.per_seed.values()]
+            se = "" if e.se is None else f" +- {e.se:.4f}"
+            wobbles = result.table.wobble_count.get(policy)
+            wob = None if wobbles is None else wobbles.mean
+            en.append(f"| {policy} | " + " | ".join(per) + f" | {_num(e.mean, '.4f')}{se} | {_num(wob, '.1f')} |")
         text += ("\n## Energy in the hallway per seed\n\n" + "\n".join(en) + "\n\n"
-                 f"Wh/m over the runs that reached the goal (hallway runs per seed: {result['energy_episodes']}); "
+                 f"Wh/m over the runs that reached the goal (hallway runs per seed: {result.energy_episodes}); "
                  "the mean and standard error over the seeds that reached it.\n")
-    lines = [f"- {a} seed {s}: {w['path']} ({w['origin']}, {_num(w['env_steps'], ',')} env steps)"
-             for a, per in result["weights"].items() for s, w in per.items()]
+    lines = [f"- {a} seed {s}: {w.file} ({w.origin}, {_num(w.env_steps, ',')} env steps)"
+             for a, per in result.weights.items() for s, w in per.items()]
     if lines:
         text += "\n## Weights\n\n" + "\n".join(lines) + "\n"
     return text
 
 
-def csv_text(result: Mapping[str, Any]) -> str:
+def csv_text(result: SeedsResult) -> str:
     """One row per (policy, world, seed) and one per (policy, world) across seeds (``seed`` = ``all``, with the
     standard error); per-seed rows have no ``se``. Steps until collision only: the energy is in the JSON and
     the Markdown."""
     rows = ["policy,world,seed,mean,se,flies_mean,flies_se,circled,episodes"]
-    for policy, row in result["steps_until_collision"].items():
+    for policy, row in result.table.steps_until_collision.items():
         for world, c in row.items():
-            for s, m in c["per_seed"].items():
-                rows.append(f"{policy},{world},{s},{m:.3f},,{_num(c['flies']['per_seed'].get(s), '.3f', '')},,"
-                            f"{c['circled']['per_seed'].get(s, '')},{c['episodes']}")
-            circled = c["circled"]["mean"]
-            rows.append(f"{policy},{world},all,{_num(c['mean'], '.3f', '')},{_num(c['se'], '.3f', '')},"
-                        f"{_num(c['flies']['mean'], '.3f', '')},{_num(c['flies']['se'], '.3f', '')},"
-                        f"{_num(circled, '.2f', '')},{c['episodes']}")
+            for s, m in c.steps.per_seed.items():
+                rows.append(f"{policy},{world},{s},{_num(m, '.3f', '')},,{_num(c.flies.per_seed.get(s), '.3f', '')},,"
+                            f"{c.circled.per_seed.get(s, '')},{c.episodes}")
+            rows.append(f"{policy},{world},all,{_num(c.steps.mean, '.3f', '')},{_num(c.steps.se, '.3f', '')},"
+                        f"{_num(c.flies.mean, '.3f', '')},{_num(c.flies.se, '.3f', '')},"
+                        f"{_num(c.circled.mean, '.2f', '')},{c.episodes}")
     return "\n".join(rows) + "\n"
 
 
-def seeds_chart(result: Mapping[str, Any], path: Path) -> None:
+def seeds_chart(result: SeedsResult, path: Path) -> None:
     """One panel per world: the mean over seeds (bar) +- the standard error, each seed's mean as a point."""
-    table = result["steps_until_collision"]
+    table = result.table.steps_until_collision
     policies = list(table)
     worlds = sorted({w for row in table.values() for w in row})
     cols = min(3, len(worlds))
     rows = math.ceil(len(worlds) / cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), dpi=110, squeeze=False)
-    seeds = [str(s) for s in result["training_seeds"]]
+    seeds = [str(s) for s in result.training_seeds]
     for k, world in enumerate(worlds):
         ax = axes[k // cols][k % cols]
         x = np.arange(len(policies))
-        cells = [table[p].get(world) for p in policies]
-        means = [math.nan if c is None or c["mean"] is None else c["mean"] for c in cells]
-        ses = [0.0 if c is None or c["se"] is None else c["se"] for c in cells]
+        spreads = [None if c is None else c.steps for c in (table[p].get(world) for p in policies)]
+        means = [math.nan if c is None or c.mean is None else c.mean for c in spreads]
+        ses = [0.0 if c is None or c.se is None else c.se for c in spreads]
         ax.bar(x, means, 0.6, yerr=ses, capsize=3, color="0.8", edgecolor="0.4")
         for j, s in enumerate(seeds):
-            ys = [math.nan if c is None else c["per_seed"].get(s, math.nan) for c in cells]
+            ys = [math.nan if c is None else c.per_seed.get(s, math.nan) for c in spreads]
             ax.plot(x + (j - (len(seeds) - 1) / 2) * 0.12, ys, "o", ms=4, color=f"C{j}",
                     label=f"seed {s}" if k == 0 else None)
         ax.set_xticks(x, policies, rotation=30, fontsize=8)
         ax.set_title(world, fontsize=10)
-        ax.set_ylim(0, result["max_episode_steps"] * 1.05)
+        ax.set_ylim(0, result.max_episode_steps * 1.05)
     for k in range(len(worlds), rows * cols):
         axes[k // cols][k % cols].axis("off")
     axes[0][0].set_ylabel("steps until collision")
     fig.legend(loc="lower center", ncol=len(seeds), fontsize=8)
-    fig.suptitle(f"Steps until collision across training seeds ({result['depth']} depth)\nbar: mean over seeds +- "
-                 f"standard error; points: each seed's mean over {result['episodes']} episodes", fontsize=9)
+    fig.suptitle(f"Steps until collision across training seeds ({result.depth} depth)\nbar: mean over seeds +- "
+                 f"standard error; points: each seed's mean over {result.episodes} episodes", fontsize=9)
     fig.tight_layout(rect=(0, 0.05, 1, 0.93))
     fig.savefig(path)
     plt.close(fig)
@@ -373,11 +406,11 @@ def _write(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def write_outputs(result: Mapping[str, Any], out: Path, stem: str) -> list[Path]:
+def write_outputs(result: SeedsResult, out: Path, stem: str) -> list[Path]:
     """``<stem>.json`` (one line), ``.md``, ``.csv`` and ``.png`` in ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / f"{stem}.{ext}" for ext in ("json", "md", "csv", "png")]
-    _write(paths[0], json.dumps(result) + "\n")
+    _write(paths[0], json.dumps(result.as_dict()) + "\n")
     _write(paths[1], markdown(result))
     _write(paths[2], csv_text(result))
     seeds_chart(result, paths[3])
@@ -395,9 +428,10 @@ def main(cfg: EvalConfig, seeds: Sequence[int], runs_root: Path, seed_runs: Sequ
     print(markdown(result), file=sys.stderr if as_json else sys.stdout)
     print(f"eval: wrote {', '.join(str(p) for p in paths)}", file=sys.stderr)
     if as_json:
-        print(json.dumps(result))
+        print(json.dumps(result.as_dict()))
     return 0
 
 
-__all__ = ["DEFAULT_RUNS_ROOT", "DEFAULT_SEEDS", "SeedWeights", "check_seeds", "main", "parse_seed_runs",
-           "resolve_weights", "run_folder", "run_seeds", "seeds_stem", "weights_problem", "weights_shard_dir"]
+__all__ = ["DEFAULT_RUNS_ROOT", "DEFAULT_SEEDS", "SeedWeights", "SeedsResult", "check_seeds", "main",
+           "parse_seed_runs", "resolve_weights", "run_folder", "run_seeds", "seeds_stem", "weights_problem",
+           "weights_shard_dir"]

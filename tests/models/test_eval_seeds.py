@@ -17,6 +17,7 @@ from models.control.checkpoints import checkpoint_dirs
 from models.control.networks import DQNConfig, EncoderConfig
 from models.control.trainer import TrainConfig, train
 from models.evaluation.across_seeds import across_seeds, flies, standard_error, with_flies
+from models.evaluation.results import EvalSummary, Flies, StepsCell, StepsShard
 from models.evaluation.seeds import (
     check_seeds,
     parse_seed_runs,
@@ -40,21 +41,20 @@ def test_standard_error_by_hand() -> None:
 def test_flies_counts_the_circled_episodes_apart() -> None:
     steps = [1000, 1000, 400, 1000]
     reach = [1.0, 5.0, 2.0, 2.9]  # circled; flew the whole episode; crashed near the start; circled
-    assert flies(steps, reach, 1000) == {"mean": 700.0, "episodes": 2, "circled": 2}
-    assert flies([1000, 1000], [0.5, 1.0], 1000) == {"mean": None, "episodes": 0, "circled": 2}
-    assert flies([300], [0.5], 300)["circled"] == 1  # the step limit is the evaluation's, not the paper's
+    assert flies(steps, reach, 1000) == Flies(mean=700.0, episodes=2, circled=2)
+    assert flies([1000, 1000], [0.5, 1.0], 1000) == Flies(mean=None, episodes=0, circled=2)
+    assert flies([300], [0.5], 300).circled == 1  # the step limit is the evaluation's, not the paper's
     with pytest.raises(ValueError):
         flies([1000], [1.0, 2.0], 1000)
 
 
 def _summary(cells: dict[str, dict[str, tuple[float, int, float | None]]], energy: dict[str, float | None],
-             seed: int = 0) -> dict[str, Any]:
+             seed: int = 0) -> EvalSummary:
     """A per-seed summary: policy -> world -> (mean, circled, flies mean)."""
-    table = {p: {w: {"mean": m, "std": 1.0, "episodes": 10, "truncated": 0, "circled": c,
-                     "flies": {"mean": f, "episodes": 10 - c}}
+    table = {p: {w: StepsCell(mean=m, std=1.0, episodes=10, truncated=0, circled=c, flies=Flies(f, 10 - c, c))
                  for w, (m, c, f) in row.items()} for p, row in cells.items()}
-    return {"steps_until_collision": table, "energy_wh_per_m": energy, "wobble_count": dict.fromkeys(energy, 0.0),
-            "seed": seed, "max_episode_steps": 1000, "episodes": 10}
+    return EvalSummary(table, energy, dict.fromkeys(energy, 0.0), seed=seed, noise=True, depth="noisy",
+                       episodes=10, max_episode_steps=1000)
 
 
 def test_across_seeds_by_hand() -> None:
@@ -66,7 +66,9 @@ def test_across_seeds_by_hand() -> None:
         2: _summary({"random": {"Env-1": (100, 0, 100)}, "dqn": {"Env-1": (700, 0, 700.0)}},
                     {"random": None, "dqn": 0.07}),
     }
-    out = across_seeds(per_seed)
+    table = across_seeds(per_seed)
+    assert table.steps_until_collision["dqn"]["Env-1"].steps.seeds == 3
+    out = table.as_dict()  # the JSON of control_eval_seeds.json
     dqn = out["steps_until_collision"]["dqn"]["Env-1"]
     assert dqn["per_seed"] == {"0": 900, "1": 500, "2": 700}
     assert dqn["mean"] == pytest.approx(700) and dqn["seeds"] == 3 and dqn["episodes"] == 10
@@ -82,16 +84,19 @@ def test_across_seeds_by_hand() -> None:
     assert e["mean"] == pytest.approx(0.06) and e["seeds"] == 2 and e["se"] == pytest.approx(0.01)
     assert out["energy_wh_per_m"]["random"] == {"mean": None, "se": None, "seeds": 0,
                                                 "per_seed": {"0": None, "1": None, "2": None}}
-    single = across_seeds({3: per_seed[0]})
+    single = across_seeds({3: per_seed[0]}).as_dict()
     assert single["steps_until_collision"]["dqn"]["Env-1"]["se"] is None  # one seed: no spread
 
 
 def test_with_flies_reads_the_shards_episodes() -> None:
     summary = _summary({"dqn": {"Env-1": (800, 1, None)}}, {})
-    shard = {"policy": "dqn", "world": "Env-1", "steps": [1000, 600, 1000], "reach_m": [1.0, 9.0, 12.0]}
-    cell = with_flies(summary, [shard])["steps_until_collision"]["dqn"]["Env-1"]
-    assert cell["flies"] == {"mean": 800.0, "episodes": 2}
-    assert summary["steps_until_collision"]["dqn"]["Env-1"]["flies"]["mean"] is None  # the input is left alone
+    shard = StepsShard("dqn", "Env-1", steps=[1000, 600, 1000], collided=[False, True, False], distance_m=None,
+                       reach_m=[1.0, 9.0, 12.0], straight_fraction=None, seed=0, first_episode_seed=0, noise=True,
+                       fingerprint=None)
+    cell = with_flies(summary, [shard]).steps_until_collision["dqn"]["Env-1"]
+    assert cell.flies == Flies(mean=800.0, episodes=2, circled=1)
+    assert cell.as_dict()["flies"] == {"mean": 800.0, "episodes": 2}
+    assert summary.steps_until_collision["dqn"]["Env-1"].flies == Flies(None, 9, 1)  # the input is left alone
 
 
 # ---- options and weights (pure) ----------------------------------------------------------------------
