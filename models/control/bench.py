@@ -37,10 +37,11 @@ import numpy as np
 import torch
 
 from models.control.incremental import IncrementalPolicy
+from models.control.learner import Learner
 from models.control.networks import NETWORKS, count_parameters, make_network
 from models.control.quantize import int8_supported, quantize_for_inference
 from models.control.replay import ReplayBuffer, ReplayConfig
-from models.control.trainer import Learner, TrainConfig, resolve_device
+from models.control.train_config import TrainConfig, resolve_device
 
 
 def _rates(fn: Callable[[int], object], calls: int, rounds: int, sync: Callable[[], None]) -> tuple[float, float]:

@@ -36,6 +36,7 @@ import torch
 
 from flight.actions import Action
 from models.control.incremental import IncrementalPolicy
+from models.control.learner import Learner
 from models.control.networks import (
     EncoderConfig,
     NetworkConfig,
@@ -44,7 +45,7 @@ from models.control.networks import (
 )
 from models.control.replay import ReplayBuffer, ReplayConfig
 from models.control.schedule import EpsilonSchedule
-from models.control.trainer import Learner, TrainConfig
+from models.control.train_config import TrainConfig
 
 Float32Array = npt.NDArray[np.float32]
 
