@@ -5,22 +5,10 @@ Pure logic, no sockets and no clock of its own: every method takes the simulated
 (seconds) explicitly, so the whole state machine is unit-testable with a fake clock
 (:class:`sim.sitl.clock.FakeClock`) and a fake vehicle (:class:`Observation`).
 
-Modes
-=====
-PX4 puts its mode in HEARTBEAT ``custom_mode = main_mode << 16 | sub_mode << 24``
-(:func:`encode_custom_mode`).  The modes this vehicle flies (:class:`FlightMode`):
-
-=================  ==========  =========  ==============================================================
-mode               main_mode   sub_mode   behaviour here
-=================  ==========  =========  ==============================================================
-POSCTL             3 POSCTL    0          no RC exists, so it holds position like AUTO.LOITER
-AUTO.TAKEOFF       4 AUTO      2          climb to ``MIS_TAKEOFF_ALT`` at ``MPC_TKO_SPEED``, then HOLD
-AUTO.LOITER        4 AUTO      3          "Hold": P loop on the position/yaw captured on entry
-AUTO.RTL           4 AUTO      5          fly home at ``rtl_speed_m_s`` (1 m/s) at the current height
-                                          (at least ``rtl_min_altitude_m``), then land there
-AUTO.LAND          4 AUTO      6          descend at ``MPC_LAND_SPEED`` (0.5 m/s) until landed
-OFFBOARD           6 OFFBOARD 0           fly the streamed setpoints (:class:`OffboardSetpoint`)
-=================  ==========  =========  ==============================================================
+The modes (:class:`sim.sitl.modes.FlightMode`, with PX4's numbers and what each does here) are
+:mod:`sim.sitl.modes`; the MAVLink enums :mod:`sim.sitl.mavlink_enums`; the offboard setpoint and its stream
+rule :mod:`sim.sitl.offboard`; the landing detector :mod:`sim.sitl.land_detector`. Their names stay importable
+from here.
 
 A fresh vehicle is on the ground, disarmed, in AUTO.LOITER (a PX4 without RC ends up in Hold too).
 After any disarm, a vehicle left in TAKEOFF/LAND/RTL returns to Hold, so it can be armed again.
@@ -49,12 +37,15 @@ STATUSTEXT.
 
 from __future__ import annotations
 
-import enum
 import math
 from dataclasses import dataclass
 
 from flight.actions import VelocityCommand
 from flight.frames import enu_to_level_frd, wrap_pi
+from sim.sitl.land_detector import LandDetector
+from sim.sitl.mavlink_enums import LandedState, Result, Severity
+from sim.sitl.modes import AutoSubMode, FlightMode, MainMode, decode_custom_mode, encode_custom_mode
+from sim.sitl.offboard import OffboardSetpoint, SetpointKind, SetpointStream
 
 # the parameter table has a module of its own; these names stay importable from here
 from sim.sitl.params import PARAMS, ParamSpec, ParamStore, ParamType, default_params
@@ -101,140 +92,6 @@ DISARM_FORCE_MAGIC = 21196
 """``COMPONENT_ARM_DISARM`` param2 that forces a disarm in the air (as in PX4)."""
 
 
-# ---- MAVLink enums this module speaks (values as in common.xml) ----------------------------------
-class Result(enum.IntEnum):
-    """MAV_RESULT of a COMMAND_ACK."""
-
-    ACCEPTED = 0
-    TEMPORARILY_REJECTED = 1
-    DENIED = 2
-    UNSUPPORTED = 3
-    FAILED = 4
-
-
-class Severity(enum.IntEnum):
-    """MAV_SEVERITY of a STATUSTEXT."""
-
-    EMERGENCY = 0
-    ALERT = 1
-    CRITICAL = 2
-    ERROR = 3
-    WARNING = 4
-    NOTICE = 5
-    INFO = 6
-    DEBUG = 7
-
-
-class LandedState(enum.IntEnum):
-    """MAV_LANDED_STATE of EXTENDED_SYS_STATE."""
-
-    UNDEFINED = 0
-    ON_GROUND = 1
-    IN_AIR = 2
-    TAKEOFF = 3
-    LANDING = 4
-
-
-# ---- modes -----------------------------------------------------------------------------------
-class MainMode(enum.IntEnum):
-    """PX4_CUSTOM_MAIN_MODE."""
-
-    MANUAL = 1
-    ALTCTL = 2
-    POSCTL = 3
-    AUTO = 4
-    ACRO = 5
-    OFFBOARD = 6
-    STABILIZED = 7
-    RATTITUDE = 8
-
-
-class AutoSubMode(enum.IntEnum):
-    """PX4_CUSTOM_SUB_MODE_AUTO."""
-
-    READY = 1
-    TAKEOFF = 2
-    LOITER = 3
-    MISSION = 4
-    RTL = 5
-    LAND = 6
-
-
-class FlightMode(enum.Enum):
-    """The modes this vehicle flies; the value is PX4's (main_mode, sub_mode)."""
-
-    POSCTL = (MainMode.POSCTL, 0)
-    TAKEOFF = (MainMode.AUTO, AutoSubMode.TAKEOFF)
-    HOLD = (MainMode.AUTO, AutoSubMode.LOITER)
-    RTL = (MainMode.AUTO, AutoSubMode.RTL)
-    LAND = (MainMode.AUTO, AutoSubMode.LAND)
-    OFFBOARD = (MainMode.OFFBOARD, 0)
-
-    @property
-    def main_mode(self) -> int:
-        return int(self.value[0])
-
-    @property
-    def sub_mode(self) -> int:
-        return int(self.value[1])
-
-    @property
-    def custom_mode(self) -> int:
-        """HEARTBEAT ``custom_mode``."""
-        return encode_custom_mode(self.main_mode, self.sub_mode)
-
-    @property
-    def px4_name(self) -> str:
-        """PX4's name: ``POSCTL``, ``AUTO.LOITER``, ``OFFBOARD`` ..."""
-        return _PX4_NAMES[self]
-
-    @property
-    def is_auto(self) -> bool:
-        return self.main_mode == MainMode.AUTO
-
-    @classmethod
-    def from_px4(cls, main_mode: int, sub_mode: int) -> FlightMode | None:
-        """The mode for a (main, sub) pair, or None when this vehicle does not fly it.
-
-        A sub mode of 0 with POSCTL or OFFBOARD is the mode itself (PX4 ignores it there).
-        """
-        for mode in cls:
-            if mode.main_mode == main_mode and (mode.sub_mode == sub_mode or not mode.is_auto):
-                return mode
-        return None
-
-
-_PX4_NAMES = {
-    FlightMode.POSCTL: "POSCTL",
-    FlightMode.TAKEOFF: "AUTO.TAKEOFF",
-    FlightMode.HOLD: "AUTO.LOITER",
-    FlightMode.RTL: "AUTO.RTL",
-    FlightMode.LAND: "AUTO.LAND",
-    FlightMode.OFFBOARD: "OFFBOARD",
-}
-_MODE_LABELS = {
-    FlightMode.POSCTL: "Position",
-    FlightMode.TAKEOFF: "Takeoff",
-    FlightMode.HOLD: "Hold",
-    FlightMode.RTL: "Return",
-    FlightMode.LAND: "Land",
-    FlightMode.OFFBOARD: "Offboard",
-}
-
-
-def encode_custom_mode(main_mode: int, sub_mode: int) -> int:
-    """PX4's ``custom_mode``: ``main_mode << 16 | sub_mode << 24`` (each 0..255)."""
-    if not (0 <= main_mode <= 255 and 0 <= sub_mode <= 255):
-        raise ValueError(f"main/sub mode must be 0..255, got {main_mode!r}/{sub_mode!r}")
-    return (int(main_mode) << 16) | (int(sub_mode) << 24)
-
-
-def decode_custom_mode(custom_mode: int) -> tuple[int, int]:
-    """(main_mode, sub_mode) of a PX4 ``custom_mode``."""
-    return (int(custom_mode) >> 16) & 0xFF, (int(custom_mode) >> 24) & 0xFF
-
-
-# ---- small pieces ----------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Event:
     """Something the vehicle announces (as STATUSTEXT)."""
@@ -266,28 +123,6 @@ class Control:
     motors_armed: bool
 
 
-class SetpointKind(enum.Enum):
-    BODY_VELOCITY = "body_velocity"
-    """forward/right/down m/s in the heading-aligned level frame + yaw speed (deg/s, clockwise)."""
-    LOCAL_VELOCITY = "local_velocity"
-    """north/east/down m/s + yaw rate (rad/s, clockwise) or yaw (rad, NED heading)."""
-    LOCAL_POSITION = "local_position"
-    """north/east/down m in the local frame + optional yaw (rad, NED heading)."""
-
-
-@dataclass(frozen=True)
-class OffboardSetpoint:
-    """The last accepted offboard setpoint."""
-
-    kind: SetpointKind
-    values: tuple[float, float, float]
-    """Velocities (m/s) or positions (m) in the kind's frame."""
-    yaw_rate_rad_s: float | None = None
-    """Yaw rate, positive clockwise seen from above (NED), or None."""
-    yaw_ned_rad: float | None = None
-    """Yaw (heading, NED) to hold, or None."""
-
-
 def _clamp(v: float, lo: float, hi: float) -> float:
     return lo if v < lo else hi if v > hi else v
 
@@ -300,78 +135,6 @@ def _limit_norm(x: float, y: float, limit: float) -> tuple[float, float]:
     return x, y
 
 
-# ---- the offboard stream rule ----------------------------------------------------------------
-class SetpointStream:
-    """Setpoint arrivals: "streaming at > ``min_rate_hz`` for the last ``window_s``" and loss.
-
-    The stream is *healthy* when no gap between setpoints exceeded ``1 / min_rate_hz`` since it
-    (re)started, it started at least ``window_s`` ago, and the last setpoint is at most
-    ``1 / min_rate_hz`` old.
-    """
-
-    def __init__(self, min_rate_hz: float = 2.0, window_s: float = 0.5) -> None:
-        self.max_gap_s = 1.0 / min_rate_hz
-        self.window_s = window_s
-        self.last_s: float | None = None
-        self.started_s: float | None = None
-        self.count = 0
-
-    def record(self, now: float) -> None:
-        if self.last_s is None or now - self.last_s > self.max_gap_s:
-            self.started_s = now
-        self.last_s = max(now, self.last_s) if self.last_s is not None else now
-        self.count += 1
-
-    def healthy(self, now: float) -> bool:
-        if self.last_s is None or self.started_s is None:
-            return False
-        return now - self.last_s <= self.max_gap_s and now - self.started_s >= self.window_s
-
-    def age(self, now: float) -> float:
-        """Seconds since the last setpoint (inf if none)."""
-        return math.inf if self.last_s is None else max(0.0, now - self.last_s)
-
-    def reset(self) -> None:
-        self.last_s = None
-        self.started_s = None
-
-
-# ---- landing detector ------------------------------------------------------------------------
-class LandDetector:
-    """Landed / airborne with hysteresis from the legs' contact and the vertical speed."""
-
-    def __init__(self, land_time_s: float = 0.3, takeoff_time_s: float = 0.1, max_land_speed_m_s: float = 0.5):
-        self.land_time_s = land_time_s
-        self.takeoff_time_s = takeoff_time_s
-        self.max_land_speed_m_s = max_land_speed_m_s
-        self.landed = True
-        self._since: float | None = None
-
-    def reset(self, landed: bool) -> None:
-        self.landed = landed
-        self._since = None
-
-    def update(self, now: float, on_ground: bool, vertical_speed_m_s: float) -> str | None:
-        """Feed one observation; returns ``"takeoff"`` or ``"landing"`` on a transition, else None."""
-        if self.landed:
-            candidate = not on_ground
-            hold = self.takeoff_time_s
-        else:
-            candidate = on_ground and abs(vertical_speed_m_s) < self.max_land_speed_m_s
-            hold = self.land_time_s
-        if not candidate:
-            self._since = None
-            return None
-        if self._since is None:
-            self._since = now
-        if now - self._since >= hold:
-            self.landed = not self.landed
-            self._since = None
-            return "landing" if self.landed else "takeoff"
-        return None
-
-
-# ---- the commander ---------------------------------------------------------------------------
 PREFLIGHT_UNSTABLE_TEXT = "Preflight Fail: vertical velocity unstable"
 """PX4 v1.15's refusal while its estimator settles after boot."""
 
@@ -610,7 +373,7 @@ class Commander:
         if self._last_obs is not None:
             self._capture_hold(self._last_obs)
         if mode is not previous and failsafe is None and self.armed:
-            self._event(now, f"{_MODE_LABELS[mode]} mode")
+            self._event(now, f"{mode.label} mode")
 
     def _capture_hold(self, obs: Observation) -> None:
         bt = self.config.braking_time_s
@@ -725,7 +488,7 @@ class Commander:
             return
         mode = {"hold": FlightMode.HOLD, "rtl": FlightMode.RTL, "land": FlightMode.LAND}[action]
         self._enter(now, mode, failsafe=reason)
-        self._event(now, f"Failsafe: {reason}, {_MODE_LABELS[mode]}", Severity.CRITICAL)
+        self._event(now, f"Failsafe: {reason}, {mode.label}", Severity.CRITICAL)
 
     def _offboard_loss(self, now: float) -> None:
         if self.mode is not FlightMode.OFFBOARD:
