@@ -1,8 +1,9 @@
 """Read and write world files (TOML).
 
-A world file holds one :class:`sim.scene.World`. It is read with :mod:`tomllib` and written by the
-small emitter below (the standard library has no TOML writer); ``load_world(dump_world(w)) == w``
-holds exactly, because every float is written with :func:`repr`.
+A world file holds one :class:`sim.scene.World`. It is read with :mod:`tomllib`, its tables checked field by
+field (:mod:`sim.world_fields`), and written by :mod:`sim.world_writer` (:func:`dump_world`,
+:func:`save_world`, importable from here too); ``load_world(dump_world(w)) == w`` holds exactly, because
+every float is written with :func:`repr`.
 
 Schema (``format_version = 1``)
 ===============================
@@ -91,23 +92,39 @@ parse and check report to a :class:`sim.progress.Progress` callback, by default 
 
 from __future__ import annotations
 
-import math
 import os
 import tomllib
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any, NoReturn, TypeVar
+from typing import Any, TypeVar
 
 from sim.errors import WorldFileError
 from sim.progress import Progress, StderrProgress
-from sim.scene import Box, Cylinder, Goal, Human, Lighting, Material, Region, Sphere, Texture, World
+from sim.scene import Box, Cylinder, Goal, Human, Lighting, Material, Region, Sphere, World
+from sim.world_fields import (
+    FORMAT_VERSION,
+    INT64_MAX,
+    MATERIAL_KEYS,
+    TOP,
+    Entry,
+    array_of_tables,
+    material_from,
+    table,
+)
+from sim.world_writer import dump_world, save_world
 
-FORMAT_VERSION = 1
-TOP = "(top level)"
-
-_TEXTURE_BY_NAME = {t.name.lower(): t for t in Texture}
-_MATERIAL_KEYS = ("color", "texture", "scale_m")
-_INT64_MAX = 2**63 - 1
+__all__ = [
+    "FORMAT_VERSION",
+    "MAX_FILE_BYTES",
+    "MAX_PRIMITIVES",
+    "PROGRESS_MIN_BYTES",
+    "PROGRESS_MIN_PRIMITIVES",
+    "dump_world",
+    "load_world",
+    "loads_world",
+    "save_world",
+    "world_from_dict",
+]
 
 MAX_FILE_BYTES = 8 << 20
 """Largest world file read, checked before the file is read whole and before it is parsed. The largest
@@ -133,168 +150,6 @@ PROGRESS_MIN_PRIMITIVES = 10_000
 _PROGRESS_EVERY = 1000
 
 _T = TypeVar("_T")
-
-
-# ---- reading ---------------------------------------------------------------------------------
-
-
-class _Entry:
-    """One table of the file being checked: knows where it is, so errors can say so."""
-
-    def __init__(
-        self, source: str, entry: str, data: dict[str, Any], allowed: tuple[str, ...], prefix: str = ""
-    ) -> None:
-        self.source = source
-        self.entry = entry
-        self.prefix = prefix
-        self.data = data
-        for key in data:
-            if key not in allowed:
-                self.fail(key, f"unknown key (allowed: {', '.join(allowed)})")
-
-    def fail(self, key: str, problem: str) -> NoReturn:
-        raise WorldFileError(self.source, self.entry, self.prefix + key, problem)
-
-    def has(self, key: str) -> bool:
-        return key in self.data
-
-    def require(self, key: str) -> Any:
-        if key not in self.data:
-            self.fail(key, "missing (required)")
-        return self.data[key]
-
-    def number(self, key: str, default: float | None = None) -> float:
-        if key not in self.data:
-            if default is None:
-                self.fail(key, "missing (required)")
-            return default
-        return self._as_number(key, self.data[key])
-
-    def _as_number(self, key: str, value: object, what: str = "a number") -> float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            self.fail(key, f"wrong type: expected {what}, got {_type_name(value)}")
-        f = float(value)
-        if not math.isfinite(f):
-            self.fail(key, f"must be finite, got {f!r}")
-        return f
-
-    def vector(self, key: str, n: int, default: tuple[float, ...] | None = None) -> tuple[float, ...]:
-        if key not in self.data:
-            if default is None:
-                self.fail(key, "missing (required)")
-            return default
-        value = self.data[key]
-        if not isinstance(value, list):
-            self.fail(key, f"wrong type: expected an array of {n} numbers, got {_type_name(value)}")
-        if len(value) != n:
-            self.fail(key, f"wrong length: expected {n} numbers, got {len(value)}")
-        return tuple(self._as_number(key, v, f"an array of {n} numbers") for v in value)
-
-    def string(self, key: str, default: str | None = None) -> str:
-        if key not in self.data:
-            if default is None:
-                self.fail(key, "missing (required)")
-            return default
-        value = self.data[key]
-        if not isinstance(value, str):
-            self.fail(key, f"wrong type: expected a string, got {_type_name(value)}")
-        return value
-
-    def integer(self, key: str, default: int) -> int:
-        if key not in self.data:
-            return default
-        value = self.data[key]
-        if isinstance(value, bool) or not isinstance(value, int):
-            self.fail(key, f"wrong type: expected an integer, got {_type_name(value)}")
-        return value
-
-    def positive(self, key: str, value: float) -> float:
-        if value <= 0.0:
-            self.fail(key, f"must be positive, got {value!r}")
-        return value
-
-    def non_negative(self, key: str, value: float) -> float:
-        if value < 0.0:
-            self.fail(key, f"must not be negative, got {value!r}")
-        return value
-
-    def interval(self, key: str, default: tuple[float, float] | None = None) -> tuple[float, float]:
-        lo, hi = self.vector(key, 2, default)
-        if lo > hi:
-            self.fail(key, f"must be [min, max] with min <= max, got [{lo!r}, {hi!r}]")
-        return (lo, hi)
-
-    def material(self, key: str, default: Material) -> Material:
-        if key not in self.data:
-            return default
-        sub = _sub_entry(self.source, self.entry, self.data[key], _MATERIAL_KEYS, self.prefix + key)
-        return _material_from(sub, default)
-
-
-def _type_name(value: object) -> str:
-    if isinstance(value, bool):
-        return "a boolean"
-    if isinstance(value, int):
-        return "an integer"
-    if isinstance(value, float):
-        return "a float"
-    if isinstance(value, str):
-        return "a string"
-    if isinstance(value, list):
-        return "an array"
-    if isinstance(value, dict):
-        return "a table"
-    return type(value).__name__  # dates and times
-
-
-def _sub_entry(source: str, entry: str, data: object, allowed: tuple[str, ...], field: str) -> _Entry:
-    """A table nested in an entry (a material); its keys are reported as ``field.key``."""
-    if not isinstance(data, dict):
-        raise WorldFileError(source, entry, field, f"wrong type: expected a table, got {_type_name(data)}")
-    return _Entry(source, entry, data, allowed, prefix=field + ".")
-
-
-def _table(source: str, top: dict[str, Any], key: str, allowed: tuple[str, ...]) -> _Entry | None:
-    """A top-level table ``[key]``, or ``None`` when absent."""
-    if key not in top:
-        return None
-    data = top[key]
-    if not isinstance(data, dict):
-        raise WorldFileError(source, TOP, key, f"wrong type: expected a table, got {_type_name(data)}")
-    return _Entry(source, key, data, allowed)
-
-
-def _array_of_tables(source: str, top: dict[str, Any], key: str, allowed: tuple[str, ...]) -> list[_Entry]:
-    if key not in top:
-        return []
-    items = top[key]
-    if not isinstance(items, list):
-        raise WorldFileError(
-            source, TOP, key, f"wrong type: expected an array of tables ([[{key}]]), got {_type_name(items)}"
-        )
-    entries = []
-    for i, item in enumerate(items):
-        if not isinstance(item, dict):
-            raise WorldFileError(
-                source, f"{key}[{i}]", "", f"wrong type: expected a table ([[{key}]]), got {_type_name(item)}"
-            )
-        entries.append(_Entry(source, f"{key}[{i}]", item, allowed))
-    return entries
-
-
-def _material_from(e: _Entry, default: Material) -> Material:
-    color = e.vector("color", 3, default.color)
-    for c in color:
-        if not 0.0 <= c <= 1.0:
-            e.fail("color", f"each component must be in 0..1, got {list(color)!r}")
-    texture = default.texture
-    if e.has("texture"):
-        name = e.string("texture")
-        if name not in _TEXTURE_BY_NAME:
-            e.fail("texture", f"unknown texture name {name!r} (known: {', '.join(_TEXTURE_BY_NAME)})")
-        texture = _TEXTURE_BY_NAME[name]
-    scale = e.positive("scale_m", e.number("scale_m", default.scale_m))
-    return Material((color[0], color[1], color[2]), texture, scale)
 
 
 _TOP_KEYS = (
@@ -330,7 +185,7 @@ _DEFAULT_SPHERE = Sphere((0.0, 0.0, 0.0), 1.0)
 _DEFAULT_HUMAN = Human((0.0, 0.0))
 
 
-def _box_from(e: _Entry) -> Box:
+def _box_from(e: Entry) -> Box:
     cx, cy, cz = e.vector("center", 3)
     size = e.vector("size", 3)
     for s in size:
@@ -345,7 +200,7 @@ def _box_from(e: _Entry) -> Box:
     )
 
 
-def _cylinder_from(e: _Entry) -> Cylinder:
+def _cylinder_from(e: Entry) -> Cylinder:
     cx, cy = e.vector("center", 2)
     radius = e.positive("radius", e.number("radius"))
     z_min = e.number("z_min")
@@ -362,7 +217,7 @@ def _cylinder_from(e: _Entry) -> Cylinder:
     )
 
 
-def _sphere_from(e: _Entry) -> Sphere:
+def _sphere_from(e: Entry) -> Sphere:
     cx, cy, cz = e.vector("center", 3)
     return Sphere(
         center=(cx, cy, cz),
@@ -372,7 +227,7 @@ def _sphere_from(e: _Entry) -> Sphere:
     )
 
 
-def _human_from(e: _Entry) -> Human:
+def _human_from(e: Entry) -> Human:
     sx, sy = e.vector("start", 2)
     d = _DEFAULT_HUMAN
     return Human(
@@ -386,11 +241,11 @@ def _human_from(e: _Entry) -> Human:
     )
 
 
-def _plane_material(e: _Entry | None, default: Material) -> Material:
-    return default if e is None else _material_from(e, default)
+def _plane_material(e: Entry | None, default: Material) -> Material:
+    return default if e is None else material_from(e, default)
 
 
-def _lighting_from(e: _Entry | None) -> Lighting:
+def _lighting_from(e: Entry | None) -> Lighting:
     d = _DEFAULT_WORLD.lighting
     if e is None:
         return d
@@ -439,12 +294,12 @@ class _Ticker:
 
 
 def _built(
-    source: str, top: dict[str, Any], key: str, allowed: tuple[str, ...], build: Callable[[_Entry], _T],
+    source: str, top: dict[str, Any], key: str, allowed: tuple[str, ...], build: Callable[[Entry], _T],
     ticker: _Ticker,
 ) -> tuple[_T, ...]:
     """Every entry of the array of tables ``key``, checked and built in file order."""
     out = []
-    for e in _array_of_tables(source, top, key, allowed):
+    for e in array_of_tables(source, top, key, allowed):
         out.append(build(e))
         ticker.tick()
     return tuple(out)
@@ -472,7 +327,7 @@ def world_from_dict(data: Mapping[str, Any], source: str = "<data>", progress: P
 
 
 def _world_from(source: str, data: Mapping[str, Any], ticker: _Ticker) -> World:
-    top = _Entry(source, TOP, dict(data), _TOP_KEYS)
+    top = Entry(source, TOP, dict(data), _TOP_KEYS)
     version = top.integer("format_version", FORMAT_VERSION)
     if version != FORMAT_VERSION:
         top.fail("format_version", f"unsupported version {version} (this reader knows {FORMAT_VERSION})")
@@ -480,19 +335,19 @@ def _world_from(source: str, data: Mapping[str, Any], ticker: _Ticker) -> World:
     if not name:
         top.fail("name", "must not be empty")
     seed = top.integer("seed", 0)
-    if not 0 <= seed <= _INT64_MAX:
+    if not 0 <= seed <= INT64_MAX:
         top.fail("seed", f"must be in 0..2**63-1, got {seed}")
     floor_z = top.number("floor_z", _DEFAULT_WORLD.floor_z)
     ceiling_z = top.number("ceiling_z", _DEFAULT_WORLD.ceiling_z)
     if ceiling_z <= floor_z:
         top.fail("ceiling_z", f"must be greater than floor_z ({floor_z!r}), got {ceiling_z!r}")
 
-    floor_e = _table(source, top.data, "floor", _MATERIAL_KEYS)
-    ceiling_e = _table(source, top.data, "ceiling", _MATERIAL_KEYS)
-    spawn_e = _table(source, top.data, "spawn", _SPAWN_KEYS)
+    floor_e = table(source, top.data, "floor", MATERIAL_KEYS)
+    ceiling_e = table(source, top.data, "ceiling", MATERIAL_KEYS)
+    spawn_e = table(source, top.data, "spawn", _SPAWN_KEYS)
     if spawn_e is None:
         top.fail("spawn", "missing (required)")
-    goal_e = _table(source, top.data, "goal", _GOAL_KEYS)
+    goal_e = table(source, top.data, "goal", _GOAL_KEYS)
     goal = None
     if goal_e is not None:
         goal = Goal(
@@ -519,7 +374,7 @@ def _world_from(source: str, data: Mapping[str, Any], ticker: _Ticker) -> World:
         ceiling_z=ceiling_z,
         floor=_plane_material(floor_e, _DEFAULT_WORLD.floor),
         ceiling=_plane_material(ceiling_e, _DEFAULT_WORLD.ceiling),
-        lighting=_lighting_from(_table(source, top.data, "lighting", _LIGHTING_KEYS)),
+        lighting=_lighting_from(table(source, top.data, "lighting", _LIGHTING_KEYS)),
         generator=top.string("generator", _DEFAULT_WORLD.generator),
         seed=seed,
         description=top.string("description", _DEFAULT_WORLD.description),
@@ -586,146 +441,3 @@ def load_world(path: str | os.PathLike[str], progress: Progress | None = None) -
     except UnicodeDecodeError as err:
         raise WorldFileError(source, "", "", f"not UTF-8 text (byte {err.start})") from err
     return loads_world(text, source, progress)
-
-
-# ---- writing ---------------------------------------------------------------------------------
-
-_ESCAPES = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r"}
-
-
-def _str(s: str) -> str:
-    """A TOML basic string."""
-    out = []
-    for ch in s:
-        if ch in _ESCAPES:
-            out.append(_ESCAPES[ch])
-        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
-            out.append(f"\\u{ord(ch):04X}")
-        else:
-            out.append(ch)
-    return '"' + "".join(out) + '"'
-
-
-def _num(v: float) -> str:
-    """A TOML float: Python's shortest round-trip repr (``1.0``, ``1e-05``, ``-0.0``)."""
-    f = float(v)
-    if not math.isfinite(f):
-        raise ValueError(f"world files hold finite numbers only, got {f!r}")
-    return repr(f)
-
-
-def _int(v: int) -> str:
-    if not 0 <= int(v) <= _INT64_MAX:
-        raise ValueError(f"integer out of range for a world file: {v}")
-    return str(int(v))
-
-
-def _vec(v: tuple[float, ...]) -> str:
-    return "[" + ", ".join(_num(x) for x in v) + "]"
-
-
-def _material_inline(m: Material) -> str:
-    return (
-        f"{{ color = {_vec(m.color)}, texture = {_str(Texture(m.texture).name.lower())}, "
-        f"scale_m = {_num(m.scale_m)} }}"
-    )
-
-
-def _material_table(header: str, m: Material) -> list[str]:
-    return [
-        f"[{header}]",
-        f"color = {_vec(m.color)}",
-        f"texture = {_str(Texture(m.texture).name.lower())}",
-        f"scale_m = {_num(m.scale_m)}",
-        "",
-    ]
-
-
-def dump_world(world: World) -> str:
-    """The world as TOML text in the schema above (every key written; canonical order)."""
-    w = world
-    lines = [
-        "# uav-oa world file; schema: sim.world_io (module docstring)",
-        f"format_version = {FORMAT_VERSION}",
-        f"name = {_str(w.name)}",
-        f"generator = {_str(w.generator)}",
-        f"seed = {_int(w.seed)}",
-        f"description = {_str(w.description)}",
-        f"floor_z = {_num(w.floor_z)}",
-        f"ceiling_z = {_num(w.ceiling_z)}",
-        "",
-    ]
-    lines += _material_table("floor", w.floor)
-    lines += _material_table("ceiling", w.ceiling)
-    lines += [
-        "[lighting]",
-        f"direction = {_vec(w.lighting.direction)}",
-        f"ambient = {_num(w.lighting.ambient)}",
-        f"color = {_vec(w.lighting.color)}",
-        "",
-        "[spawn]",
-        f"x = {_vec(w.spawn.x)}",
-        f"y = {_vec(w.spawn.y)}",
-        f"yaw = {_vec(w.spawn.yaw)}",
-        "",
-    ]
-    if w.goal is not None:
-        lines += [
-            "[goal]",
-            f"x = {_num(w.goal.x)}",
-            f"y = {_num(w.goal.y)}",
-            f"radius_m = {_num(w.goal.radius_m)}",
-            "",
-        ]
-    for b in w.boxes:
-        lines += [
-            "[[boxes]]",
-            f"kind = {_str(b.kind)}",
-            f"center = {_vec(b.center)}",
-            f"size = {_vec(b.size)}",
-            f"yaw_deg = {_num(b.yaw_deg)}",
-            f"material = {_material_inline(b.material)}",
-            "",
-        ]
-    for c in w.cylinders:
-        lines += [
-            "[[cylinders]]",
-            f"kind = {_str(c.kind)}",
-            f"center = {_vec(c.center)}",
-            f"radius = {_num(c.radius)}",
-            f"z_min = {_num(c.z_min)}",
-            f"z_max = {_num(c.z_max)}",
-            f"material = {_material_inline(c.material)}",
-            "",
-        ]
-    for s in w.spheres:
-        lines += [
-            "[[spheres]]",
-            f"kind = {_str(s.kind)}",
-            f"center = {_vec(s.center)}",
-            f"radius = {_num(s.radius)}",
-            f"material = {_material_inline(s.material)}",
-            "",
-        ]
-    for h in w.humans:
-        lines += [
-            "[[humans]]",
-            f"start = {_vec(h.start)}",
-            f"speed_m_s = {_num(h.speed_m_s)}",
-            f"height_m = {_num(h.height_m)}",
-            f"body_radius_m = {_num(h.body_radius_m)}",
-            f"head_radius_m = {_num(h.head_radius_m)}",
-            f"material = {_material_inline(h.material)}",
-            f"skin = {_material_inline(h.skin)}",
-            "",
-        ]
-    return "\n".join(lines).rstrip("\n") + "\n"
-
-
-def save_world(world: World, path: str | os.PathLike[str]) -> None:
-    """Write ``world`` to ``path`` (UTF-8, ``\\n`` line ends), replacing the file atomically."""
-    target = Path(path)
-    text = dump_world(world)
-    tmp = target.with_name(target.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8", newline="\n")
-    os.replace(tmp, target)
