@@ -3,7 +3,8 @@
 Modules (one job each): :mod:`~models.depth.networks` (generator, discriminator, configs, output
 scaling), :mod:`~models.depth.losses` (cGAN + lambda L1), :mod:`~models.depth.metrics` (L1, AbsRel,
 RMSE, delta on valid pixels), :mod:`~models.depth.augment` (the paper's offline augmentation),
-:mod:`~models.depth.dataset` (RGB-D export from the simulated worlds, on-disk format),
+:mod:`~models.depth.dataset` (the RGB-D pairs' on-disk format), :mod:`~models.depth.views` (viewpoints
+in the simulated worlds and their rendered views), :mod:`~models.depth.export` (``uav-oa dataset depth``),
 :mod:`~models.depth.train` (training, fine-tuning, exact resume), :mod:`~models.depth.evaluate`
 (the paper's table), :mod:`~models.depth.estimator` (:class:`DepthEstimator`),
 :mod:`~models.depth.predict` (image files -> PNGs), :mod:`~models.depth.bench` (FPS vs the

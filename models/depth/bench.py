@@ -26,10 +26,11 @@ from typing import Any
 import numpy as np
 import torch
 
-from models.depth.dataset import TEST_WORLDS, view_rng, world_views
+from models.depth.dataset import TEST_WORLDS
 from models.depth.estimator import DepthEstimator, default_weights_path
 from models.depth.metrics import MetricAccumulator
 from models.depth.networks import UNetGenerator, build_generator, build_reference_generator, parameter_count
+from models.depth.views import view_rng, world_views
 from models.onnx_runtime import OnnxModule
 
 Runner = Callable[[], object]

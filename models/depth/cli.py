@@ -31,7 +31,7 @@ RANDOMIZE_PROFILES = ("wide", "fov")
 
 def main_dataset(args: argparse.Namespace) -> int:
     """``dataset depth``: export the RGB-D splits (resuming a folder's unfinished export unless ``--fresh``)."""
-    from models.depth.dataset import ExportConfig, default_splits, export_dataset, randomized_splits
+    from models.depth.export import ExportConfig, default_splits, export_dataset, randomized_splits
     from models.depth.randomize import PROFILES
 
     if args.randomize:

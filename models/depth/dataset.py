@@ -1,26 +1,7 @@
-"""RGB-D pairs from the simulated worlds, as a flying drone's camera sees them (``uav-oa dataset depth``).
-
-Viewpoints. In each world the camera (the shared :class:`flight.camera.CameraModel`, 320x240 native,
-90 deg HFOV, 0.1 m ahead of the centre) is placed at heights ``U(0.9, 1.5)`` m, random yaw, roll and
-pitch ``N(0, 2.5 deg)`` clipped to +-6 deg (a multirotor tilts to accelerate), with the drone's
-centre at least 0.35 m from every obstacle (people included) and inside the world's enclosure
-(eight horizontal rays must all hit a wall). Three kinds, mixed 40/30/30 %:
-
-* ``free``: anywhere in the free space;
-* ``near``: the same with 0.35-1.0 m clearance (close to walls, crates, poles, tables, people);
-* ``look``: 0.5-4 m from a random non-wall obstacle or a person, facing it (+-15 deg).
-
-People walk 0.2-2 s between two views of a world, so they are seen in many places.
-
-Each view is rendered at the native size and resized to ``size x size`` exactly as the estimator
-preprocesses camera frames (RGB area-averaged; depth nearest-neighbour), the squash that keeps
-both FOVs (:meth:`CameraModel.resized`). Augmented splits apply :mod:`models.depth.augment` (the
-paper's random flip, jitter, brightness, saturation, contrast, sharpness) to every view, each view
-once (the paper augments offline too); held-out splits are never augmented.
-
-Randomised splits (``uav-oa dataset depth --randomize``, :func:`randomized_splits`): the same
-viewpoints, with materials, lights, camera effects and the field of view drawn per pair and each
-image mapped into the network's camera as a real image is (:mod:`models.depth.randomized_views`).
+"""The depth data's on-disk format: RGB-D pair splits written shard by shard (:class:`SplitWriter`, resumable)
+and read back (:func:`load_split`). ``uav-oa dataset depth`` fills them from the simulated worlds
+(:mod:`models.depth.export`, the views of :mod:`models.depth.views`); anything in this format can be written
+with the writer (e.g. real RGB-D images for fine-tuning).
 
 On disk (``<root>/<split>/``):
 
@@ -49,42 +30,23 @@ On disk (``<root>/<split>/``):
   settings resumes after its last shard (replaying the viewpoints before it without rendering), so a
   killed export finishes with the same bytes as one that ran through; one with other settings is
   refused unless ``fresh``, and a finished split is left as it is.
-
-Deterministic: view ``k`` of world ``w`` in a split depends only on ``(seed, split name, w, k)`` (and
-the configs), not on how many views are exported, so a smaller export is a prefix of a larger one.
-
-Default splits (:func:`default_splits`): ``train`` Depth-01..28 x 1000 = 28,000 augmented pairs;
-``val`` Depth-01..28 x 50 = 1,400 held-out views; ``shift_train`` Shift-01..04 x 1000 = 4,000
-augmented pairs (fine-tuning); ``shift_test`` Shift-01..04 x 150 = 600 held-out views; ``test``
-Env-1..6 x 200 = 1,200 views (metrics only; never trained on). At 128x128 the 35,200 pairs are
-2.9 GB uncompressed, about 1 GB as compressed shards; the export takes about 6.5 min on this
-machine (31,000 pairs of 24 Depth-* worlds: 5.8 min).
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import math
 import os
-import sys
 import time
-import zlib
-from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
-from tqdm import tqdm
 
-from flight.camera import CameraModel
-from models.depth.augment import IDENTITY, AugmentConfig, AugmentParams, augment_pair, draw_params, geometric_labels
+from models.depth.augment import IDENTITY, AugmentParams
 from models.depth.errors import DepthDatasetError
-
-if TYPE_CHECKING:
-    from models.depth.randomize import RandomizeConfig
 
 FORMAT = "uav-oa-depth-rgbd"
 VERSION = 2
@@ -101,108 +63,6 @@ TEST_WORLDS = ("Env-1", "Env-2", "Env-3", "Env-4", "Env-5", "Env-6")
 U8 = npt.NDArray[np.uint8]
 U16 = npt.NDArray[np.uint16]
 F32 = npt.NDArray[np.float32]
-
-
-@dataclass(frozen=True)
-class ViewpointConfig:
-    """Where the camera is put."""
-
-    height_m: tuple[float, float] = (0.9, 1.5)
-    """Range of the drone's centre height (m)."""
-    tilt_sd_deg: float = 2.5
-    """Standard deviation of roll and pitch (deg)."""
-    max_tilt_deg: float = 6.0
-    """Roll and pitch are clipped to +- this (deg)."""
-    min_clearance_m: float = 0.35
-    """Least distance from the drone's centre to any obstacle (m)."""
-    near_clearance_m: float = 1.0
-    """``near`` views have a clearance of at most this (m)."""
-    look_distance_m: tuple[float, float] = (0.5, 4.0)
-    """Range of the distance to the obstacle a ``look`` view faces (m, from its nearest surface)."""
-    look_yaw_sd_deg: float = 15.0
-    """How far a ``look`` view may point off its target (deg, 1 sd)."""
-    kind_weights: tuple[float, float, float] = (0.4, 0.3, 0.3)
-    """Mix of ``free``, ``near`` and ``look`` views."""
-    walk_s: tuple[float, float] = (0.2, 2.0)
-    """People walk this long (s) between two views."""
-    max_tries: int = 400
-    """Rejection-sampling attempts per view before falling back to a ``free`` view."""
-
-
-@dataclass(frozen=True)
-class SplitSpec:
-    """One exported split."""
-
-    name: str
-    worlds: tuple[str, ...]
-    per_world: int
-    augment: bool
-
-
-@dataclass(frozen=True)
-class ExportConfig:
-    """What ``uav-oa dataset depth`` writes."""
-
-    out_dir: str = "runs/depth-data"
-    """Root folder; each split goes to ``<out_dir>/<split>/``."""
-    seed: int = 0
-    size: int = 128
-    """Side of the square pairs (pixels): the generator's input size."""
-    shard_size: int = 1000
-    """Pairs per ``.npz`` shard."""
-    splits: tuple[SplitSpec, ...] = field(default_factory=lambda: default_splits())
-    viewpoints: ViewpointConfig = field(default_factory=ViewpointConfig)
-    augment: AugmentConfig = field(default_factory=AugmentConfig)
-    compress: bool = True
-    """``np.savez_compressed`` (about half the size; loading takes a few seconds more)."""
-    randomize: RandomizeConfig | None = None
-    """Render every split with this randomisation (:mod:`models.depth.randomized_views`); None: the plain export."""
-
-
-def default_splits(
-    train_per_world: int = 1000, val_per_world: int = 50, shift_per_world: int = 1000,
-    shift_test_per_world: int = 150, test_per_world: int = 200,
-) -> tuple[SplitSpec, ...]:
-    """The standard splits (module docstring); per-world counts adjustable."""
-    from sim.worlds.catalog import world_names
-
-    depth, shift = world_names("depth"), world_names("shift")
-    return (
-        SplitSpec("train", depth, train_per_world, True),
-        SplitSpec("val", depth, val_per_world, False),
-        SplitSpec("shift_train", shift, shift_per_world, True),
-        SplitSpec("shift_test", shift, shift_test_per_world, False),
-        SplitSpec("test", TEST_WORLDS, test_per_world, False),
-    )
-
-
-def randomized_splits(train_per_world: int = 1000, val_per_world: int = 50,
-                      test_per_world: int = 200) -> tuple[SplitSpec, ...]:
-    """The randomised split set (``uav-oa dataset depth --randomize``): ``train`` (Depth-*, flipped half
-    the time), ``val`` (Depth-*, held out) and ``test`` (Env-1..6, metrics only), the plain splits'
-    viewpoints with randomised appearance, camera and effects."""
-    from sim.worlds.catalog import world_names
-
-    depth = world_names("depth")
-    return (SplitSpec("train", depth, train_per_world, True), SplitSpec("val", depth, val_per_world, False),
-            SplitSpec("test", TEST_WORLDS, test_per_world, False))
-
-
-class View(NamedTuple):
-    """One exported pair and where it came from."""
-
-    rgb: U8
-    """(S, S, 3) uint8."""
-    depth_m: F32
-    """(S, S) float32 metres, ``inf`` beyond range."""
-    pose: tuple[float, float, float, float, float, float]
-    """Drone x, y, z, roll, pitch, yaw."""
-    kind: int
-    aug: AugmentParams
-    surface: U8
-    """(S, S) uint8 labels (:mod:`sim.surfaces`), aligned with ``depth_m``."""
-    extra: dict[str, Any] | None = None
-    """Optional per-pair arrays (:data:`EXTRA_DTYPES`), e.g. a randomised pair's ``valid`` mask and camera."""
 
 
 class DepthSplit(NamedTuple):
@@ -238,138 +98,6 @@ def depth_mm_to_m(depth_mm: npt.ArrayLike) -> F32:
     return np.asarray(np.where(mm == 0, np.float32(np.inf), m), dtype=np.float32)
 
 
-# ---- viewpoints -------------------------------------------------------------------------------
-
-
-def view_rng(seed: int, split: str, world_index: int) -> np.random.Generator:
-    """The generator of every draw for world ``world_index`` of split ``split`` (views are deterministic)."""
-    return np.random.default_rng([seed, zlib.crc32(split.encode("utf-8")), world_index])
-
-
-def _inside(sw: Any, point: npt.NDArray[np.float64]) -> bool:
-    """Eight horizontal rays from ``point`` all hit an obstacle: inside the enclosure."""
-    from sim.raycast import cast_ray
-
-    no_planes = np.zeros((0, 7), dtype=np.float64)
-    for k in range(8):
-        a = k * math.pi / 4.0
-        hit = cast_ray(sw.grid, sw.crowd.primitives, no_planes, point, np.array([math.cos(a), math.sin(a), 0.0]),
-                       500.0)
-        if not math.isfinite(hit.t):
-            return False
-    return True
-
-
-def _look_targets(world: Any) -> list[tuple[float, float, float]]:
-    """(x, y, radius) of the static non-wall obstacles a ``look`` view may face."""
-    out: list[tuple[float, float, float]] = []
-    for b in world.boxes:
-        if b.kind != "wall" and max(b.size[0], b.size[1]) < 4.0:
-            out.append((b.center[0], b.center[1], 0.5 * math.hypot(b.size[0], b.size[1])))
-    for c in world.cylinders:
-        out.append((c.center[0], c.center[1], c.radius))
-    return out
-
-
-def _sample_pose(
-    sw: Any, targets: list[tuple[float, float, float]], rng: np.random.Generator, cfg: ViewpointConfig
-) -> tuple[tuple[float, float, float, float, float, float], int]:
-    x0, x1, y0, y1 = sw.world.bounds()
-    w = np.asarray(cfg.kind_weights, dtype=np.float64)
-    kind = int(rng.choice(3, p=w / w.sum()))
-    tilt = math.radians(cfg.tilt_sd_deg)
-    lim = math.radians(cfg.max_tilt_deg)
-    for attempt in range(cfg.max_tries * 2):
-        k = kind if attempt < cfg.max_tries else 0
-        z = float(rng.uniform(*cfg.height_m))
-        if k == 2:
-            people = sw.crowd.positions
-            n_people = len(people)
-            if n_people == 0 and not targets:
-                k = 0
-            else:
-                pick = int(rng.integers(n_people + len(targets)))
-                if pick < n_people:
-                    tx, ty, tr = float(people[pick, 0]), float(people[pick, 1]), 0.25
-                else:
-                    tx, ty, tr = targets[pick - n_people]
-                phi = float(rng.uniform(-math.pi, math.pi))
-                r = tr + float(rng.uniform(*cfg.look_distance_m))
-                x, y = tx + r * math.cos(phi), ty + r * math.sin(phi)
-                yaw = phi + math.pi + float(rng.normal(0.0, math.radians(cfg.look_yaw_sd_deg)))
-        if k != 2:
-            x, y = float(rng.uniform(x0, x1)), float(rng.uniform(y0, y1))
-            yaw = float(rng.uniform(-math.pi, math.pi))
-        p = np.array([x, y, z], dtype=np.float64)
-        d = sw.distance_to_obstacle(p)
-        if d < cfg.min_clearance_m or (k == 1 and d > cfg.near_clearance_m):
-            continue
-        if not _inside(sw, p):
-            continue
-        roll = float(np.clip(rng.normal(0.0, tilt), -lim, lim))
-        pitch = float(np.clip(rng.normal(0.0, tilt), -lim, lim))
-        yaw = math.atan2(math.sin(yaw), math.cos(yaw))
-        return (x, y, z, roll, pitch, yaw), k
-    raise DepthDatasetError(f"{sw.world.name}: no viewpoint with {cfg.min_clearance_m} m clearance found")
-
-
-Pose = tuple[float, float, float, float, float, float]
-
-
-def view_plans(
-    sw: Any, n: int, rng: np.random.Generator, vcfg: ViewpointConfig, augment: AugmentConfig | None
-) -> Iterator[tuple[int, Pose, int, AugmentParams]]:
-    """``(k, pose, kind, augmentation)`` of the ``n`` views of the world in ``sw``, people walked to where
-    view ``k`` sees them when it is yielded. Cheap (no rendering): an export that resumes at view ``k``
-    replays the first ``k`` to reach the same state."""
-    targets = _look_targets(sw.world)
-    sw.reset_people(rng)
-    for k in range(n):
-        sw.crowd.step(float(rng.uniform(*vcfg.walk_s)), rng)
-        pose, kind = _sample_pose(sw, targets, rng, vcfg)
-        params = draw_params(rng, augment) if augment is not None else IDENTITY
-        yield k, pose, kind, params
-
-
-def world_views(
-    world_name: str,
-    n: int,
-    rng: np.random.Generator,
-    size: int = 128,
-    augment: AugmentConfig | None = None,
-    viewpoints: ViewpointConfig | None = None,
-    camera: CameraModel | None = None,
-    start: int = 0,
-) -> Iterator[View]:
-    """Views ``start..n-1`` of the ``n`` views of one world (augmented when ``augment`` is given), drawn from
-    ``rng`` (the first ``start`` replayed unrendered)."""
-    from sim.raycast import hit_buffers, render_rgbd
-    from sim.simworld import SimulatedWorld
-    from sim.surfaces import static_surfaces, surface_labels
-    from sim.world_io import load_world
-    from sim.worlds.catalog import world_path
-
-    vcfg = viewpoints or ViewpointConfig()
-    world = load_world(world_path(world_name))
-    with SimulatedWorld(world, camera=camera) as sw:
-        cam = sw.camera
-        rays = sw.rays(cam.width, cam.height)
-        static = static_surfaces(world)
-        ids, geo = hit_buffers(cam.height, cam.width)  # every pixel is rewritten by each render
-        for k, pose, kind, params in view_plans(sw, n, rng, vcfg, augment):
-            if k < start:
-                continue
-            origin, rot = cam.pose_in_world(pose[:3], pose[3], pose[4], pose[5])
-            rgb, depth = render_rgbd(sw.grid, sw.crowd.primitives, sw.planes, sw.light, origin, rot, rays,
-                                     cam.max_depth_m, (ids, geo))
-            r, d = augment_pair(rgb, depth, size, params)
-            labels = geometric_labels(surface_labels(ids[..., 0], ids[..., 1], static), size, params)
-            yield View(r, d, pose, kind, params, labels)
-
-
-# ---- export -----------------------------------------------------------------------------------
-
-
 def _shard_hash(rgb: U8, depth_mm: U16) -> str:
     h = hashlib.sha256()
     h.update(np.ascontiguousarray(rgb).tobytes())
@@ -379,11 +107,6 @@ def _shard_hash(rgb: U8, depth_mm: U16) -> str:
 
 def _aug_row(p: AugmentParams) -> list[float]:
     return [float(p.flip), p.scale, p.crop_x, p.crop_y, p.brightness, p.contrast, p.saturation, p.sharpness]
-
-
-def _config_dict(obj: Any) -> dict[str, Any]:
-    out: dict[str, Any] = json.loads(json.dumps(asdict(obj)))
-    return out
 
 
 def _write_json_atomic(obj: Any, path: Path) -> None:
@@ -596,70 +319,6 @@ class SplitWriter:
         (self.dir / PROGRESS).unlink(missing_ok=True)
         self.complete = True
         return path
-
-
-def export_split(cfg: ExportConfig, spec: SplitSpec, progress: bool = True, fresh: bool = False) -> Path:
-    """Write one split; returns its manifest path. A split folder of the same settings is resumed where it
-    stopped (or left as it is when complete; see :class:`SplitWriter`); ``fresh`` replaces it instead."""
-    camera = CameraModel()
-    rcfg = cfg.randomize
-    meta: dict[str, Any] = {
-        "per_world": spec.per_world,
-        "seed": cfg.seed,
-        "pair_size": cfg.size,
-        "augmented": spec.augment,
-        "camera": _config_dict(camera),
-        "viewpoints": _config_dict(cfg.viewpoints),
-        "augment": _config_dict(cfg.augment) if spec.augment and rcfg is None else None,
-    }
-    if rcfg is not None:
-        from models.depth.randomized_views import split_meta
-
-        meta.update(split_meta(rcfg))
-    writer = SplitWriter(Path(cfg.out_dir) / spec.name, spec.name, spec.worlds, cfg.shard_size, cfg.compress,
-                         resume=not fresh, **meta)
-    if writer.complete:
-        if progress:
-            print(f"depth data {spec.name}: complete ({writer.count} pairs), kept", file=sys.stderr)
-        return writer.close()
-    start, total = writer.count, spec.per_world * len(spec.worlds)
-    if start and progress:
-        print(f"depth data {spec.name}: resuming after {start} of {total} pairs", file=sys.stderr)
-    bar = tqdm(total=total, initial=start, desc=f"depth data {spec.name}", unit="pair", disable=not progress,
-               dynamic_ncols=True)
-    for wi, name in enumerate(spec.worlds):
-        first = wi * spec.per_world
-        if first + spec.per_world <= start:
-            continue
-        skip = max(0, start - first)
-        rng = view_rng(cfg.seed, spec.name, wi)
-        aug = cfg.augment if spec.augment else None
-        if rcfg is None:
-            views = world_views(name, spec.per_world, rng, cfg.size, aug, cfg.viewpoints, camera, start=skip)
-        else:
-            from models.depth.randomized_views import randomized_views
-
-            views = randomized_views(name, spec.per_world, rng, rcfg, seed=cfg.seed, split=spec.name,
-                                     world_index=wi, size=cfg.size, flip=spec.augment, augment=aug,
-                                     viewpoints=cfg.viewpoints, camera=camera, start=skip)
-        for view in views:
-            writer.add(view.rgb, view.depth_m, wi, view.pose, view.kind, view.aug, view.surface, view.extra)
-            bar.update(1)
-    bar.close()
-    return writer.close()
-
-
-def export_dataset(
-    cfg: ExportConfig, progress: bool = True, only: Sequence[str] | None = None, fresh: bool = False
-) -> dict[str, Path]:
-    """Write every split of ``cfg`` (or those named in ``only``), resuming or (``fresh``) replacing each;
-    returns the manifest paths."""
-    names = [s.name for s in cfg.splits]
-    if only:
-        unknown = set(only) - set(names)
-        if unknown:
-            raise DepthDatasetError(f"unknown split(s) {sorted(unknown)}; splits: {', '.join(names)}")
-    return {s.name: export_split(cfg, s, progress, fresh) for s in cfg.splits if not only or s.name in only}
 
 
 # ---- loading ----------------------------------------------------------------------------------

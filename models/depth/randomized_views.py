@@ -32,11 +32,12 @@ import numpy.typing as npt
 from flight.camera import CameraModel
 from models.depth.augment import AugmentConfig, AugmentParams
 from models.depth.camera_effects import EFFECT_COLUMNS, apply_effects, effect_row
-from models.depth.dataset import View, ViewpointConfig, view_plans
+from models.depth.dataset import depth_mm_to_m, load_extra, load_split, spread_indices
 from models.depth.h264 import h264_frames
 from models.depth.randomize import RandomizeConfig, camera_row, intrinsic_rays, pair_draws, pair_rngs
 from models.depth.real.camera import Intrinsics
 from models.depth.real.mapping import embed_image, embed_nearest
+from models.depth.views import View, ViewpointConfig, view_plans
 from sim.surfaces import NONE
 
 U8 = npt.NDArray[np.uint8]
@@ -193,8 +194,6 @@ def sample_sheet(rgb: U8, depth_m: F32, valid: npt.NDArray[np.bool_], hfov_deg: 
 
 def write_sample_sheet(split_dir: str, out_png: str, count: int = 16, columns: int = 8) -> None:
     """:func:`sample_sheet` of ``count`` pairs spread over a randomised split, as a PNG."""
-    from models.depth.dataset import depth_mm_to_m, load_extra, load_split, spread_indices
-
     split = load_split(split_dir)
     idx = spread_indices(len(split.rgb), min(count, len(split.rgb)))
     valid = split.valid if split.valid is not None else np.ones(split.depth_mm.shape, bool)

@@ -10,17 +10,15 @@ import pytest
 
 from models.depth.augment import IDENTITY, AugmentConfig, AugmentParams, augment_pair, draw_params, photometric
 from models.depth.dataset import (
-    ExportConfig,
-    SplitSpec,
     SplitWriter,
     depth_m_to_mm,
     depth_mm_to_m,
-    export_dataset,
     load_split,
     read_manifest,
     spread_indices,
 )
 from models.depth.errors import DepthDatasetError
+from models.depth.export import ExportConfig, SplitSpec, export_dataset
 
 
 def _tiny(out: Path, seed: int = 0) -> ExportConfig:

@@ -13,14 +13,12 @@ import pytest
 
 from flight.camera import CameraModel
 from models.depth.dataset import (
-    ExportConfig,
-    SplitSpec,
     SplitWriter,
-    export_dataset,
     load_split,
     read_manifest,
 )
 from models.depth.errors import DepthDatasetError
+from models.depth.export import ExportConfig, SplitSpec, export_dataset
 from models.depth.randomize import (
     PROFILES,
     CameraRanges,
