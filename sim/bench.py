@@ -9,6 +9,7 @@ brute-force ray caster (no grid) on the same frames (``render_bruteforce_ms`` an
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import sys
@@ -45,7 +46,51 @@ def _pin_one_core() -> int | None:
     return cores[0]
 
 
-def bench_world(name: str, cfg: BenchSimConfig) -> dict[str, Any]:
+@dataclass(frozen=True)
+class WorldBench:
+    """One world's figures (per env step unless said; ``as_dict`` is its JSON, keys in this order)."""
+
+    steps_per_s: float
+    real_time_factor: float
+    """Simulated seconds (decision periods) per wall second."""
+    render_ms: float
+    physics_ms: float
+    primitives: int
+    episodes: int
+    render_grid_ms: float
+    """One 84x84 depth frame through the grid, at the last pose."""
+    render_bruteforce_ms: float
+    """The same frame testing every primitive."""
+    render_speedup: float
+    noise_ms: float
+    """The paper's depth noise on one observation."""
+
+    def as_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class SimBench:
+    """``uav-oa bench sim``: the slowest world's figures at the top, then every world's."""
+
+    steps_per_s: float
+    real_time_factor: float
+    render_ms: float
+    physics_ms: float
+    primitives: dict[str, int]
+    worlds: dict[str, WorldBench]
+    pinned_core: int | None
+    decision_period_s: float
+
+    def as_dict(self) -> dict[str, Any]:
+        """The JSON object (``worlds`` as each :meth:`WorldBench.as_dict`)."""
+        return {"steps_per_s": self.steps_per_s, "real_time_factor": self.real_time_factor,
+                "render_ms": self.render_ms, "physics_ms": self.physics_ms, "primitives": self.primitives,
+                "worlds": {k: v.as_dict() for k, v in self.worlds.items()}, "pinned_core": self.pinned_core,
+                "decision_period_s": self.decision_period_s}
+
+
+def bench_world(name: str, cfg: BenchSimConfig) -> WorldBench:
     """Measure one world."""
     env = UavOAEnv(name)
     rng = np.random.default_rng(cfg.seed)
@@ -89,50 +134,50 @@ def bench_world(name: str, cfg: BenchSimConfig) -> dict[str, Any]:
         for o in obs_samples:
             degrade_depth(o, rng)
         noise_ms = (time.perf_counter() - t) / max(len(obs_samples), 1) * 1e3
-        return {
-            "steps_per_s": steps / wall,
-            "real_time_factor": steps * dt / wall,
-            "render_ms": env.timing["render_s"] / steps * 1e3,
-            "physics_ms": env.timing["physics_s"] / steps * 1e3,
-            "primitives": env.world.primitive_count,
-            "episodes": episodes,
-            "render_grid_ms": grid_ms,
-            "render_bruteforce_ms": brute_ms,
-            "render_speedup": brute_ms / grid_ms,
-            "noise_ms": noise_ms,
-        }
+        return WorldBench(
+            steps_per_s=steps / wall,
+            real_time_factor=steps * dt / wall,
+            render_ms=env.timing["render_s"] / steps * 1e3,
+            physics_ms=env.timing["physics_s"] / steps * 1e3,
+            primitives=env.world.primitive_count,
+            episodes=episodes,
+            render_grid_ms=grid_ms,
+            render_bruteforce_ms=brute_ms,
+            render_speedup=brute_ms / grid_ms,
+            noise_ms=noise_ms,
+        )
     finally:
         env.close()
 
 
-def run(cfg: BenchSimConfig) -> dict[str, Any]:
+def run(cfg: BenchSimConfig) -> SimBench:
     """All worlds; a summary with the slowest world's figures at the top level."""
     core = _pin_one_core() if cfg.pin_core else None
     per_world = {}
     for name in cfg.worlds:
         print(f"bench sim: {name} ...", file=sys.stderr)
         per_world[name] = bench_world(name, cfg)
-    slowest = min(per_world.values(), key=lambda r: r["steps_per_s"])
-    return {
-        "steps_per_s": slowest["steps_per_s"],
-        "real_time_factor": slowest["real_time_factor"],
-        "render_ms": slowest["render_ms"],
-        "physics_ms": slowest["physics_ms"],
-        "primitives": {k: v["primitives"] for k, v in per_world.items()},
-        "worlds": per_world,
-        "pinned_core": core,
-        "decision_period_s": 0.2,
-    }
+    slowest = min(per_world.values(), key=lambda r: r.steps_per_s)
+    return SimBench(
+        steps_per_s=slowest.steps_per_s,
+        real_time_factor=slowest.real_time_factor,
+        render_ms=slowest.render_ms,
+        physics_ms=slowest.physics_ms,
+        primitives={k: v.primitives for k, v in per_world.items()},
+        worlds=per_world,
+        pinned_core=core,
+        decision_period_s=0.2,
+    )
 
 
 def main(cfg: BenchSimConfig, as_json: bool = False) -> int:
     """Entry point of ``uav-oa bench sim``."""
     result = run(cfg)
     if as_json:
-        print(json.dumps(result))
+        print(json.dumps(result.as_dict()))
     else:
-        for name, r in result["worlds"].items():
-            print(f"{name}: {r['steps_per_s']:.0f} steps/s (x{r['real_time_factor']:.0f} real time), "
-                  f"render {r['render_ms']:.3f} ms, physics {r['physics_ms']:.3f} ms, {r['primitives']} primitives, "
-                  f"grid x{r['render_speedup']:.1f} vs brute force, noise {r['noise_ms']:.2f} ms")
+        for name, r in result.worlds.items():
+            print(f"{name}: {r.steps_per_s:.0f} steps/s (x{r.real_time_factor:.0f} real time), "
+                  f"render {r.render_ms:.3f} ms, physics {r.physics_ms:.3f} ms, {r.primitives} primitives, "
+                  f"grid x{r.render_speedup:.1f} vs brute force, noise {r.noise_ms:.2f} ms")
     return 0

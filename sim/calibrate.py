@@ -8,6 +8,7 @@ steps"). The target is each mean within about +-50 % of the paper's. Episodes th
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 from dataclasses import dataclass
@@ -52,38 +53,70 @@ def steps_until_collision(world: str, policy_name: str, episodes: int, seed: int
     return [r.steps for r in results]
 
 
-def run(cfg: CalibrateConfig) -> dict[str, Any]:
+@dataclass(frozen=True)
+class CalibrationCell:
+    """One (policy, world): our steps until collision beside the paper's (keys of the JSON in this order)."""
+
+    mean: float
+    std: float
+    episodes: int
+    truncated: int
+    paper: float | None
+    """The paper's mean (None where it gives none)."""
+    ratio_to_paper: float | None
+    within_tolerance: bool | None
+
+    def as_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """``uav-oa sim calibrate``'s result: policy -> world -> cell, and what it was run with."""
+
+    steps_until_collision: dict[str, dict[str, CalibrationCell]]
+    seed: int
+    episodes: int
+    tolerance: float
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"steps_until_collision": {p: {w: c.as_dict() for w, c in row.items()}
+                                          for p, row in self.steps_until_collision.items()},
+                "seed": self.seed, "episodes": self.episodes, "tolerance": self.tolerance}
+
+
+def run(cfg: CalibrateConfig) -> Calibration:
     """Every (policy, world); summary with the paper's figure and the ratio beside each mean."""
-    table: dict[str, dict[str, Any]] = {}
+    table: dict[str, dict[str, CalibrationCell]] = {}
     for policy in cfg.policies:
         table[policy] = {}
         for world in cfg.worlds:
             steps = np.asarray(steps_until_collision(world, policy, cfg.episodes, cfg.seed), dtype=float)
             paper = PAPER_STEPS.get(policy, {}).get(world)
             mean = float(steps.mean())
-            table[policy][world] = {
-                "mean": mean,
-                "std": float(steps.std(ddof=1)) if len(steps) > 1 else 0.0,
-                "episodes": len(steps),
-                "truncated": int(np.sum(steps >= 1000)),
-                "paper": paper,
-                "ratio_to_paper": None if paper is None else mean / paper,
-                "within_tolerance": None if paper is None else abs(mean / paper - 1.0) <= cfg.tolerance,
-            }
-    return {"steps_until_collision": table, "seed": cfg.seed, "episodes": cfg.episodes, "tolerance": cfg.tolerance}
+            table[policy][world] = CalibrationCell(
+                mean=mean,
+                std=float(steps.std(ddof=1)) if len(steps) > 1 else 0.0,
+                episodes=len(steps),
+                truncated=int(np.sum(steps >= 1000)),
+                paper=paper,
+                ratio_to_paper=None if paper is None else mean / paper,
+                within_tolerance=None if paper is None else abs(mean / paper - 1.0) <= cfg.tolerance,
+            )
+    return Calibration(table, seed=cfg.seed, episodes=cfg.episodes, tolerance=cfg.tolerance)
 
 
-def markdown(result: dict[str, Any]) -> str:
+def markdown(result: Calibration) -> str:
     """The calibration table (ours / paper) as Markdown."""
-    table = result["steps_until_collision"]
+    table = result.steps_until_collision
     worlds = list(next(iter(table.values())))
     lines = ["| policy | " + " | ".join(worlds) + " |", "|---|" + "---|" * len(worlds)]
     for policy, row in table.items():
         cells = []
         for w in worlds:
             r = row[w]
-            paper = "" if r["paper"] is None else f" / {r['paper']:.0f}"
-            cells.append(f"{r['mean']:.0f} +- {r['std']:.0f}{paper} (x{r['ratio_to_paper']:.2f})")
+            paper = "" if r.paper is None else f" / {r.paper:.0f}"
+            cells.append(f"{r.mean:.0f} +- {r.std:.0f}{paper} (x{r.ratio_to_paper:.2f})")
         lines.append(f"| {policy} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -93,5 +126,5 @@ def main(cfg: CalibrateConfig, as_json: bool = False) -> int:
     result = run(cfg)
     print(markdown(result), file=sys.stderr if as_json else sys.stdout)
     if as_json:
-        print(json.dumps(result))
+        print(json.dumps(result.as_dict()))
     return 0

@@ -6,6 +6,7 @@ trajectory coloured by action) and the camera's RGB and depth at a few poses alo
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import sys
@@ -158,7 +159,22 @@ def depth_to_color(depth: np.ndarray, max_depth: float = 10.0) -> np.ndarray:
     return (rgba[..., :3] * 255).astype(np.uint8)
 
 
-def run(cfg: ViewConfig) -> dict[str, Any]:
+@dataclass(frozen=True)
+class ViewSummary:
+    """What ``uav-oa sim view`` flew and wrote (``--json``: :meth:`as_dict`, keys in this order)."""
+
+    world: str
+    primitives: int
+    steps: int
+    collided: bool
+    files: list[str]
+    """The PNGs written: the map, each camera frame's RGB and depth, the contact sheet."""
+
+    def as_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def run(cfg: ViewConfig) -> ViewSummary:
     """Write the PNGs; returns a summary (also printed as one JSON line)."""
     env = gymnasium.make("UavOA/World-v0", world=cfg.world)
     base: UavOAEnv = env.unwrapped  # type: ignore[assignment]
@@ -181,13 +197,8 @@ def run(cfg: ViewConfig) -> dict[str, Any]:
         files.append(str(sheet_path))
     finally:
         env.close()
-    summary = {
-        "world": base.world.name,
-        "primitives": base.world.primitive_count,
-        "steps": len(flight.actions),
-        "collided": flight.collided,
-        "files": files,
-    }
+    summary = ViewSummary(world=base.world.name, primitives=base.world.primitive_count, steps=len(flight.actions),
+                          collided=flight.collided, files=files)
     print(f"wrote {len(files)} PNGs to {cfg.out}/ (map.png, cameras.png, ...)", file=sys.stderr)
     return summary
 
@@ -203,10 +214,10 @@ def main(cfg: ViewConfig, as_json: bool = False) -> int:
     """Entry point of ``uav-oa sim view``."""
     summary = run(cfg)
     if as_json:
-        print(json.dumps(summary))
+        print(json.dumps(summary.as_dict()))
     else:
-        print(f"{summary['world']}: {summary['primitives']} primitives; flew {summary['steps']} steps "
-              f"({'collided' if summary['collided'] else 'no collision'})")
-        for f in summary["files"]:
+        print(f"{summary.world}: {summary.primitives} primitives; flew {summary.steps} steps "
+              f"({'collided' if summary.collided else 'no collision'})")
+        for f in summary.files:
             print(f"  {f}")
     return 0
