@@ -43,21 +43,6 @@ def check_backend(backend: str) -> str:
     return backend
 
 
-def _session_options(threads: int, spinning: bool) -> Any:
-    import onnxruntime as ort  # deferred with OnnxModule's import below (a missing package is an OnnxRuntimeError)
-
-    so = ort.SessionOptions()
-    so.intra_op_num_threads = threads
-    so.inter_op_num_threads = 1
-    so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
-    so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    # Busy-waiting worker threads shave a little latency in a tight loop but burn the cores the
-    # SITL renderer, the video decoder and the plugin share; off by default.
-    so.add_session_config_entry("session.intra_op.allow_spinning", "1" if spinning else "0")
-    so.log_severity_level = 3  # errors only
-    return so
-
-
 class OnnxModule:
     """``module`` traced at the example inputs' shapes and run by an ONNX Runtime CPU session.
 
@@ -80,6 +65,8 @@ class OnnxModule:
             raise ValueError(f"threads must be >= 1, got {threads}")
         try:  # deferred: a missing onnxruntime becomes an OnnxRuntimeError that names the torch backend
             import onnxruntime as ort
+
+            from models.ort_options import session_options
         except ImportError as err:  # pragma: no cover - a dependency of the package
             raise OnnxRuntimeError(f"{what}: the onnxruntime backend needs `pip install onnxruntime` ({err}); "
                                    "or choose the torch backend") from err
@@ -103,7 +90,7 @@ class OnnxModule:
                                    "is the `onnx` package installed? or choose the torch backend") from err
         finally:
             module.train(was_training)
-        self.session = ort.InferenceSession(buf.getvalue(), _session_options(threads, spinning),
+        self.session = ort.InferenceSession(buf.getvalue(), session_options(threads, spinning),
                                             providers=["CPUExecutionProvider"])
         self._read = {i.name for i in self.session.get_inputs()}
         self.threads = threads

@@ -9,6 +9,9 @@ WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 """The folder of the shipped checkpoints (package data, installed with ``models``)."""
 DEPTH_NAME = "depth_g"
 """The depth generator's file stem."""
+EXPORTS_DIR = WEIGHTS_DIR
+"""The folder of the shipped exports (``manifest.json`` and the ``.onnx`` files ``uav-oa export onnx`` wrote from
+the shipped checkpoints), beside them: what ``uav-oa fly`` and ``uav-oa demo`` fly by default."""
 
 
 def shipped_weights(name: str) -> Path:
@@ -16,4 +19,4 @@ def shipped_weights(name: str) -> Path:
     return WEIGHTS_DIR / f"{name}.pt"
 
 
-__all__ = ["DEPTH_NAME", "WEIGHTS_DIR", "shipped_weights"]
+__all__ = ["DEPTH_NAME", "EXPORTS_DIR", "WEIGHTS_DIR", "shipped_weights"]

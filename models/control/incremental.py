@@ -120,20 +120,35 @@ class IncrementalPolicy:
 
     def reset(self) -> None:
         """Start an episode: empty window, zero LSTM states."""
-        kw: dict[str, Any] = {"device": self.device, "dtype": self.dtype}
         self._t = 0
-        self._state: list[Tensor] = [
+        self._state: list[Tensor] = self.zero_state()
+
+    @property
+    def steps(self) -> int:
+        """Observations seen since :meth:`reset`."""
+        return self._t
+
+    @property
+    def graph(self) -> StepGraph:
+        """The step this policy runs (what :mod:`models.exported.export` traces into a file)."""
+        return self._graph
+
+    @property
+    def rows_by_step(self) -> list[Tensor]:
+        """The bank row :class:`StepGraph` reads at step ``t``, for ``t = 0 .. L`` (it stays put from ``L`` on)."""
+        return list(self._rows_by_step)
+
+    def zero_state(self) -> list[Tensor]:
+        """The state of a new episode: features (L, m), keys (L, a), mask (L,), h (R, r), c (R, r), as
+        :meth:`reset` sets it."""
+        kw: dict[str, Any] = {"device": self.device, "dtype": self.dtype}
+        return [
             torch.zeros(self.L, self._m, **kw),  # features (L, m), oldest first
             torch.zeros(self.L, self._a, **kw),  # attention keys (L, a), DARQN only
             torch.zeros(self.L, dtype=torch.bool, device=self.device),  # mask (L,)
             torch.zeros(self._rows, self._r, **kw),  # h (R, r): the last row started at the newest frame
             torch.zeros(self._rows, self._r, **kw),  # c (R, r)
         ]
-
-    @property
-    def steps(self) -> int:
-        """Observations seen since :meth:`reset`."""
-        return self._t
 
     def _row(self, t: int) -> Tensor:
         """The bank row :class:`StepGraph` reads at step ``t`` (``R``: the zero state)."""

@@ -16,7 +16,6 @@ import os
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 import numpy.typing as npt
 import torch
@@ -24,6 +23,7 @@ import torch
 from flight.camera import CameraModel
 from models.depth.checkpoint import generator_from_checkpoint, load_checkpoint
 from models.depth.errors import DepthCheckpointError, DepthInputError
+from models.depth.frames import RGB_OFFSET, RGB_SCALE, check_rgb, from_square, to_square
 from models.depth.networks import UNetGenerator, denormalize_depth
 from models.onnx_runtime import DEFAULT_BACKEND, OnnxModule, check_backend
 from models.shipped import DEPTH_NAME, shipped_weights
@@ -92,39 +92,20 @@ class DepthEstimator:
         """Side of the generator's square input (pixels)."""
         return self.generator.config.input_size
 
-    def _check(self, rgb: np.ndarray, expect_hw: tuple[int, int] | None) -> None:
-        if not isinstance(rgb, np.ndarray):
-            raise DepthInputError(f"expected a numpy uint8 (H, W, 3) RGB image, got {type(rgb).__name__}")
-        if rgb.ndim != 3 or rgb.shape[2] != 3:
-            raise DepthInputError(f"expected an (H, W, 3) RGB image, got shape {rgb.shape}")
-        if rgb.dtype != np.uint8:
-            raise DepthInputError(f"expected a uint8 RGB image, got dtype {rgb.dtype}")
-        if expect_hw is not None and rgb.shape[:2] != expect_hw:
-            h, w = expect_hw
-            raise DepthInputError(
-                f"expected an image of the camera model's size {w}x{h} (H, W = {h}, {w}), got "
-                f"{rgb.shape[1]}x{rgb.shape[0]}; use predict_image() for images of other sizes"
-            )
-
     def predict_net(self, rgb: np.ndarray) -> F32:
         """(S, S, 3) uint8 at the network's input size -> (S, S) metres (no resizing)."""
         s = self.input_size
-        self._check(rgb, (s, s))
+        check_rgb(rgb, (s, s))
         with torch.inference_mode():
             x = self._x
             x[0].copy_(torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1))  # (3, S, S)
-            x.mul_(1.0 / 127.5).sub_(1.0)
+            x.mul_(RGB_SCALE).add_(RGB_OFFSET)
             y = torch.from_numpy(self._onnx(x.numpy())[0]) if self._onnx is not None else self.generator(x)
             depth = denormalize_depth(y[0, 0], self.generator.config)  # (S, S)
             return np.asarray(depth.numpy(), dtype=np.float32).copy()
 
     def _run(self, rgb: np.ndarray, out_wh: tuple[int, int]) -> F32:
-        s = self.input_size
-        small = rgb if rgb.shape[:2] == (s, s) else cv2.resize(rgb, (s, s), interpolation=cv2.INTER_AREA)
-        depth = self.predict_net(np.asarray(small, dtype=np.uint8))
-        if out_wh != (s, s):
-            return np.asarray(cv2.resize(depth, out_wh, interpolation=cv2.INTER_LINEAR), dtype=np.float32)
-        return depth
+        return from_square(self.predict_net(to_square(rgb, self.input_size)), out_wh)
 
     def predict(self, rgb: np.ndarray, size: tuple[int, int] | None = None) -> F32:
         """Camera frame ``uint8 (camera.height, camera.width, 3)`` -> float32 metres at the camera's
@@ -134,7 +115,7 @@ class DepthEstimator:
             DepthInputError: not a uint8 RGB image of the camera model's size.
         """
         cam = self.camera
-        self._check(rgb, (cam.height, cam.width))
+        check_rgb(rgb, (cam.height, cam.width))
         return self._run(rgb, size or (cam.width, cam.height))
 
     def predict_image(self, rgb: np.ndarray) -> F32:
@@ -143,7 +124,7 @@ class DepthEstimator:
         The image is squashed to the network's square input, so its metric scale is right only for
         a camera with about the training camera's fields of view (90 x 74 deg).
         """
-        self._check(rgb, None)
+        check_rgb(rgb, None)
         if min(rgb.shape[:2]) < 8:
             raise DepthInputError(f"image of {rgb.shape[1]}x{rgb.shape[0]} is too small (at least 8x8)")
         return self._run(rgb, (rgb.shape[1], rgb.shape[0]))
