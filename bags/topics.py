@@ -15,7 +15,11 @@ first (other bags are searched by message type). Conventions (REP 103/105):
 * ``q_values`` (3 values) and ``attention`` (L values, oldest first) are ``Float32MultiArray``;
 * ``events``: state changes, failsafes and collisions as ``DiagnosticArray``; each status has
   ``name`` = :data:`EVENT_NAME`, ``message`` = the event, ``values`` = key/value details
-  (``kind`` is one of :data:`EVENT_KINDS`).
+  (``kind`` is one of :data:`EVENT_KINDS`);
+* ``supervisor_state`` is the safety supervisor's decision as a ``String`` (``fly``, ``hover``, ``land``,
+  ``rtl``: :class:`flight.safety.Decision`), at each change and once a second while it runs;
+* ``latency_ms`` is each decision's frame -> command latency (frame received -> command handed to the
+  gate) in milliseconds, a ``Float32`` (the unit is in the name: a plot shows it as it is).
 """
 
 from __future__ import annotations
@@ -39,8 +43,11 @@ ACTION = Topic("/uav_oa/action", "std_msgs/msg/UInt8")
 Q_VALUES = Topic("/uav_oa/q_values", "std_msgs/msg/Float32MultiArray")
 ATTENTION = Topic("/uav_oa/attention", "std_msgs/msg/Float32MultiArray")
 EVENTS = Topic("/uav_oa/events", "diagnostic_msgs/msg/DiagnosticArray")
+SUPERVISOR_STATE = Topic("/uav_oa/supervisor_state", "std_msgs/msg/String")
+LATENCY = Topic("/uav_oa/latency_ms", "std_msgs/msg/Float32")
 
-ALL_TOPICS: tuple[Topic, ...] = (CAMERA, DEPTH, CMD_VEL, ODOMETRY, BATTERY, ACTION, Q_VALUES, ATTENTION, EVENTS)
+ALL_TOPICS: tuple[Topic, ...] = (CAMERA, DEPTH, CMD_VEL, ODOMETRY, BATTERY, ACTION, Q_VALUES, ATTENTION, EVENTS,
+                                 SUPERVISOR_STATE, LATENCY)
 """Every topic the recorder writes."""
 
 ODOM_FRAME = "odom"

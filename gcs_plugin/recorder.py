@@ -363,6 +363,16 @@ class BagRecorder:
         """DARQN's temporal attention weights over the window (L values, oldest first)."""
         self._put_array(topics.ATTENTION, "window", weights, log_time_ns)
 
+    def record_supervisor_state(self, state: str, *, log_time_ns: int | None = None) -> None:
+        """The supervisor's decision (``fly``, ``hover``, ``land``, ``rtl``; ``String``, stamped by its log time)."""
+        log = self._log_time(log_time_ns)
+        self._put(topics.SUPERVISOR_STATE, log, self._messages.supervisor_state(state), 8)
+
+    def record_latency(self, latency_ms: float, *, log_time_ns: int | None = None) -> None:
+        """A decision's frame -> command latency in milliseconds (``Float32``, at the decision's log time)."""
+        log = self._log_time(log_time_ns)
+        self._put(topics.LATENCY, log, self._messages.latency(latency_ms), 4)
+
     def record_event(
         self,
         kind: str,

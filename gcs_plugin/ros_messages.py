@@ -170,6 +170,15 @@ class FlightMessages:
         """:data:`~gcs_plugin.topics.ACTION`: the :class:`flight.Action` index (``UInt8``, no header)."""
         return self._types[topics.ACTION.msgtype](data=int(Action(int(action))))
 
+    def supervisor_state(self, state: str) -> Any:
+        """:data:`~gcs_plugin.topics.SUPERVISOR_STATE`: the supervisor's decision (``fly``, ``hover``, ``land``,
+        ``rtl``) as ``String`` (no header: the log time is its time)."""
+        return self._types[topics.SUPERVISOR_STATE.msgtype](data=str(state))
+
+    def latency(self, latency_ms: float) -> Any:
+        """:data:`~gcs_plugin.topics.LATENCY`: one decision's frame -> command latency, ms, as ``Float32``."""
+        return self._types[topics.LATENCY.msgtype](data=float(latency_ms))
+
     def float_array(self, topic: topics.Topic, label: str, values: Sequence[float] | npt.ArrayLike) -> Any:
         """A ``Float32MultiArray`` topic (Q-values, attention): ``values`` flattened, one dimension ``label``."""
         data = np.asarray(values, dtype=np.float32).reshape(-1)

@@ -19,13 +19,16 @@ from bags.topics import (
     EVENT_KINDS,
     EVENT_NAME,
     EVENTS,
+    LATENCY,
     ODOM_FRAME,
     ODOMETRY,
     Q_VALUES,
+    SUPERVISOR_STATE,
     Topic,
 )
 
 __all__ = [
     "ACTION", "ALL_TOPICS", "ATTENTION", "BATTERY", "BODY_FRAME", "CAMERA", "CAMERA_FRAME", "CMD_VEL", "DEPTH",
-    "EVENTS", "EVENT_KINDS", "EVENT_NAME", "ODOMETRY", "ODOM_FRAME", "Q_VALUES", "Topic",
+    "EVENTS", "EVENT_KINDS", "EVENT_NAME", "LATENCY", "ODOMETRY", "ODOM_FRAME", "Q_VALUES", "SUPERVISOR_STATE",
+    "Topic",
 ]

@@ -43,6 +43,8 @@ def record_everything(rec: BagRecorder) -> None:
     rec.record_q_values([0.1, -0.2, 0.3], log_time_ns=T0 + 12_000_000)
     rec.record_attention(np.linspace(0, 1, 10), log_time_ns=T0 + 12_000_000)
     rec.record_event("failsafe", "stale frame: hover", {"age_s": 0.42}, stamp_ns=T0, log_time_ns=T0 + 5)
+    rec.record_supervisor_state("hover", log_time_ns=T0 + 6)
+    rec.record_latency(12.5, log_time_ns=T0 + 12_000_000)
 
 
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
@@ -50,7 +52,7 @@ def test_every_topic_round_trips(tmp_path: Path, storage: str) -> None:
     bag = tmp_path / "flight"
     with BagRecorder(bag, RecorderConfig(storage=storage)) as rec:  # type: ignore[arg-type]
         record_everything(rec)
-    assert rec.stats.written == 9 and rec.stats.dropped == {}
+    assert rec.stats.written == 11 and rec.stats.dropped == {}
     assert not list(bag.glob(".open_*"))
     assert (bag / f"flight_0.{'mcap' if storage == 'mcap' else 'db3'}").is_file()
     with AnyReader([bag]) as reader:
@@ -90,6 +92,10 @@ def test_every_topic_round_trips(tmp_path: Path, storage: str) -> None:
     status, = ev.status
     assert (status.name, status.message, status.level) == (topics.EVENT_NAME, "stale frame: hover", 2)
     assert [(kv.key, kv.value) for kv in status.values] == [("kind", "failsafe"), ("age_s", "0.42")]
+    (ts, state), = msgs[topics.SUPERVISOR_STATE.name]
+    assert (ts, state.data) == (T0 + 6, "hover")
+    (_, latency), = msgs[topics.LATENCY.name]
+    assert latency.data == pytest.approx(12.5)
 
 
 def test_conversions_are_inverse_and_signed_as_documented() -> None:
