@@ -40,6 +40,8 @@ log = logging.getLogger(__name__)
 
 DepthFn = Callable[[npt.NDArray[np.uint8]], npt.NDArray[np.float32]]
 """RGB uint8 (H, W, 3) at the camera model's size -> metric depth (H, W) float32."""
+FrameMap = Callable[[npt.NDArray[np.uint8]], npt.NDArray[np.uint8]]
+"""A camera's RGB uint8 frame -> the same view at the camera model's size and field of view."""
 
 
 @dataclass(frozen=True)
@@ -71,12 +73,15 @@ class Perception(Worker):
         depth_fn: DepthFn | None,
         observation: ObservationConfig | None = None,
         on_result: Callable[[Perceived], None] | None = None,
+        frame_map: FrameMap | None = None,
     ) -> None:
         """``depth_fn`` None: frames already are true depth (``depth+udp://``); ``on_result`` sees every
-        perceived frame on this thread (the recorder)."""
+        perceived frame on this thread (the recorder); ``frame_map`` brings a colour frame to the camera
+        model (a calibrated camera's remap, :mod:`gcs_plugin.camera_info`) instead of the centre crop."""
         self.source = source
         self.camera = camera
         self.depth_fn = depth_fn
+        self.frame_map = frame_map
         self.observation_config = observation or ObservationConfig()
         self._lock = threading.Lock()
         self._latest: Perceived | None = None
@@ -94,7 +99,7 @@ class Perception(Worker):
 
     def process(self, frame: Frame) -> Perceived:
         """One frame through depth and observation (also used by replay and the benchmark)."""
-        image = to_camera_model(frame.image, self.camera)
+        image = self.frame_map(frame.image) if self.frame_map is not None else to_camera_model(frame.image, self.camera)
         depth = true_depth_from_frame(frame) if self.depth_fn is None else self.depth_fn(image)
         if self.depth_fn is None and depth.shape != (self.camera.height, self.camera.width):
             depth = to_camera_model(depth, self.camera)

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from models.depth.errors import DepthCheckpointError, DepthError
+from models.shipped import DEPTH_NAME, shipped_weights
 
 if TYPE_CHECKING:
     _Sub = argparse._SubParsersAction[argparse.ArgumentParser]
@@ -63,6 +64,10 @@ def main_train(args: argparse.Namespace) -> int:
     from models.depth.train import TrainConfig, train
 
     finetune = args.finetune is not None
+    if args.real and not finetune:
+        raise ValueError("--real fine-tunes a trained generator: add --finetune (the shipped one) or --finetune CKPT")
+    if args.freeze is not None and not finetune:
+        raise ValueError("--freeze applies to --finetune only (other training trains every layer)")
     run_dir = args.run_dir or Path("runs/depth-ft" if finetune else "runs/depth")
     if args.fresh and (run_dir / "last.pt").exists():
         raise DepthCheckpointError(
@@ -77,6 +82,7 @@ def main_train(args: argparse.Namespace) -> int:
         seed=args.seed, finetune_from=str(args.finetune) if finetune else None, train_limit=args.train_limit,
         val_limit=args.val_limit, init_from=str(args.init_from) if args.init_from else None,
         lr_decay_start=args.lr_decay_start, near_weight=args.near_weight, near_depth_m=args.near_depth_m,
+        real=tuple(args.real or ()), real_split=args.split, freeze=args.freeze or "encoder",
     )  # fmt: skip
     gcfg = GeneratorConfig(input_size=args.input_size, base_filters=args.filters, scaling=args.scaling)
     dcfg = DiscriminatorConfig(base_filters=args.disc_filters)
@@ -92,9 +98,11 @@ def main_predict(args: argparse.Namespace) -> int:
     """``depth predict``: coloured (and with ``--metric`` 16-bit mm) depth PNGs of image files."""
     from models.depth.estimator import DepthEstimator
     from models.depth.predict import predict_images
+    from models.depth.real.calib import camera_option
 
+    intr = camera_option(args.camera) if args.camera is not None else None  # a bad camera fails before the load
     est = DepthEstimator.load(args.checkpoint, threads=args.threads)
-    written = predict_images(args.images, args.out, metric=args.metric, estimator=est)
+    written = predict_images(args.images, args.out, metric=args.metric, estimator=est, intrinsics=intr)
     if args.json:
         print(json.dumps({"files": [str(p) for p in written]}))
     else:
@@ -106,13 +114,15 @@ def main_predict(args: argparse.Namespace) -> int:
 def main_evaluate(args: argparse.Namespace) -> int:
     """``depth evaluate``: the paper's table and the test-world metrics (Markdown + JSON); with ``--real``, the
     real RGB-D sources only (no simulated data needed)."""
+    if args.split is not None and not args.real:
+        raise ValueError("--split chooses real pairs: it needs --real SOURCE...")
     if args.real:
         from models.depth.real.evaluate import RealEvalConfig
         from models.depth.real.evaluate import main as real_main
 
         rcfg = RealEvalConfig(sources=tuple(args.real), checkpoint=str(args.checkpoint) if args.checkpoint else None,
                               out_dir=str(args.out or "runs/depth/real-eval"), threads=args.threads,
-                              view=args.real_view, fill=args.real_fill)
+                              view=args.real_view, fill=args.real_fill, split=args.split, part=args.part)
         return real_main(rcfg, as_json=args.json)
     from models.depth.evaluate import EvalConfig
     from models.depth.evaluate import main as eval_main
@@ -196,8 +206,20 @@ def add_train_parser(sub: _Sub) -> argparse.ArgumentParser:
     p.add_argument("--lambda-l1", type=float, default=100.0)
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--finetune", type=Path, default=None,
-                   help="fine-tune this Depth-trained checkpoint on shift_train with the encoder frozen")
+    p.add_argument("--finetune", type=Path, nargs="?", const=shipped_weights(DEPTH_NAME), default=None,
+                   metavar="CKPT",
+                   help="fine-tune CKPT (default: the shipped generator) on shift_train, or with --real on real pairs, "
+                        "with the encoder frozen")
+    p.add_argument("--freeze", choices=("encoder", "none"), default=None,
+                   help="--finetune: freeze the encoder (default: the U-Net's down-sampling path, BatchNorm "
+                        "statistics included) or none (every layer trains)")
+    p.add_argument("--real", nargs="+", metavar="SOURCE", default=None,
+                   help="--finetune on real RGB-D pairs instead of --data: [KIND:]PATH[,KEY=VALUE]... as depth "
+                        "evaluate --real takes them; only the training part of --split is read")
+    p.add_argument("--split", default="time:0.5",
+                   help="--real: which pairs train, never by random frame: time:F (stamped in the first F of each "
+                        "recording's time span), order:F (the first F in its list) or recording (all); default "
+                        "%(default)s")
     p.add_argument("--init-from", type=Path, default=None,
                    help="start a new run from this checkpoint's weights (a run's .pt or a shipped depth_g.pt)")
     p.add_argument("--lr-decay-start", type=float, default=None,
@@ -227,6 +249,10 @@ def add_depth_group(sub: _Sub) -> None:
     pr.add_argument("images", nargs="+", type=Path, help="image files")
     pr.add_argument("--out", type=Path, required=True, help="output folder")
     pr.add_argument("--metric", action="store_true", help="also OUT/depth_mm/<stem>.png, 16-bit millimetres")
+    pr.add_argument("--camera", default=None, metavar="intrinsics=fx,fy,cx,cy|calib=FILE",
+                    help="the images' camera, as a real source's option: each image is mapped into the network's "
+                         "camera, which keeps the metric scale (default: squashed to the input, right only for a "
+                         "90 x 74 deg camera)")
     pr.add_argument("--checkpoint", type=Path, default=None, help="default: models/weights/depth_g.pt")
     pr.add_argument("--threads", type=int, default=None)
     pr.add_argument("--json", action="store_true")
@@ -246,6 +272,11 @@ def add_depth_group(sub: _Sub) -> None:
                          "squash it to the input as depth predict does")
     ev.add_argument("--real-fill", choices=("edge", "black", "grey"), default="edge",
                     help="--real-view embed: what the network's frame shows around the real image (default edge)")
+    ev.add_argument("--split", default=None,
+                    help="--real: score one part of each source, split as train depth --real splits it: time:F, "
+                         "order:F or recording (default: every pair)")
+    ev.add_argument("--part", choices=("test", "train"), default="test",
+                    help="--split: the held-out part (test, default) or the training part")
     ev.add_argument("--limit", type=int, default=None, help="score only the first N pairs of each split")
     ev.add_argument("--threads", type=int, default=1)
     ev.add_argument("--json", action="store_true")

@@ -173,7 +173,9 @@ class UNetGenerator(nn.Module):
 
     @property
     def encoder(self) -> nn.ModuleList:
-        """The lower layers frozen by fine-tuning."""
+        """The layers fine-tuning freezes: the contracting path, every stride-2 convolution from the input down
+        to 1x1 with its BatchNorm (7 levels, 37 % of the parameters at 128 px and 32 filters). The decoder
+        reads each level through the skip connections, so a frozen encoder keeps the features, not the depth."""
         return self.down
 
     def forward(self, rgb: torch.Tensor) -> torch.Tensor:

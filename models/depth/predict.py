@@ -6,8 +6,12 @@ For each input ``<stem>.<ext>`` (anything OpenCV reads: PNG, JPEG, BMP, TIFF, ..
 * with ``metric``: ``DIR/depth_mm/<stem>.png``, the metric depth as a 16-bit single-channel PNG in
   millimetres at the input's size (the NYU / TUM RGB-D convention; 300-10000).
 
-Images are squashed to the network's square input, so the metric scale holds only for a camera
-with about the training camera's fields of view (90 x 74 deg).
+Without a camera, images are squashed to the network's square input, so the metric scale holds only for
+a camera with about the training camera's fields of view (90 x 74 deg). With its intrinsics (``--camera
+intrinsics=fx,fy,cx,cy`` or ``calib=FILE``, as a real source takes them) each image is mapped into the
+network's camera as ``depth evaluate --real`` maps it (:mod:`models.depth.real.mapping`, distortion undone)
+and the depth mapped back to its pixels; what the network's camera does not see (beyond 90 degrees) is
+written as 0 mm and black.
 """
 
 from __future__ import annotations
@@ -22,6 +26,8 @@ import numpy as np
 from models.depth.dataset import depth_m_to_mm
 from models.depth.errors import DepthInputError
 from models.depth.estimator import DepthEstimator
+from models.depth.real.camera import Intrinsics
+from models.depth.real.mapping import embed_image, unembed_depth
 from sim.view import depth_to_color
 
 
@@ -40,16 +46,24 @@ def read_rgb(path: str | os.PathLike[str]) -> np.ndarray:
     return np.ascontiguousarray(cv2.cvtColor(img, cv2.COLOR_BGR2RGB), dtype=np.uint8)
 
 
+def _predict_mapped(est: DepthEstimator, rgb: np.ndarray, intr: Intrinsics) -> np.ndarray:
+    """Depth at ``rgb``'s pixels through the network's camera (NaN where that camera does not see)."""
+    h, w = rgb.shape[:2]
+    return unembed_depth(est.predict(embed_image(rgb, intr, est.camera)), intr, w, h, est.camera)
+
+
 def predict_images(
     paths: Sequence[str | os.PathLike[str]],
     out_dir: str | os.PathLike[str],
     metric: bool = False,
     estimator: DepthEstimator | None = None,
     checkpoint: str | os.PathLike[str] | None = None,
+    intrinsics: Intrinsics | None = None,
 ) -> list[Path]:
     """Predict every image; returns the files written (coloured, then 16-bit when ``metric``).
 
-    All inputs are read (and their stems checked to be unique) before anything is written.
+    All inputs are read (their stems checked to be unique, and with ``intrinsics`` each image checked to fit
+    them) before anything is written.
     """
     if not paths:
         raise DepthInputError("no input images given")
@@ -59,6 +73,10 @@ def predict_images(
             raise DepthInputError(f"{p} and {stems[p.stem]} have the same stem {p.stem!r}; outputs would collide")
         stems[p.stem] = p
     images = {stem: read_rgb(p) for stem, p in stems.items()}
+    if intrinsics is not None:
+        for stem, rgb in images.items():
+            intrinsics.check_image(rgb.shape[1], rgb.shape[0], str(stems[stem]))
+            intrinsics.check_supported(rgb.shape[1], rgb.shape[0], str(stems[stem]))
     est = estimator or DepthEstimator.load(checkpoint)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -66,8 +84,10 @@ def predict_images(
         (out / "depth_mm").mkdir(exist_ok=True)
     written: list[Path] = []
     for stem, rgb in images.items():
-        depth = est.predict_image(rgb)  # (H, W) metres
-        color = depth_to_color(depth, est.generator.config.max_depth_m)
+        depth = est.predict_image(rgb) if intrinsics is None else _predict_mapped(est, rgb, intrinsics)  # (H, W) m
+        seen = np.isfinite(depth)
+        color = depth_to_color(np.where(seen, depth, np.float32(0.0)), est.generator.config.max_depth_m)
+        color[~seen] = 0  # not seen by the network's camera
         path = out / f"{stem}.png"
         if not cv2.imwrite(str(path), cv2.cvtColor(color, cv2.COLOR_RGB2BGR)):
             raise DepthInputError(f"cannot write {path}")

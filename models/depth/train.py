@@ -35,7 +35,17 @@ longer run goes on from a shipped ``depth_g.pt`` when the original run folder is
 Fine-tuning (``finetune_from``): the generator (and the discriminator when the file has one) starts
 from a Depth-trained checkpoint, the encoder (every down-sampling layer, BatchNorm statistics
 included) is frozen -- ``requires_grad = False`` and kept in eval mode -- and the decoder and the
-discriminator are retrained on the ``Shift-*`` split, as the paper does with real images.
+discriminator are retrained on the ``Shift-*`` split, as the paper does with real images
+(``freeze = "none"`` trains every layer). The encoder is the U-Net's contracting path, ``gen.down``
+(:attr:`~models.depth.networks.UNetGenerator.encoder`); the decoder still reads its features through the
+skip connections, so freezing it keeps the features and retrains how they become depth.
+
+Real pairs (``real``): the training part of ``real_split`` over real RGB-D sources
+(:mod:`models.depth.real.training_pairs`, :mod:`models.depth.real.split`) replaces ``data_dir``'s splits;
+the checkpoints score the training part itself (as the pairs are, not mirrored), so the held-out part is
+first seen by ``depth evaluate --real ... --part test``. On splits with masks (real or randomised) the
+discriminator's real pair shows the generator's own depth where the truth is unknown, so a hole in the
+sensor's depth is not taught as "far".
 """
 
 from __future__ import annotations
@@ -75,8 +85,12 @@ from models.depth.networks import (
     normalize_depth,
     normalize_rgb,
 )
+from models.depth.real.training_pairs import real_parts
 
 log = logging.getLogger(__name__)
+
+
+FREEZE_CHOICES = ("encoder", "none")
 
 
 @dataclass(frozen=True)
@@ -124,6 +138,13 @@ class TrainConfig:
     :mod:`models.depth.losses`)."""
     near_depth_m: float = 1.5
     """Depth (m) below which a pixel counts as near for ``near_weight``."""
+    real: tuple[str, ...] = ()
+    """Real RGB-D sources (``[KIND:]PATH[,KEY=VALUE]...``, paths relative to the working folder) whose
+    training part replaces ``data_dir``'s splits (empty: the simulated splits)."""
+    real_split: str = "time:0.5"
+    """Which pairs of ``real`` train (``time:F``, ``order:F`` or ``recording``); the rest are held out."""
+    freeze: str = "encoder"
+    """What fine-tuning freezes: ``encoder`` (the down-sampling path) or ``none`` (every layer trains)."""
 
     def __post_init__(self) -> None:
         if self.batch_size < 1 or self.log_every < 1 or self.threads < 1:
@@ -137,6 +158,10 @@ class TrainConfig:
                              f"{self.near_depth_m}")
         if self.finetune_from and self.init_from:
             raise ValueError("TrainConfig: give finetune_from or init_from, not both")
+        if self.freeze not in FREEZE_CHOICES:
+            raise ValueError(f"TrainConfig.freeze must be one of {FREEZE_CHOICES}, got {self.freeze!r}")
+        if self.real and not self.finetune_from:
+            raise ValueError("TrainConfig: real pairs fine-tune a trained generator: give finetune_from")
 
 
 def learning_rate(base_lr: float, elapsed_s: float, budget_s: float, decay_start: float | None) -> float:
@@ -197,6 +222,13 @@ def batch_valid(split: DepthSplit, idx: np.ndarray) -> torch.Tensor | None:
     return torch.from_numpy(np.ascontiguousarray(split.valid[idx])).float()[:, None]
 
 
+def real_pair_depth(y: torch.Tensor, fake: torch.Tensor, seen: torch.Tensor | None) -> torch.Tensor:
+    """The depth of the discriminator's real pair: the truth where it is known, the generator's own depth
+    elsewhere. Why: masked depth reads as the far limit, and a discriminator shown "far" in every hole of a
+    sensor's depth (black screens, glass) or around a narrow image would teach the generator to draw it."""
+    return y if seen is None else torch.where(seen > 0, y, fake)
+
+
 def _epoch_perm(n: int, seed: int, epoch: int) -> np.ndarray:
     g = torch.Generator().manual_seed(int(seed) * 1_000_003 + int(epoch))
     return torch.randperm(n, generator=g).numpy()
@@ -233,6 +265,26 @@ def _check_train_worlds(split: DepthSplit, name: str) -> None:
     leaked = sorted(set(split.manifest.get("worlds", [])) & set(TEST_WORLDS))
     if leaked:
         raise DepthDatasetError(f"training split {name!r} contains test worlds {leaked}; Env-1..6 are evaluation only")
+
+
+def _training_data(cfg: TrainConfig, gcfg: GeneratorConfig) -> tuple[DepthSplit, DepthSplit, str]:
+    """The training split, the split the checkpoints score, and that one's name in the log."""
+    if not cfg.real:
+        data = Path(cfg.data_dir)
+        train_set = load_split(data / cfg.train_split, limit=cfg.train_limit)
+        _check_train_worlds(train_set, cfg.train_split)
+        return train_set, load_split(data / cfg.val_split, limit=cfg.val_limit, spread=True), cfg.val_split
+    train_set, fit = real_parts(cfg.real, cfg.real_split, gcfg.input_size)
+    if cfg.train_limit is not None and cfg.train_limit < len(train_set.rgb):
+        train_set = train_set._replace(rgb=train_set.rgb[: cfg.train_limit],
+                                       depth_mm=train_set.depth_mm[: cfg.train_limit],
+                                       world=train_set.world[: cfg.train_limit],
+                                       valid=None if train_set.valid is None else train_set.valid[: cfg.train_limit])
+    if cfg.val_limit < len(fit.rgb):
+        keep = spread_indices(len(fit.rgb), cfg.val_limit)
+        fit = fit._replace(rgb=fit.rgb[keep], depth_mm=fit.depth_mm[keep], world=fit.world[keep],
+                           valid=None if fit.valid is None else fit.valid[keep])
+    return train_set, fit, f"real-train ({cfg.real_split}, fit)"
 
 
 def train(
@@ -279,7 +331,7 @@ def train(
         gen = generator_from_checkpoint(init, str(init_source))  # fp16 weights come back fp32
         if "discriminator" in init:
             disc.load_state_dict(init["discriminator"])
-    frozen = cfg.finetune_from is not None
+    frozen = cfg.finetune_from is not None and cfg.freeze == "encoder"
     g_params = freeze_encoder(gen) if frozen else list(gen.parameters())
     opt_g = torch.optim.Adam(g_params, lr=cfg.lr, betas=(cfg.beta1, cfg.beta2))
     opt_d = torch.optim.Adam(disc.parameters(), lr=cfg.lr, betas=(cfg.beta1, cfg.beta2))
@@ -299,10 +351,7 @@ def train(
         history, best = list(ckpt.get("history", [])), dict(ckpt.get("best", {}))
         torch.set_rng_state(ckpt["torch_rng"])
 
-    data = Path(cfg.data_dir)
-    train_set = load_split(data / cfg.train_split, limit=cfg.train_limit)
-    _check_train_worlds(train_set, cfg.train_split)
-    val_set = load_split(data / cfg.val_split, limit=cfg.val_limit, spread=True)
+    train_set, val_set, val_name = _training_data(cfg, gcfg)
     n = len(train_set.rgb)
     bs = min(cfg.batch_size, n)
     steps_per_epoch = max(1, n // bs)
@@ -311,7 +360,7 @@ def train(
 
     def checkpoint(elapsed: float) -> dict[str, Any]:
         val = evaluate_generator(gen, val_set, disc, threads=cfg.threads)
-        record = {"event": "eval", "step": step, "elapsed_s": round(elapsed, 1), "split": cfg.val_split, **val}
+        record = {"event": "eval", "step": step, "elapsed_s": round(elapsed, 1), "split": val_name, **val}
         history.append(record)
         _log(log_path, record)
         grid = sample_grid(gen, val_set, grid_idx)
@@ -369,7 +418,7 @@ def train(
                         group["lr"] = lr
                 fake = gen(x)
                 opt_d.zero_grad(set_to_none=True)
-                d_losses = discriminator_loss(disc(x, y), disc(x, fake.detach()))
+                d_losses = discriminator_loss(disc(x, real_pair_depth(y, fake.detach(), seen)), disc(x, fake.detach()))
                 d_losses.total.backward()
                 opt_d.step()
                 opt_g.zero_grad(set_to_none=True)
@@ -444,6 +493,9 @@ def ship_generator(
         "train_split": tcfg.get("train_split"),
         "finetune_from": tcfg.get("finetune_from"),
         "init_from": tcfg.get("init_from"),
+        "freeze": tcfg.get("freeze", "encoder") if tcfg.get("finetune_from") else None,
+        "real": list(tcfg.get("real") or []),
+        "real_split": tcfg.get("real_split") if tcfg.get("real") else None,
         "train_losses": training_losses(src.get("history", [])),
         "val": {k: v for k, v in evals[-1].items() if k != "event"} if evals else None,
         "data": _data_summary(tcfg),
@@ -474,6 +526,10 @@ def _train_command(tcfg: dict[str, Any]) -> str:
         parts.append(f"--lr {float(tcfg['lr']):g}")
     if tcfg.get("finetune_from"):
         parts.append(f"--finetune {tcfg['finetune_from']}")
+        if tcfg.get("freeze", "encoder") != "encoder":
+            parts.append(f"--freeze {tcfg['freeze']}")
+    if tcfg.get("real"):
+        parts.append("--real " + " ".join(tcfg["real"]) + f" --split {tcfg.get('real_split')}")
     if tcfg.get("init_from"):
         parts.append(f"--init-from {tcfg['init_from']}")
     if tcfg.get("lr_decay_start") is not None:

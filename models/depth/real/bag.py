@@ -107,6 +107,7 @@ def _scan(bag: Bag, root: Path, opts: SourceOptions) -> BagLayout:
     check_same_size(rgb, depth_m, topics.colour, topics.depth, where)
     intr = _intrinsics(bag, topics, opts, where)
     intr.check_image(rgb.shape[1], rgb.shape[0], f"{where} {topics.colour}")
+    intr.check_supported(rgb.shape[1], rgb.shape[0], f"{where} {topics.colour}")
     t0 = min(colour[0], depth[0])
     tol = _tolerance(opts)
     pairs = match_nearest([(s - t0) * 1e-9 for s in colour], [(s - t0) * 1e-9 for s in depth], tol)
@@ -147,6 +148,12 @@ class BagSource(RealSource):
 
     def __len__(self) -> int:
         return len(self.layout.pairs)
+
+    def times(self) -> list[float] | None:
+        return [float(n) for n in self.layout.names]  # the colour stamps, in seconds
+
+    def pair_name(self, index: int) -> str:
+        return self.layout.names[index]
 
     def read(self, index: int) -> RealPair:
         """Pair ``index``: decoded, checked and masked."""

@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from models.depth.errors import DepthInputError
-from models.depth.real.camera import Intrinsics
+from models.depth.real.camera import Intrinsics, parse_intrinsics
 
 PINHOLE_MODELS = ("plumb_bob", "rational_polynomial", "")
 
@@ -65,6 +65,24 @@ def _opencv(path: Path) -> Intrinsics:
     return Intrinsics(k[0, 0], k[1, 1], k[0, 2], k[1, 2], dist, size, origin=f"calib={path}")
 
 
+def _one_line(err: Exception) -> str:
+    """A parser's message on one line: ruamel.yaml's and OpenCV's span several (the problem, then the mark or
+    the C++ location)."""
+    problem, mark = getattr(err, "problem", None), getattr(err, "problem_mark", None)
+    if problem and mark is not None:
+        return f"{problem} (line {mark.line + 1}, column {mark.column + 1})"
+    return " ".join(str(err).split())
+
+
+def camera_option(text: str) -> Intrinsics:
+    """A camera as a source's option gives it, ``intrinsics=fx,fy,cx,cy`` or ``calib=FILE``
+    (``depth predict --camera``)."""
+    key, sep, value = text.partition("=")
+    if not sep or not value or key not in ("intrinsics", "calib"):
+        raise DepthInputError(f"--camera {text!r}: expected intrinsics=fx,fy,cx,cy or calib=FILE")
+    return parse_intrinsics(value, "--camera ") if key == "intrinsics" else load_calib(value)
+
+
 def load_calib(path: str | Path) -> Intrinsics:
     """Read ``path`` (either format: OpenCV's is told by its ``%YAML:1.0`` line or its ``!!opencv-matrix`` tags)."""
     p = Path(path)
@@ -78,11 +96,11 @@ def load_calib(path: str | Path) -> Intrinsics:
         try:
             return _opencv(p)
         except cv2.error as err:
-            raise DepthInputError(f"{p}: not an OpenCV calibration file: {err}") from err
+            raise DepthInputError(f"{p}: not an OpenCV calibration file: {_one_line(err)}") from err
     from ruamel.yaml import YAML, YAMLError
 
     try:
         doc = YAML(typ="safe", pure=True).load(text)
     except YAMLError as err:
-        raise DepthInputError(f"{p}: not YAML: {err}") from err
+        raise DepthInputError(f"{p}: not YAML: {_one_line(err)}") from err
     return intrinsics_from_ros(doc, p)

@@ -22,6 +22,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
+from models.depth.checkpoint import load_checkpoint
 from models.depth.dataset import spread_indices
 from models.depth.estimator import DepthEstimator
 from models.depth.real.kinds import open_sources
@@ -29,6 +30,8 @@ from models.depth.real.mapping import FILLS, embed_image, unembed_depth
 from models.depth.real.protocol import RealScores
 from models.depth.real.report import Sample, markdown, sample_grid
 from models.depth.real.source import RealPair, RealSource
+from models.depth.real.split import check_not_trained_on, parse_split, split_sources, trained_recordings
+from models.shipped import DEPTH_NAME, shipped_weights
 
 VIEWS = ("embed", "squash")
 F32 = npt.NDArray[np.float32]
@@ -48,6 +51,11 @@ class RealEvalConfig:
     fill: str = "edge"
     """What ``embed`` shows around the real image (:data:`~models.depth.real.mapping.FILLS`)."""
     samples_per_source: int = 2
+    split: str | None = None
+    """Score one part of each source (``time:F``, ``order:F``, ``recording``; :mod:`models.depth.real.split`);
+    None: every pair."""
+    part: str = "test"
+    """Which part of ``split``: ``test`` (held out) or ``train``."""
 
 
 def predict_on_truth(est: DepthEstimator, pair: RealPair, view: str = "embed", fill: str = "edge") -> F32:
@@ -95,11 +103,37 @@ def _notes(cfg: RealEvalConfig, est: DepthEstimator, sources: Sequence[RealSourc
     lines = [f"Checkpoint {cfg.checkpoint or 'models/weights/depth_g.pt (shipped)'}; {mapping}. Scored: pixels "
              "whose true depth is valid and 0.3-10 m, pixel-weighted; median scaling and the constant (the "
              "image's true median) per image, on the same pixels.", ""]
+    if cfg.split is not None:
+        lines.append(f"Only the {cfg.part} part of each source (--split {cfg.split}).")
     for src in sources:
         intr = src.intrinsics
         lines.append(f"- {src.name}: {src.kind}:{src.root}, {len(src)} pairs, depth {src.options.units_per_m:g} "
                      f"units/m, fx={intr.fx:g} fy={intr.fy:g} cx={intr.cx:g} cy={intr.cy:g} ({intr.origin})")
     return lines
+
+
+def fine_tuned_on(checkpoint: str | None) -> tuple[list[str], str] | None:
+    """The real source texts and split a checkpoint was fine-tuned on (a run's ``train_config``, or a shipped
+    generator's ``meta``); None for one trained on simulated data only."""
+    path = Path(checkpoint) if checkpoint is not None else shipped_weights(DEPTH_NAME)
+    if checkpoint is None and not path.is_file():
+        return None  # DepthEstimator.load says what is missing
+    ckpt = load_checkpoint(path)
+    record = ckpt.get("train_config") if ckpt.get("kind") == "train" else ckpt.get("meta")
+    record = record if isinstance(record, dict) else {}
+    texts = list(record.get("real") or [])
+    return (texts, str(record.get("real_split"))) if texts else None
+
+
+def select_sources(cfg: RealEvalConfig) -> list[RealSource]:
+    """The sources, reduced to ``cfg.part`` of ``cfg.split``; refuses frames the checkpoint trained on."""
+    sources = open_sources(cfg.sources)  # every layout checked before the network loads
+    split = parse_split(cfg.split) if cfg.split is not None else None
+    trained = fine_tuned_on(cfg.checkpoint)
+    if trained is not None:
+        check_not_trained_on(sources, trained_recordings(trained[0]), parse_split(trained[1]), split, cfg.part,
+                             str(cfg.checkpoint))
+    return sources if split is None else split_sources(sources, split, cfg.part)
 
 
 def main(cfg: RealEvalConfig, as_json: bool = False) -> int:
@@ -108,7 +142,7 @@ def main(cfg: RealEvalConfig, as_json: bool = False) -> int:
         raise ValueError(f"view must be one of {VIEWS}, got {cfg.view!r}")
     if cfg.fill not in FILLS:
         raise ValueError(f"fill must be one of {FILLS}, got {cfg.fill!r}")
-    sources = open_sources(cfg.sources)  # every layout checked before the network loads
+    sources = select_sources(cfg)
     est = DepthEstimator.load(cfg.checkpoint, threads=cfg.threads)
     result, samples = evaluate_sources(sources, est, cfg.view, cfg.fill, cfg.samples_per_source)
     out = Path(cfg.out_dir)

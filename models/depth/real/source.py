@@ -98,6 +98,8 @@ class RealSource(ABC):
     kind: str
     root: Path
     options: SourceOptions
+    listing: Path | None = None
+    """The file that lists the pairs and their stamps (TUM's), named in errors about them."""
 
     @property
     def name(self) -> str:
@@ -119,6 +121,15 @@ class RealSource(ABC):
     def read(self, index: int) -> RealPair:
         """Pair ``index`` (``0 <= index < len(self)``)."""
 
+    def times(self) -> list[float] | None:
+        """Each pair's colour timestamp (s), in the source's order; None where the kind records none (a
+        time split needs them: :mod:`models.depth.real.split`)."""
+        return None
+
+    def pair_name(self, index: int) -> str:
+        """Pair ``index``'s name in messages, without reading it."""
+        return str(index)
+
     def __iter__(self) -> Iterator[RealPair]:
         return (self.read(i) for i in range(len(self)))
 
@@ -130,18 +141,28 @@ class PairFiles:
     name: str
     rgb: Path
     depth: Path
+    time: float | None = None
+    """The colour frame's timestamp (s) where the layout lists one (TUM)."""
 
 
 class FileSource(RealSource):
     """A source whose pairs are colour and depth image files (``tum``, ``pairs``)."""
 
-    def __init__(self, kind: str, root: Path, options: SourceOptions, files: Sequence[PairFiles]) -> None:
+    def __init__(self, kind: str, root: Path, options: SourceOptions, files: Sequence[PairFiles],
+                 listing: Path | None = None) -> None:
         if not files:
             raise DepthDatasetError(f"{kind}:{root}: no pairs")
-        self.kind, self.root, self.options, self.files = kind, root, options, list(files)
+        self.kind, self.root, self.options, self.files, self.listing = kind, root, options, list(files), listing
 
     def __len__(self) -> int:
         return len(self.files)
+
+    def times(self) -> list[float] | None:
+        stamps = [f.time for f in self.files]
+        return None if any(t is None for t in stamps) else [float(t or 0.0) for t in stamps]
+
+    def pair_name(self, index: int) -> str:
+        return self.files[index].name
 
     def read(self, index: int) -> RealPair:
         """Read, check and decode pair ``index``."""
@@ -150,6 +171,7 @@ class FileSource(RealSource):
         raw = read_depth(f.depth)
         check_same_size(rgb, raw, f.rgb, f.depth)
         self.intrinsics.check_image(rgb.shape[1], rgb.shape[0], str(f.rgb))
+        self.intrinsics.check_supported(rgb.shape[1], rgb.shape[0], str(f.rgb))
         depth_m, valid = decode_depth(raw, self.options.units_per_m, self.options.range_m)
         return RealPair(f.name, rgb, depth_m, valid, self.intrinsics)
 

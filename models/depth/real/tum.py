@@ -50,7 +50,7 @@ def tum_files(root: Path, tolerance_s: float = DEFAULT_TOLERANCE_S) -> list[Pair
         rows = parse_associations(_read_text(assoc), str(assoc))
         if not rows:
             raise DepthDatasetError(f"{assoc}: lists no pairs")
-        listed = [(c.path, d.path, str(assoc)) for c, d in rows]
+        listed = [(c.path, d.path, str(assoc), c.time) for c, d in rows]
     elif (root / RGB_LIST).is_file() and (root / DEPTH_LIST).is_file():
         rgb = parse_list(_read_text(root / RGB_LIST), str(root / RGB_LIST))
         depth = parse_list(_read_text(root / DEPTH_LIST), str(root / DEPTH_LIST))
@@ -58,21 +58,22 @@ def tum_files(root: Path, tolerance_s: float = DEFAULT_TOLERANCE_S) -> list[Pair
         if not matches:
             raise DepthDatasetError(f"{root}: no colour frame of {RGB_LIST} ({len(rgb)}) has a depth frame of "
                                     f"{DEPTH_LIST} ({len(depth)}) within {tolerance_s:g} s (tolerance=)")
-        listed = [(rgb[i].path, depth[j].path, f"{root / RGB_LIST} / {DEPTH_LIST}") for i, j in matches]
+        listed = [(rgb[i].path, depth[j].path, f"{root / RGB_LIST} / {DEPTH_LIST}", rgb[i].time) for i, j in matches]
     else:
         raise DepthDatasetError(f"{root}: no {ASSOCIATIONS}, nor {RGB_LIST} and {DEPTH_LIST} (the TUM RGB-D layout)")
     files = []
-    for rgb_rel, depth_rel, lister in listed:
+    for rgb_rel, depth_rel, lister, time in listed:
         for rel in (rgb_rel, depth_rel):
             if not (root / rel).is_file():
                 raise DepthDatasetError(f"{root / rel}: listed in {lister} but does not exist")
-        files.append(PairFiles(rgb_rel, root / rgb_rel, root / depth_rel))
+        files.append(PairFiles(rgb_rel, root / rgb_rel, root / depth_rel, time))
     return files
 
 
 def open_tum(root: Path, opts: SourceOptions) -> FileSource:
     """The ``tum`` kind's opener."""
-    return FileSource("tum", root, opts, tum_files(root, _tolerance(opts)))
+    listing = root / ASSOCIATIONS if (root / ASSOCIATIONS).is_file() else root / RGB_LIST
+    return FileSource("tum", root, opts, tum_files(root, _tolerance(opts)), listing)
 
 
 TUM = SourceKind("tum", "TUM RGB-D: associations.txt, or rgb.txt + depth.txt matched by timestamp",
