@@ -2,8 +2,9 @@
 
 Both parts run the plugin's own classes (:mod:`gcs_plugin.pipeline`) with the shipped networks: depth
 ``models/weights/depth_g.pt`` through :func:`gcs_plugin.fly.make_depth_fn`, control ``models/weights/darqn.pt``
-through :func:`gcs_plugin.controllers.make_controller`; while ``darqn.pt`` is not shipped, a freshly initialised
-DARQN of the shipped shape stands in (same compute; ``control_weights`` says which).
+through :func:`gcs_plugin.controllers.make_controller` (both ``.pt`` files traced into ONNX Runtime as they load);
+while ``darqn.pt`` is not shipped, a freshly initialised DARQN of the shipped shape stands in (same compute;
+``control_weights`` says which).
 
 * In process (``latency_ms_*``, ``stages_ms``, ``perception_hz``): camera frames rendered from a world (Env-6, the
   random policy flying it) are handed one at a time to :meth:`Perception.process` (depth network + observation)
@@ -15,6 +16,11 @@ DARQN of the shipped shape stands in (same compute; ``control_weights`` says whi
   pipeline's real threads take it from :class:`~gcs_plugin.video.FrameSource` (Perception at frame rate,
   DecisionLoop at the trained 0.2 s period). Render -> command therefore includes the wait for the next decision
   tick (up to one period); ``glass_to_perceived_ms_*`` is render -> observation ready, for every frame.
+
+With ``--models DIR`` the in-process part alternates rounds over the same frames between the exported networks in
+``DIR`` (ONNX Runtime on the ``.onnx`` files, what ``uav-oa fly`` flies by default) and the in-memory path (the
+``.pt`` files traced into ONNX Runtime when they load): the top-level figures and the RTP part are the exports',
+``in_memory`` holds the other path's, ``rounds_p50_ms`` each round's median of both.
 
 Baseline, same run and thread count (the machine is shared and noisy): the pix2pix reference generator
 (``unet_256``, 64 filters, random weights, batch 1; :mod:`models.depth.bench`'s reference); ``ratios`` divide the
@@ -48,8 +54,8 @@ from gcs_plugin.video import Frame, FrameSource
 from models.control.checkpoints import export_policy
 from models.control.networks import default_config, make_network
 from models.depth.bench import measure_fps
-from models.depth.estimator import default_weights_path
 from models.depth.networks import build_reference_generator
+from models.shipped import DEPTH_NAME
 from sim.env import UavOAEnv
 from sim.stream.errors import StreamError
 from sim.stream.rtp import find_ffmpeg
@@ -129,10 +135,10 @@ def control_for_bench(checkpoint: Path | None, scratch: Path, seed: int = 0) -> 
 
 
 # ---- the two measurements -------------------------------------------------------------------------
-def measure_in_process(
+def _in_process_samples(
     frames: list[npt.NDArray[np.uint8]], depth_fn: DepthFn, controller: Controller, camera: CameraModel, warmup: int
-) -> dict[str, Any]:
-    """Each frame through Perception.process and DecisionLoop.step; per-stage and total latency."""
+) -> dict[str, list[float]]:
+    """Each frame through Perception.process and DecisionLoop.step: seconds per stage and in all, after ``warmup``."""
     depth_s: list[float] = []
     timed = _TimedController(controller)
     unused = FrameSource("jpeg+udp://127.0.0.1:0")  # never started: frames are fed
@@ -158,16 +164,50 @@ def measure_in_process(
             step_s.append(t2 - t1)
             total_s.append(record.latency_s)
     n = len(total_s)
-    depth, control = depth_s[-n:], timed.seconds[-n:]
-    observation = [p - d for p, d in zip(perception_s, depth, strict=True)]
-    rest = [s - c for s, c in zip(step_s, control, strict=True)]
+    depth, control = depth_s[-n:] if n else [], timed.seconds[-n:] if n else []
+    return {"depth": depth, "observation": [p - d for p, d in zip(perception_s, depth, strict=True)],
+            "control": control, "history_and_command": [s - c for s, c in zip(step_s, control, strict=True)],
+            "total": total_s, "perception": perception_s}
+
+
+def _in_process_figures(samples: dict[str, list[float]], warmup_frames: int) -> dict[str, Any]:
+    """Per-stage and total latency of :func:`_in_process_samples` (merged over rounds)."""
+    stages = ("depth", "observation", "control", "history_and_command", "total")
     return {
-        "frames": n,
-        "warmup_frames": len(frames) - n,
-        "stages_ms": {"depth": _summary(depth), "observation": _summary(observation), "control": _summary(control),
-                      "history_and_command": _summary(rest), "total": _summary(total_s)},
-        "perception_hz": round(n / sum(perception_s), 2),
+        "frames": len(samples["total"]),
+        "warmup_frames": warmup_frames,
+        "stages_ms": {stage: _summary(samples[stage]) for stage in stages},
+        "perception_hz": round(len(samples["perception"]) / sum(samples["perception"]), 2),
     }
+
+
+def measure_in_process(
+    frames: list[npt.NDArray[np.uint8]], depth_fn: DepthFn, controller: Controller, camera: CameraModel, warmup: int
+) -> dict[str, Any]:
+    """Each frame through Perception.process and DecisionLoop.step; per-stage and total latency."""
+    return _in_process_figures(_in_process_samples(frames, depth_fn, controller, camera, warmup),
+                               min(warmup, len(frames)))
+
+
+def measure_alternating(
+    frames: list[npt.NDArray[np.uint8]], paths: dict[str, tuple[DepthFn, Controller]], camera: CameraModel,
+    warmup: int, rounds: int,
+) -> dict[str, dict[str, Any]]:
+    """:func:`measure_in_process` for each of ``paths`` in ``rounds`` alternating rounds over the same frames (each
+    round one slice of them, each path first in every other round), so a shared machine's load falls on both alike.
+    Per path: the figures over all rounds, and each round's total p50 (``rounds_p50_ms``)."""
+    merged: dict[str, dict[str, list[float]]] = {name: {} for name in paths}
+    per_round: dict[str, list[float | None]] = {name: [] for name in paths}
+    names = list(paths)
+    for r, chunk in enumerate(np.array_split(np.arange(len(frames)), rounds)):
+        for name in names if r % 2 == 0 else names[::-1]:
+            depth_fn, controller = paths[name]
+            got = _in_process_samples([frames[i] for i in chunk], depth_fn, controller, camera, warmup)
+            for stage, values in got.items():
+                merged[name].setdefault(stage, []).extend(values)
+            per_round[name].append(_summary(got["total"])["p50"])
+    return {name: {**_in_process_figures(merged[name], warmup * rounds), "rounds_p50_ms": per_round[name]}
+            for name in names}
 
 
 def _since_render(frame: Frame, wall: float) -> float | None:
@@ -260,18 +300,34 @@ def reference_ms(seconds: float) -> float:
 
 # ---- the command ----------------------------------------------------------------------------------
 def bench_pipeline(args: argparse.Namespace) -> dict[str, Any]:
-    """Both measurements and the baseline (see the module docstring), as a JSON-ready dict."""
+    """Both measurements and the baseline (see the module docstring), as a JSON-ready dict. With ``args.models``
+    the exported networks fly the measurements and today's in-memory path (the ``.pt`` files traced into ONNX
+    Runtime when they load) is measured beside them in alternating rounds (``in_memory``)."""
     camera = CameraModel()
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None  # how shared the machine was
     previous = torch.get_num_threads()
     torch.set_num_threads(args.threads)
+    in_memory: dict[str, Any] | None = None
     try:
         with tempfile.TemporaryDirectory(prefix="uav-oa-bench-pipeline-") as scratch:
             controller, control_weights = control_for_bench(args.checkpoint, Path(scratch), args.seed)
-            depth_fn = make_depth_fn(FlyConfig(camera=camera, depth_checkpoint=args.depth_checkpoint))
+            depth_path = args.depth_checkpoint or shipped_weights(DEPTH_NAME)
+            depth_fn = make_depth_fn(FlyConfig(camera=camera, depth_checkpoint=depth_path), threads=args.threads)
             assert depth_fn is not None
-            frames = render_frames(args.world, args.frames + args.warmup, camera, args.seed)
-            inproc = measure_in_process(frames, depth_fn, controller, camera, args.warmup)
+            if args.models is None:
+                frames = render_frames(args.world, args.frames + args.warmup, camera, args.seed)
+                inproc = measure_in_process(frames, depth_fn, controller, camera, args.warmup)
+            else:
+                exported_depth = make_depth_fn(FlyConfig(camera=camera, models=args.models), threads=args.threads)
+                assert exported_depth is not None
+                paths = {"exports": (exported_depth, make_controller("darqn", models=args.models)),
+                         "in_memory": (depth_fn, controller)}
+                frames = render_frames(args.world, args.frames + args.warmup * args.rounds, camera, args.seed)
+                both = measure_alternating(frames, paths, camera, args.warmup, args.rounds)
+                inproc, in_memory = both["exports"], both["in_memory"]
+                depth_fn, controller = paths["exports"]
+                in_memory["weights"] = [control_weights, str(depth_path)]
+                control_weights = str(args.models)
             ref = reference_ms(args.reference_seconds)
             rtp = None if args.no_rtp else measure_glass_to_command(depth_fn, controller, camera, args.duration,
                                                                    args.rtp_port)
@@ -280,7 +336,7 @@ def bench_pipeline(args: argparse.Namespace) -> dict[str, Any]:
     stages = inproc["stages_ms"]
     total = stages["total"]
     g2c = rtp["glass_to_command_ms"] if rtp is not None else {"p50": None, "p99": None}
-    return {
+    result = {
         "latency_ms_p50": total["p50"],
         "latency_ms_p99": total["p99"],
         "perception_hz": inproc["perception_hz"],
@@ -306,8 +362,18 @@ def bench_pipeline(args: argparse.Namespace) -> dict[str, Any]:
         "cpus": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
         "load_average_1min": None if load is None else round(load, 2),
         "control_weights": control_weights,
-        "depth_weights": str(args.depth_checkpoint or default_weights_path()),
+        "depth_weights": str(args.models or depth_path),
+        "models_dir": None if args.models is None else str(args.models),
     }
+    if in_memory is not None:
+        result["rounds"] = args.rounds
+        result["rounds_p50_ms"] = inproc["rounds_p50_ms"]
+        result["in_memory"] = {"weights": in_memory["weights"],
+                               "latency_ms_p50": in_memory["stages_ms"]["total"]["p50"],
+                               "latency_ms_p99": in_memory["stages_ms"]["total"]["p99"],
+                               "perception_hz": in_memory["perception_hz"], "stages_ms": in_memory["stages_ms"],
+                               "rounds_p50_ms": in_memory["rounds_p50_ms"]}
+    return result
 
 
 add_arguments = add_bench_pipeline_arguments
@@ -319,6 +385,8 @@ def run(args: argparse.Namespace) -> int:
     for name in ("frames", "threads"):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name} must be >= 1, got {getattr(args, name)}")
+    if args.rounds < 2:
+        raise ValueError(f"--rounds must be >= 2 (the paths alternate), got {args.rounds}")
     if args.warmup < 0 or args.duration <= 0:
         raise ValueError(f"--warmup must be >= 0 and --duration > 0, got {args.warmup} and {args.duration}")
     result = bench_pipeline(args)

@@ -13,7 +13,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from models.torch_extra import is_missing_torch, torch_missing
+
 if TYPE_CHECKING:
+    from gcs_plugin.live_server import LiveConfig
     from sim.sitl.vehicle import SitlConfig
 
 
@@ -63,6 +66,10 @@ def _add_bench(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> argp
 
     pl = bench_sub.add_parser("pipeline", help="frame -> command latency in process, glass-to-command over RTP")
     add_pipeline_arguments(pl)
+    from gcs_plugin.cli_options import add_bench_live_arguments
+
+    lv = bench_sub.add_parser("live", help="decision latency with a Foxglove client watching --live against none")
+    add_bench_live_arguments(lv)
     return bench_sub
 
 
@@ -146,6 +153,10 @@ def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--depth-source", choices=("predicted", "true"), default="predicted",
                    help="depth from the network (default) or the SITL's true-depth stream")
     p.add_argument("--depth-url", default="depth+udp://0.0.0.0:5602", help="true-depth stream (--depth-source true)")
+    p.add_argument("--camera-info", type=Path, default=None, metavar="FILE",
+                   help="the camera's calibration (a ROS camera_info YAML or an OpenCV FileStorage, with its image "
+                        "size): each frame is undistorted and remapped to the 90-degree camera the networks were "
+                        "trained on; a camera narrower than that is refused (default: frames are centre-cropped)")
     p.add_argument("--policy", choices=("darqn", "drqn", "d3qn", "dqn", "straight", "random"), default="darqn")
     p.add_argument("--checkpoint", type=Path, default=None, help="controller weights (default: shipped)")
     p.add_argument("--int8", action="store_true",
@@ -163,9 +174,10 @@ def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="the flight's ROS 2 bag (MCAP) folder, which must not exist yet; it is created once the "
                         "vehicle is connected (default: uav-oa-flights/<date>-<time>)")
     p.add_argument("--no-bag", action="store_true", help="record no bag")
-    from gcs_plugin.cli_options import add_record_argument
+    from gcs_plugin.cli_options import add_live_arguments, add_record_argument
 
     add_record_argument(p)
+    add_live_arguments(p)
     p.add_argument("--json", action="store_true", help="print the flight summary as one JSON line")
     _add_console_options(p)
 
@@ -175,6 +187,10 @@ def _add_backend_option(p: argparse.ArgumentParser) -> None:
 
     p.add_argument("--backend", choices=BACKENDS, default=DEFAULT_BACKEND,
                    help="runtime of the depth and control networks (default onnxruntime: faster on a CPU)")
+    p.add_argument("--models", type=Path, default=None, metavar="DIR",
+                   help="exported networks to fly with ONNX Runtime alone, a folder written by `uav-oa export onnx` "
+                        "(default: the shipped ones beside models/weights/*.pt); a network given as a .pt checkpoint, "
+                        "and --backend torch, fly with PyTorch instead (the torch extra)")
 
 
 def _add_console_options(p: argparse.ArgumentParser) -> None:
@@ -190,6 +206,7 @@ def _add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         DEMO_OUT,
         DEMO_VIDEO_PORT,
         DEMO_WORLD,
+        add_live_arguments,
         add_record_argument,
     )
 
@@ -213,6 +230,7 @@ def _add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--video-port", type=int, default=DEMO_VIDEO_PORT, help="UDP port of the JPEG camera stream")
     _add_backend_option(p)
     add_record_argument(p)
+    add_live_arguments(p)
     p.add_argument("--json", action="store_true", help="print the summary as one JSON line")
     _add_console_options(p)
 
@@ -304,6 +322,9 @@ def build_parser() -> argparse.ArgumentParser:
     depth_sub = sub.add_parser("depth", help="the depth network: predict, evaluate, ship").add_subparsers(
         dest="depth_command", required=True)
     add_depth_commands(train_sub, dataset_sub, depth_sub, bench_sub)
+    from models.exported.cli import add_export_commands
+
+    add_export_commands(sub)
     control_sub = sub.add_parser("control", help="the control networks: ship trained weights").add_subparsers(
         dest="control_command", required=True)
     ship = control_sub.add_parser("ship", help="a training run's newest checkpoint -> models/weights/<algo>.pt (fp16)")
@@ -394,9 +415,13 @@ def _dispatch(args: argparse.Namespace) -> int:
 
         dcfg = DemoConfig(world=args.world, policy=args.policy, checkpoint=args.checkpoint, duration_s=args.duration,
                           out=args.out, seed=args.seed, view=args.view, status=not args.quiet,
-                          api_port=args.api_port, video_port=args.video_port, backend=args.backend,
-                          record=args.record)
+                          api_port=args.api_port, video_port=args.video_port, backend=args.backend, models=args.models,
+                          record=args.record, live=_live_config(args))
         return demo_main(dcfg, as_json=args.json)
+    if args.command == "export":  # export onnx, the one export subcommand
+        from models.exported.export import main as export_main
+
+        return export_main(args)
     if args.command == "analyze":
         from gcs_plugin.analysis.cli import main_analyze
 
@@ -466,6 +491,10 @@ def _dispatch(args: argparse.Namespace) -> int:
         from gcs_plugin.bench_pipeline import run as bench_pipeline_run
 
         return bench_pipeline_run(args)
+    if args.command == "bench" and args.bench_command == "live":
+        from gcs_plugin.bench_live import run as bench_live_run
+
+        return bench_live_run(args)
     if args.command == "bench" and args.bench_command == "stream":
         import json
 
@@ -485,6 +514,26 @@ def _dispatch(args: argparse.Namespace) -> int:
                               pin_core=not args.no_pin)
         return bench_main(bcfg, as_json=args.json)
     raise AssertionError(f"unhandled command {args}")  # argparse guarantees a known subcommand
+
+
+def _live_config(args: argparse.Namespace) -> LiveConfig | None:
+    """``--live`` and ``--live-image-hz``, checked (one error line each); None without ``--live``."""
+    if args.live is None:
+        if args.live_image_hz is not None:
+            raise ValueError("--live-image-hz needs --live")
+        return None
+    import math
+
+    from gcs_plugin.cli_options import LIVE_IMAGE_HZ
+
+    # deferred: the live server loads the Foxglove SDK, which `uav-oa --help` does not need
+    from gcs_plugin.live_address import parse_live_address
+    from gcs_plugin.live_server import LiveConfig
+
+    hz = LIVE_IMAGE_HZ if args.live_image_hz is None else args.live_image_hz
+    if not (math.isfinite(hz) and hz > 0):
+        raise ValueError(f"--live-image-hz must be a number of Hz > 0, got {hz}")
+    return LiveConfig(address=parse_live_address(args.live), image_hz=hz)
 
 
 def _flight_bag(args: argparse.Namespace) -> Path | None:
@@ -515,13 +564,21 @@ def _run_fly(args: argparse.Namespace) -> int:
         raise ValueError(f"--duration must be > 0 seconds, got {args.duration}")
     if not (args.max_flight_time > 0 and args.max_flight_time < 1e6):
         raise ValueError(f"--max-flight-time must be > 0 seconds, got {args.max_flight_time}")
+    camera_fit = None
+    if args.camera_info is not None:
+        if args.depth_source == "true":
+            raise ValueError("--camera-info remaps a colour camera; --depth-source true flies the SITL's depth stream")
+        # deferred with the rest of fly: it loads OpenCV, which `uav-oa --help` does not need
+        from gcs_plugin.camera_info import load_camera_fit
+
+        camera_fit = load_camera_fit(args.camera_info)  # refused here, before anything connects
     cfg = FlyConfig(
         link=LinkConfig(url=args.url, sysid=args.sysid), video_url=args.video, depth_source=args.depth_source,
         depth_url=args.depth_url, policy=args.policy, checkpoint=args.checkpoint, int8=args.int8,
-        depth_checkpoint=args.depth_checkpoint, backend=args.backend, duration_s=args.duration,
+        depth_checkpoint=args.depth_checkpoint, backend=args.backend, models=args.models, duration_s=args.duration,
         commands=CommandConfig(altitude_m=args.altitude), stop_file=args.stop_file, seed=args.seed,
         bag=_flight_bag(args), supervisor=SupervisorConfig(max_flight_time_s=args.max_flight_time),
-        record=args.record,
+        record=args.record, camera_fit=camera_fit, live=_live_config(args),
     )
     stop = threading.Event()
     restore = install_signal_stop(stop)
@@ -630,18 +687,29 @@ def _run_cosim(args: argparse.Namespace) -> int:
     return 0
 
 
-def _user_error(err: BaseException) -> bool:
-    """A bad input the user can fix (one ``uav-oa: error:`` line), not a bug. The error classes are imported
-    here, on the error path: importing them up front would load torch for every ``--help``."""
-    from bags.errors import BagError
-    from flight.errors import FlightError
-    from gcs_plugin.errors import PluginError
-    from models.control.errors import ControlError
-    from models.depth.errors import DepthError
-    from sim.errors import SimError
+_USER_ERRORS = {"bags.errors": "BagError", "flight.errors": "FlightError", "sim.errors": "SimError",
+                "gcs_plugin.errors": "PluginError", "models.depth.errors": "DepthError",
+                "models.control.errors": "ControlError", "models.exported.errors": "ExportError"}
+"""The packages' base error classes, by module."""
 
-    return isinstance(err, (BagError, FlightError, SimError, PluginError, DepthError, ControlError, ValueError,
-                            FileNotFoundError))
+
+def _user_error(err: BaseException) -> bool:
+    """A bad input the user can fix (one ``uav-oa: error:`` line), not a bug. The error classes are looked up
+    among the modules already loaded, never imported: an error of a module that was never imported cannot be
+    one of its errors, and importing ``models.control`` here would load torch (1.2 s, and missing where only
+    the exported networks are installed)."""
+    classes = tuple(getattr(sys.modules[m], name) for m, name in _USER_ERRORS.items() if m in sys.modules)
+    return isinstance(err, (*classes, ValueError, FileNotFoundError))
+
+
+def _command(args: argparse.Namespace) -> str:
+    """``uav-oa`` and the subcommands that ran, e.g. ``uav-oa train control``."""
+    words = [args.command]
+    for attr in ("sim_command", "bench_command", "train_command", "export_command", "dataset_command",
+                 "depth_command", "control_command"):
+        if isinstance(getattr(args, attr, None), str):
+            words.append(getattr(args, attr))
+    return "uav-oa " + " ".join(words)
 
 
 def _print_causes(err: BaseException) -> None:
@@ -659,6 +727,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return _dispatch(args)
     except Exception as err:
+        if is_missing_torch(err):  # training, export, evaluation, benchmarks: PyTorch is the torch extra
+            print(f"uav-oa: error: {torch_missing(_command(args))}", file=sys.stderr)
+            return 2
         if not _user_error(err):
             raise
         print(f"uav-oa: error: {err}", file=sys.stderr)

@@ -29,6 +29,11 @@ def add_bench_pipeline_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--checkpoint", type=Path, default=None,
                         help="DARQN weights (default: the shipped darqn.pt, else an untrained network of its shape)")
     parser.add_argument("--depth-checkpoint", type=Path, default=None, help="depth weights (default: the shipped)")
+    parser.add_argument("--models", type=Path, default=None, metavar="DIR",
+                        help="also the exported networks in DIR (`uav-oa export onnx`), in rounds alternating with the "
+                             "in-memory path on the same frames; the top-level figures are then the exports'")
+    parser.add_argument("--rounds", type=int, default=6,
+                        help="with --models: alternating rounds of each path (the frames split between them)")
     parser.add_argument("--rtp-port", type=int, default=5630, help="loopback UDP port of the RTP stream")
     parser.add_argument("--no-rtp", action="store_true", help="skip the glass-to-command measurement")
     parser.add_argument("--reference-seconds", type=float, default=2.0, help="time spent timing the baseline")
@@ -49,3 +54,34 @@ RECORD_HELP = (
 def add_record_argument(parser: argparse.ArgumentParser) -> None:
     """``--record`` of ``uav-oa fly`` and ``uav-oa demo``."""
     parser.add_argument("--record", choices=RECORD_CHOICES, default="full", help=RECORD_HELP)
+
+
+LIVE_DEFAULT = "127.0.0.1:8765"
+"""What ``--live`` alone means (:data:`gcs_plugin.live_address.DEFAULT_LIVE`; a test holds the two equal)."""
+LIVE_IMAGE_HZ = 10.0
+"""``--live-image-hz``'s default."""
+
+
+def add_live_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--live`` and ``--live-image-hz`` of ``uav-oa fly`` and ``uav-oa demo`` (docs/live.md)."""
+    parser.add_argument(
+        "--live", nargs="?", const=LIVE_DEFAULT, default=None, metavar="[HOST:]PORT",
+        help=f"watch the flight live in Foxglove: a Foxglove WebSocket server with the bag's topics (alone: "
+             f"{LIVE_DEFAULT}; another host than loopback is reachable by anyone: the protocol has no "
+             f"authentication); docs/live.md")
+    parser.add_argument("--live-image-hz", type=float, default=None, metavar="HZ",
+                        help=f"with --live: camera and depth images at most this often (default {LIVE_IMAGE_HZ:g})")
+
+
+def add_bench_live_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``uav-oa bench live``."""
+    parser.add_argument("--rounds", type=int, default=5,
+                        help="rounds of each kind, alternating: no client, a client subscribed to everything (>= 5)")
+    parser.add_argument("--round-seconds", type=float, default=10.0, help="measured seconds per round")
+    parser.add_argument("--fps", type=float, default=30.0, help="camera frames per second fed to the pipeline")
+    parser.add_argument("--image-hz", type=float, default=LIVE_IMAGE_HZ, help="the live image cap (--live-image-hz)")
+    parser.add_argument("--world", default="Env-6", help="world the camera frames are rendered from")
+    parser.add_argument("--checkpoint", type=Path, default=None, help="DARQN weights (default: the shipped darqn.pt)")
+    parser.add_argument("--depth-checkpoint", type=Path, default=None, help="depth weights (default: the shipped)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", action="store_true", help="one JSON line")

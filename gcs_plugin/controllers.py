@@ -15,6 +15,10 @@ import numpy.typing as npt
 from flight.actions import Action
 from flight.policy import make_baseline
 from gcs_plugin.errors import PluginError
+from gcs_plugin.network_files import check_options, controller_torch_option, open_exports, require_torch
+from models.exported.errors import ExportError
+from models.exported.manifest import Manifest
+from models.exported.runtime import ExportedPolicy
 from models.onnx_runtime import DEFAULT_BACKEND, OnnxRuntimeError
 from models.shipped import shipped_weights
 
@@ -101,17 +105,43 @@ class NetworkController:
         return Decision(Action(int(np.argmax(q))), q, att)
 
 
+class ExportedController:
+    """A Q-network flown from its exported step with ONNX Runtime alone (:mod:`models.exported.runtime`): no torch."""
+
+    def __init__(self, name: str, manifest: Manifest) -> None:
+        try:
+            self._policy = ExportedPolicy(manifest, name)
+        except ExportError as err:  # its message names the file
+            raise PluginError(f"policy {name!r}: {err}") from err
+        self.name = name
+        self.path = manifest.folder / manifest.network(name).file
+
+    def reset(self) -> None:
+        self._policy.reset()
+
+    def decide(self, frames: npt.NDArray[np.float32], mask: npt.NDArray[np.bool_]) -> Decision:
+        out = self._policy.step(frames[-1])
+        return Decision(Action(int(np.argmax(out.q_values))), out.q_values, out.attention)
+
+
 def make_controller(
     name: str, checkpoint: Path | None = None, seed: int | None = None, int8: bool = False,
-    backend: str = DEFAULT_BACKEND,
+    backend: str = DEFAULT_BACKEND, models: Path | None = None,
 ) -> Controller:
-    """A controller by ``--policy`` name; networks load ``checkpoint`` (or the shipped weights).
+    """A controller by ``--policy`` name. Networks fly from the exports in ``models`` (None: the shipped ones,
+    :mod:`gcs_plugin.network_files`) unless ``checkpoint``, ``int8`` or ``backend = "torch"`` ask for a ``.pt``
+    file in PyTorch (:class:`NetworkController`: ``checkpoint`` or the shipped weights).
 
     ``int8``: the encoder's big layer in int8 (:mod:`models.control.quantize`); ``backend``: the
-    networks' runtime (:class:`NetworkController`). The baselines ignore both.
+    networks' runtime. The baselines ignore all three.
     """
     if name in ("straight", "random"):
         return BaselineController(name, seed)
     if name in NETWORK_POLICIES:
+        check_options(models, backend, int8)
+        option = controller_torch_option(checkpoint, int8, backend)
+        if option is None:
+            return ExportedController(name, open_exports(models))
+        require_torch(option)
         return NetworkController(name, checkpoint, int8, backend)
     raise PluginError(f"unknown policy {name!r}; choose one of {', '.join(POLICIES)}")

@@ -39,9 +39,12 @@ from gcs_plugin.flight_map import draw_flight_map
 from gcs_plugin.fly import FlightSummary, FlyConfig, install_signal_stop, run_flight
 from gcs_plugin.folders import folder_problem
 from gcs_plugin.link import LinkConfig
+from gcs_plugin.live_server import LiveConfig, check_address_free
+from gcs_plugin.network_files import open_exports
 from gcs_plugin.sitl_child import SitlChild, sitl_command
-from models.depth.estimator import default_weights_path
+from models.exported.manifest import DEPTH
 from models.onnx_runtime import DEFAULT_BACKEND
+from models.shipped import DEPTH_NAME
 from sim.scene import World
 from sim.worlds.catalog import resolve_world
 
@@ -76,10 +79,19 @@ class DemoConfig:
     """UDP port on 127.0.0.1 of the SITL's JPEG camera stream."""
     backend: str = DEFAULT_BACKEND
     """Runtime of the depth and control networks (:attr:`gcs_plugin.fly.FlyConfig.backend`)."""
+    models: Path | None = None
+    """Exported networks to fly (:attr:`gcs_plugin.fly.FlyConfig.models`; None: the shipped ones)."""
     record: str = "full"
     """What the bag keeps of the images (:attr:`gcs_plugin.fly.FlyConfig.record`)."""
+    live: LiveConfig | None = None
+    """``--live``: watch the flight in Foxglove (:attr:`gcs_plugin.fly.FlyConfig.live`)."""
     sitl_ready_timeout_s: float = 120.0
     """Longest wait for the SITL child to say it is up."""
+
+
+DEMO_FIRST_FRAME_S = 120.0
+"""Longest wait for the SITL child's first camera frame: on a fresh install its renderer's numba kernels compile on
+first use, which took over 30 s on this project's loaded 2-core machine (2026-12-20); nothing is armed meanwhile."""
 
 
 def missing_weights_message(policy: str, path: Path) -> str:
@@ -90,8 +102,17 @@ def missing_weights_message(policy: str, path: Path) -> str:
             f"straight` or `--policy random`), or pass weights of your own (`--checkpoint PATH`)")
 
 
-def controller_weights(policy: str, checkpoint: Path | None) -> Path | None:
-    """The controller file the demo will load (None for a baseline); PluginError when it is missing."""
+def missing_export_message(policy: str, folder: Path) -> str:
+    """Why the demo cannot fly ``policy`` from the exports in ``folder``, and the ways out."""
+    return (f"policy {policy!r} has no exported network in {folder}: export it (`uav-oa export onnx {folder} "
+            f"--policy {policy}`, which needs PyTorch), or fly a baseline now (`uav-oa demo --policy straight` or "
+            f"`--policy random`), or pass weights of your own (`--checkpoint PATH`)")
+
+
+def controller_weights(policy: str, checkpoint: Path | None, backend: str = DEFAULT_BACKEND,
+                       models: Path | None = None) -> Path | None:
+    """The controller file the demo will load (None for a baseline): the checkpoint, the exported network (the
+    default) or, with ``--backend torch``, the shipped ``.pt``; PluginError when it is missing."""
     if policy not in POLICIES:
         raise PluginError(f"unknown policy {policy!r}; choose one of {', '.join(POLICIES)}")
     if policy not in NETWORK_POLICIES:
@@ -100,6 +121,11 @@ def controller_weights(policy: str, checkpoint: Path | None) -> Path | None:
         if not checkpoint.exists():
             raise PluginError(f"--checkpoint {checkpoint}: no such file")
         return checkpoint
+    if backend != "torch":
+        manifest = open_exports(models)
+        if policy not in manifest.networks:
+            raise PluginError(missing_export_message(policy, manifest.folder))
+        return manifest.folder / manifest.networks[policy].file
     path = shipped_weights(policy)
     if not path.exists():
         raise PluginError(missing_weights_message(policy, path))
@@ -126,21 +152,25 @@ def preflight(cfg: DemoConfig) -> World:
     """Everything checkable before a process starts; the world to draw. Raises PluginError/ValueError/SimError."""
     if not (math.isfinite(cfg.duration_s) and 0 < cfg.duration_s < 1e6):
         raise ValueError(f"--duration must be > 0 seconds, got {cfg.duration_s}")
-    controller_weights(cfg.policy, cfg.checkpoint)
+    controller_weights(cfg.policy, cfg.checkpoint, cfg.backend, cfg.models)
 
-    depth = default_weights_path()
-    if not depth.exists():
-        raise PluginError(f"the depth network's weights are missing at {depth}: reinstall the package "
-                          "(they ship with it) or train them (`uav-oa train depth`, then `uav-oa depth ship`)")
+    if cfg.backend != "torch":  # the exported depth network, checked (hashes) before any process starts
+        open_exports(cfg.models, require=(DEPTH,))
+    elif not shipped_weights(DEPTH_NAME).exists():
+        raise PluginError(f"the depth network's weights are missing at {shipped_weights(DEPTH_NAME)}: reinstall the "
+                          "package (they ship with it) or train them (`uav-oa train depth`, then `uav-oa depth ship`)")
 
     world = resolve_world(cfg.world)
-    make_controller(cfg.policy, cfg.checkpoint, cfg.seed, backend=cfg.backend)  # a bad file fails here, not mid-air
+    make_controller(cfg.policy, cfg.checkpoint, cfg.seed, backend=cfg.backend,  # a bad file fails here, not mid-air
+                    models=cfg.models)
     if cfg.record not in RECORD_CHOICES:
         raise ValueError(f"--record must be one of {', '.join(RECORD_CHOICES)}, got {cfg.record!r}")
     if cfg.api_port == cfg.video_port:
         raise ValueError(f"--api-port and --video-port must differ, both are {cfg.api_port}")
     check_port_free(cfg.api_port, "--api-port")
     check_port_free(cfg.video_port, "--video-port")
+    if cfg.live is not None:
+        check_address_free(cfg.live.address)
     return world
 
 
@@ -150,7 +180,9 @@ def fly_config(cfg: DemoConfig, bag: Path) -> FlyConfig:
         link=LinkConfig(url=f"udpin://127.0.0.1:{cfg.api_port}", connect_timeout_s=30.0),
         video_url=f"jpeg+udp://127.0.0.1:{cfg.video_port}",
         depth_source="predicted", policy=cfg.policy, checkpoint=cfg.checkpoint, duration_s=cfg.duration_s,
-        seed=cfg.seed, bag=bag, video_open_timeout_s=30.0, backend=cfg.backend, record=cfg.record,
+        seed=cfg.seed, bag=bag, video_open_timeout_s=DEMO_FIRST_FRAME_S, backend=cfg.backend, record=cfg.record,
+        models=cfg.models,
+        live=cfg.live,
     )
 
 

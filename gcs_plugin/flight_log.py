@@ -1,7 +1,9 @@
-"""What a flight writes into its bag: the adapter between the plugin's parts and the recorder.
+"""What a flight writes into its bag and shows live: the adapter between the plugin's parts and the
+recorder (and the live Foxglove server, :mod:`gcs_plugin.live_publisher`, when ``--live`` asks for it).
 
 Everything after :meth:`FlightLog.open` is called from the plugin's threads and never raises into
-them: a recorder problem costs the bag, not the flight.
+them: a recorder problem costs the bag, not the flight; the live server only ever gets an offer that
+returns at once.
 
 The images are nearly all of a bag (measured in docs/performance.md, "Recording cost"): a ``full``
 recording keeps every camera frame (JPEG) and every decision's depth (float metres, 300 KB at
@@ -12,28 +14,30 @@ flights; every profile keeps the small topics whole and stays readable by ``uav-
 from __future__ import annotations
 
 import logging
-import math
 import os
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
-import cv2
 import numpy as np
 import numpy.typing as npt
 
 from flight.actions import VelocityCommand
-from flight.frames import ned_to_enu
+from gcs_plugin.flight_values import battery_values, camera_jpeg, odometry_values
 from gcs_plugin.link import TelemetrySnapshot
 from gcs_plugin.pipeline import DecisionRecord, Perceived
 from gcs_plugin.recorder import BagRecorder, RecorderConfig
 from gcs_plugin.video import Frame
 
+if TYPE_CHECKING:
+    from gcs_plugin.live_publisher import LivePublisher
+
 log = logging.getLogger(__name__)
 
-JPEG_QUALITY = 85
-"""Quality of the recorded camera JPEGs (the frames arrive decoded; a 320x240 frame is ~8 KB)."""
+SUPERVISOR_STATE_PERIOD_S = 1.0
+"""The supervisor's state is recorded at each change and at least this often (a late viewer sees it)."""
 
 
 @dataclass(frozen=True)
@@ -81,19 +85,24 @@ class FlightLog:
     The bag folder is created by :meth:`open` (``uav-oa fly``: once the vehicle is connected), so a
     flight that fails before leaves nothing on disk; the events logged until then are kept in memory
     and written first. The constructor only checks that the folder could be created.
+
+    ``live`` (started by its owner) gets every value as it comes, events before :meth:`open` included,
+    whatever the profile; ``path`` None: no bag, only ``live``.
     """
 
-    def __init__(self, path: Path, config: RecorderConfig | None = None, battery_period_s: float = 1.0,
-                 profile: str = "full") -> None:
+    def __init__(self, path: Path | None, config: RecorderConfig | None = None, battery_period_s: float = 1.0,
+                 profile: str = "full", live: LivePublisher | None = None) -> None:
         """``battery_period_s``: at most one battery message this often from :meth:`on_telemetry`.
         Raises :class:`gcs_plugin.recorder.RecorderError` when ``path`` exists or cannot be created."""
         if profile not in RECORD_PROFILES:
             raise ValueError(f"recording profile must be one of {', '.join(RECORD_PROFILES)}, got {profile!r}")
-        BagRecorder.check_path(path)
+        if path is not None:
+            BagRecorder.check_path(path)
         self.path = path
         self.profile_name = profile
         self.profile = RECORD_PROFILES[profile]
-        self.recorder = BagRecorder(path, config or RecorderConfig())
+        self.recorder = BagRecorder(path, config or RecorderConfig()) if path is not None else None
+        self.live = live
         self.energy_wh = 0.0
         self.battery_period_s = battery_period_s
         self.measuring_energy = False
@@ -110,28 +119,39 @@ class FlightLog:
         self._armed: bool | None = None
         self._last_depth: float | None = None
         self._last_camera_frame: Frame | None = None
+        self._state_lock = threading.Lock()
+        self._last_state: tuple[str, float] | None = None
 
     def open(self) -> FlightLog:
-        """Create the bag folder and write the events logged so far."""
+        """Create the bag folder and write the events logged so far (without a bag: nothing to do)."""
+        if self.recorder is None:
+            return self
         self.recorder.open()
         self._opened_at = time.monotonic()
         pending, self._pending = self._pending, []
         for kind, message, now, values in pending:
-            self.event(kind, message, now, **values)
+            self._bag_event(kind, message, now, values)
         self.event("state", f"recording: {self.profile_name}", self._opened_at, record=self.profile_name)
         return self
 
     def close(self) -> None:
-        """Close the bag (nothing at all if it was never opened) and measure what it cost."""
+        """Close the bag (nothing at all if it was never opened) and measure what it cost; stop ``live``."""
         self._pending = []
-        if self._opened_at is None:
+        if self.live is not None:
+            try:
+                stats = self.live.close()
+                log.info("live: published %d messages, %d dropped before sending", sum(stats.published.values()),
+                         sum(stats.dropped.values()))
+            except Exception as err:
+                log.error("live: %s", err)
+        if self._opened_at is None or self.recorder is None:
             return
         try:
             self.recorder.close()
         except Exception as err:
             log.error("bag %s: %s", self.path, err)
         self.recorded_s = time.monotonic() - self._opened_at
-        self.bytes_written = folder_bytes(self.path)
+        self.bytes_written = folder_bytes(self.recorder.path)
         log.info("bag %s: %s (--record %s)", self.path, self.cost_text(), self.profile_name)
 
     def cost(self) -> tuple[float, float] | None:
@@ -152,25 +172,28 @@ class FlightLog:
         try:
             fn(*args, **kw)  # type: ignore[operator]
         except Exception as err:
-            log.warning("bag: could not record %s: %s", what, err)
+            log.warning("could not record %s: %s", what, err)
 
     def perceived(self, p: Perceived) -> None:
         """A camera frame as it arrived (RGB frames only; true-depth frames go in as depth)."""
-        if self.profile.camera == "every":
+        if self.live is not None:
+            self._safe("live images", self.live.perceived, p)
+        if self.recorder is not None and self.profile.camera == "every":
             self._camera(p.frame)
 
     def _camera(self, frame: Frame) -> None:
-        if frame.image.ndim != 3:
+        if self.recorder is None or frame.image.ndim != 3:
             return
         stamp = self.recorder.stamp_from_monotonic(frame.receive_time)
-        ok, jpeg = cv2.imencode(".jpg", cv2.cvtColor(frame.image, cv2.COLOR_RGB2BGR),
-                                [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
-        if ok:
-            self._safe("camera", self.recorder.record_camera, jpeg.tobytes(), stamp, log_time_ns=stamp)
+        jpeg = camera_jpeg(frame)
+        if jpeg is not None:
+            self._safe("camera", self.recorder.record_camera, jpeg, stamp, log_time_ns=stamp)
 
     def _decision_images(self, r: DecisionRecord, frame_stamp: int, now: int) -> None:
         """The images of a decision the profile keeps (a frame decided on twice goes in once)."""
         profile = self.profile
+        if self.recorder is None:
+            return
         if profile.camera == "decisions" and r.frame is not self._last_camera_frame:
             self._last_camera_frame = r.frame
             self._camera(r.frame)
@@ -183,8 +206,12 @@ class FlightLog:
                    encoding=profile.depth_encoding)
 
     def decision(self, r: DecisionRecord) -> None:
-        """A decision: depth it saw, the command (if the gate let it out), action, Q-values and attention."""
+        """A decision: depth it saw, the command (if the gate let it out), action, Q-values, attention, latency."""
+        if self.live is not None:
+            self._safe("live decision", self.live.decision, r)
         rec = self.recorder
+        if rec is None:
+            return
         frame_stamp = rec.stamp_from_monotonic(r.frame.receive_time)
         now = rec.stamp_from_monotonic(r.time)
         self._decision_images(r, frame_stamp, now)
@@ -195,11 +222,30 @@ class FlightLog:
             self._safe("q-values", rec.record_q_values, np.asarray(r.decision.q_values), log_time_ns=now)
         if r.decision.attention is not None:
             self._safe("attention", rec.record_attention, np.asarray(r.decision.attention), log_time_ns=now)
+        self._safe("latency", rec.record_latency, r.latency_s * 1e3, log_time_ns=now)
 
     def setpoint(self, command: VelocityCommand, now_monotonic: float) -> None:
         """A setpoint sent outside the decisions (the supervisor's zero velocity on hover or land)."""
+        if self.live is not None:
+            self._safe("live setpoint", self.live.setpoint, command, now_monotonic)
+        if self.recorder is None:
+            return
         t = self.recorder.stamp_from_monotonic(now_monotonic)
         self._safe("command", self.recorder.record_command, command, t, log_time_ns=t)
+
+    def supervisor_state(self, state: str, now_monotonic: float) -> None:
+        """The supervisor's decision (``fly``, ``hover``, ``land``, ``rtl``): kept when it changed or
+        :data:`SUPERVISOR_STATE_PERIOD_S` after the last one (call it as often as convenient, any thread)."""
+        with self._state_lock:
+            last = self._last_state
+            if last is not None and last[0] == state and now_monotonic - last[1] < SUPERVISOR_STATE_PERIOD_S:
+                return
+            self._last_state = (state, now_monotonic)
+        if self.live is not None:
+            self._safe("live supervisor state", self.live.supervisor_state, state, now_monotonic)
+        if self.recorder is not None and self._opened_at is not None:
+            t = self.recorder.stamp_from_monotonic(now_monotonic)
+            self._safe("supervisor state", self.recorder.record_supervisor_state, state, log_time_ns=t)
 
     def on_telemetry(self, snap: TelemetrySnapshot) -> None:
         """A :attr:`gcs_plugin.link.VehicleLink.telemetry_listeners` entry: odometry at every update, battery
@@ -217,17 +263,16 @@ class FlightLog:
     def telemetry(self, snap: TelemetrySnapshot, now_monotonic: float, with_battery: bool,
                   integrate_energy: bool = True) -> None:
         """Odometry (and battery): ENU pose from PX4's NED; energy integrated from V x I if ``integrate_energy``."""
+        if self.live is not None:
+            self._safe("live telemetry", self.live.telemetry, snap, now_monotonic, with_battery)
         rec = self.recorder
-        t = rec.stamp_from_monotonic(now_monotonic)
-        if all(math.isfinite(v) for v in snap.position_ned):
-            yaw_enu = math.pi / 2 - math.radians(snap.yaw_deg if math.isfinite(snap.yaw_deg) else 0.0)
-            roll = math.radians(snap.roll_deg) if math.isfinite(snap.roll_deg) else 0.0
-            pitch = math.radians(snap.pitch_deg) if math.isfinite(snap.pitch_deg) else 0.0
-            vel = snap.velocity_ned if all(math.isfinite(v) for v in snap.velocity_ned) else (0.0, 0.0, 0.0)
-            self._safe("odometry", rec.record_odometry, ned_to_enu(snap.position_ned), ned_to_enu(vel), yaw_enu,
-                       roll, pitch, t, log_time_ns=t)
-        v, i = snap.battery_voltage_v, snap.battery_current_a
-        if v is not None and i is not None and math.isfinite(v) and math.isfinite(i):
+        t = rec.stamp_from_monotonic(now_monotonic) if rec is not None else 0
+        odo = odometry_values(snap)
+        if odo is not None and rec is not None:
+            self._safe("odometry", rec.record_odometry, *odo, t, log_time_ns=t)
+        battery = battery_values(snap)
+        if battery is not None:
+            v, i = battery.voltage_v, battery.discharge_current_a
             if not integrate_energy:
                 self._last_power = None  # a pause: the time until the next integrated sample does not count
             elif self._last_power is not None:
@@ -235,15 +280,22 @@ class FlightLog:
                 self.energy_wh += max(p0, 0.0) * max(now_monotonic - t0, 0.0) / 3600.0
             if integrate_energy:
                 self._last_power = (now_monotonic, v * i)
-            if with_battery:
-                remaining = snap.battery_remaining if snap.battery_remaining is not None else math.nan
-                self._safe("battery", rec.record_battery, v, i, min(max(remaining, 0.0), 1.0)
-                           if math.isfinite(remaining) else math.nan, t, log_time_ns=t)
+            if with_battery and rec is not None:
+                self._safe("battery", rec.record_battery, *battery, t, log_time_ns=t)
 
     def event(self, kind: str, message: str, now_monotonic: float, **values: object) -> None:
-        """An event; before :meth:`open` it waits in memory (with its own time) for the bag."""
+        """An event, live at once; before :meth:`open` it waits in memory (with its own time) for the bag."""
+        if self.live is not None:
+            self._safe("live event", self.live.event, kind, message, now_monotonic, values)
+        if self.recorder is None:
+            return
         if self._opened_at is None:
             self._pending.append((kind, message, now_monotonic, values))
+            return
+        self._bag_event(kind, message, now_monotonic, values)
+
+    def _bag_event(self, kind: str, message: str, now_monotonic: float, values: dict[str, object]) -> None:
+        if self.recorder is None:
             return
         t = self.recorder.stamp_from_monotonic(now_monotonic)
         self._safe("event", self.recorder.record_event, kind, message, values, stamp_ns=t, log_time_ns=t)

@@ -30,11 +30,15 @@ from flight.commands import CommandConfig
 from flight.metrics import energy_per_metre, path_length
 from flight.phases import FlightPhases, IllegalPhaseChangeError, Phase
 from flight.safety import Decision, SupervisorConfig, SupervisorInputs
+from gcs_plugin.camera_info import CameraFit
 from gcs_plugin.controllers import Controller, make_controller
 from gcs_plugin.errors import LinkError, PilotTookOverError, PluginError
 from gcs_plugin.flight_log import FlightLog
 from gcs_plugin.frame_checks import check_frame
 from gcs_plugin.link import LinkConfig, TelemetrySnapshot, VehicleLink
+from gcs_plugin.live_publisher import LivePublisher
+from gcs_plugin.live_server import LiveConfig
+from gcs_plugin.network_files import check_options, depth_torch_option, exported_depth, require_torch
 from gcs_plugin.pipeline import CommandGate, DecisionLoop, DecisionRecord, DepthFn, Perception
 from gcs_plugin.status_line import FpsMeter, StatusFields
 from gcs_plugin.supervision import SupervisorThread
@@ -79,9 +83,16 @@ class FlyConfig:
     backend: str = DEFAULT_BACKEND
     """Runtime of both networks: ``onnxruntime`` (depth ~1.5-3x, the controller's step ~2x torch at batch 1
     on 2 cores, the same float32 arithmetic) or ``torch``; ``int8`` keeps the controller in torch."""
+    models: Path | None = None
+    """Exported networks (a folder from ``uav-oa export onnx``) both networks fly from with ONNX Runtime alone;
+    None: the shipped exports. ``checkpoint``, ``depth_checkpoint``, ``int8`` and ``backend = "torch"`` load
+    ``.pt`` files with PyTorch instead (:mod:`gcs_plugin.network_files`)."""
     duration_s: float = 60.0
     """Avoidance time before landing."""
     camera: CameraModel = field(default_factory=CameraModel)
+    camera_fit: CameraFit | None = None
+    """A calibrated camera (``--camera-info``) whose frames are remapped to ``camera``; None: the frames are
+    centre-cropped to it (a camera of the model's field of view)."""
     commands: CommandConfig = field(default_factory=CommandConfig)
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
     ready_timeout_s: float = 60.0
@@ -103,6 +114,8 @@ class FlyConfig:
     """Where the flight's ROS 2 bag (MCAP) is written, created once the vehicle is connected; None: no bag."""
     record: str = "full"
     """What the bag keeps of the images: a :data:`gcs_plugin.flight_log.RECORD_PROFILES` name."""
+    live: LiveConfig | None = None
+    """``--live``: a Foxglove WebSocket server showing the bag's topics as they happen; None: none."""
 
 
 @dataclass
@@ -243,12 +256,18 @@ def _collision_text() -> str:
     return COLLISION_TEXT
 
 
-def make_depth_fn(config: FlyConfig) -> DepthFn | None:
-    """The depth function for ``depth_source`` (None: the frames already are true depth)."""
+def make_depth_fn(config: FlyConfig, threads: int | None = None) -> DepthFn | None:
+    """The depth function for ``depth_source`` (None: the frames already are true depth): the exported network
+    unless a ``.pt`` is asked for (:mod:`gcs_plugin.network_files`); ``threads``: its session's (default: the CPUs)."""
     if config.depth_source == "true":
         return None
     if config.depth_source != "predicted":
         raise PluginError(f"depth source must be 'predicted' or 'true', got {config.depth_source!r}")
+    check_options(config.models, config.backend)
+    option = depth_torch_option(config.depth_checkpoint, config.backend)
+    if option is None:
+        return exported_depth(config.models, config.camera, threads).predict
+    require_torch(option)
     # deferred: the depth network loads torch, 1.4 s of start-up a true-depth flight never needs (measured 2026-12-20)
     try:
         from models.depth.estimator import DepthEstimator
@@ -256,7 +275,8 @@ def make_depth_fn(config: FlyConfig) -> DepthFn | None:
     except ImportError as err:
         raise PluginError(f"predicted depth needs the depth network (models.depth): {err}") from err
     try:
-        estimator = DepthEstimator.load(config.depth_checkpoint, camera=config.camera, backend=config.backend)
+        estimator = DepthEstimator.load(config.depth_checkpoint, camera=config.camera, threads=threads,
+                                        backend=config.backend)
     except (OnnxRuntimeError, ValueError) as err:
         raise PluginError(f"depth network: {err}") from err
     fn: DepthFn = estimator.predict
@@ -300,7 +320,9 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
     """Fly once; every exit path leaves the vehicle landed (or landing) and the threads stopped."""
     hk = hooks or FlightHooks()
     summary = FlightSummary()
-    flight_log = FlightLog(config.bag, profile=config.record) if config.bag is not None else None
+    live = LivePublisher(config.live) if config.live is not None else None
+    flight_log = (FlightLog(config.bag, profile=config.record, live=live)
+                  if config.bag is not None or live is not None else None)
     feed = _LiveFeed(hk.on_progress)
 
     def status(msg: str) -> None:
@@ -311,7 +333,8 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
             hk.on_status(msg)
         feed.push()
 
-    controller: Controller = make_controller(config.policy, config.checkpoint, config.seed, config.int8, config.backend)
+    controller: Controller = make_controller(config.policy, config.checkpoint, config.seed, config.int8, config.backend,
+                                             config.models)
     depth_fn = make_depth_fn(config)
     source_url = config.depth_url if config.depth_source == "true" else config.video_url
     source = FrameSource(source_url, open_timeout_s=config.video_open_timeout_s).start()
@@ -320,14 +343,19 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
     fault: list[str] = []
     t_start = time.monotonic()
     try:
+        if live is not None:  # listens now: a port in use is an error before anything connects
+            live.start()
         status(f"video: waiting for the first frame from {source_url}")
         try:
             first = await asyncio.to_thread(source.wait_next, None, config.video_open_timeout_s)
         except Exception as err:
             raise PluginError(f"no frame from {source_url} within {config.video_open_timeout_s:g} s: {err}") from err
         check_frame(first, config.camera, source_url, depth=depth_fn is None)
+        if config.camera_fit is not None:
+            config.camera_fit.check_frame(first.image, source_url)
         try:  # the whole perception path once, before anything flies (and the depth network warmed up)
-            await asyncio.to_thread(Perception(source, config.camera, depth_fn).process, first)
+            await asyncio.to_thread(Perception(source, config.camera, depth_fn, frame_map=config.camera_fit).process,
+                                    first)
         except Exception as err:
             raise PluginError(f"video {source_url}: the first frame does not go through depth and observation: "
                               f"{err}") from err
@@ -336,7 +364,8 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
             feed.link = link
             if flight_log is not None:  # the bag appears with a vehicle: a flight that never connected leaves none
                 flight_log.open()
-                summary.bag, summary.record = str(config.bag), config.record
+                if config.bag is not None:
+                    summary.bag, summary.record = str(config.bag), config.record
 
             def on_text(text: str) -> None:
                 nonlocal collisions
@@ -418,7 +447,7 @@ async def _fly_from_arming(link: VehicleLink, config: FlyConfig, hk: FlightHooks
                    f"(asked {target:g} m); the altitude hold climbs the rest in offboard")
         home = link.snapshot.position_ned
         gate = CommandGate(link.send_velocity, max_frame_age_s=config.supervisor.stale_frame_s)
-        perception = Perception(source, config.camera, depth_fn,
+        perception = Perception(source, config.camera, depth_fn, frame_map=config.camera_fit,
                                 on_result=None if flight_log is None else flight_log.perceived).start()
         decisions = DecisionLoop(perception, controller, gate, lambda: link.snapshot.altitude_m, config.commands,
                                  on_decision=_fan_out(None if flight_log is None else flight_log.decision,
@@ -463,6 +492,7 @@ async def _fly_from_arming(link: VehicleLink, config: FlyConfig, hk: FlightHooks
         def on_transition(tr: Any) -> None:
             summary.transitions.append(f"{tr.previous.value}->{tr.decision.value}: {tr.reason}")
             if flight_log is not None:
+                flight_log.supervisor_state(tr.decision.value, tr.time)
                 kind = "state" if tr.decision is Decision.FLY else "failsafe"
                 flight_log.event(kind, f"{tr.previous.value} -> {tr.decision.value}: {tr.reason}", tr.time,
                                  decision=tr.decision.value)
@@ -493,6 +523,8 @@ async def _fly_from_arming(link: VehicleLink, config: FlyConfig, hk: FlightHooks
         while (time.monotonic() - flight_start < config.duration_s and not supervisor.latched.is_set()
                and not link.pilot_has_it):
             positions.append(link.snapshot.position_ned)
+            if flight_log is not None:  # at each change (on_transition) and once a second
+                flight_log.supervisor_state(supervisor.decision.value, time.monotonic())
             feed.push()
             await asyncio.sleep(0.1)
         summary.end_reason = supervisor.supervisor.reason if supervisor.latched.is_set() else "duration"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import configparser
 import re
 from pathlib import Path
 
@@ -38,22 +39,43 @@ def _install_lines() -> list[tuple[str, str]]:
     ]
 
 
+def _torch_extras() -> set[str]:
+    """The extras of setup.cfg that list torch (the project itself does not: `pip install .` is torch-free)."""
+    cfg = configparser.ConfigParser()
+    cfg.read(ROOT / "setup.cfg")
+    extras = cfg["options.extras_require"]
+    return {name for name, reqs in extras.items() if re.search(r"^\s*torch\b", reqs, flags=re.M)}
+
+
 def _pulls_torch(line: str) -> bool:
-    """Whether a pip line installs this project (which depends on torch) or torch itself."""
+    """Whether a pip line installs torch: itself, or this project with an extra that lists it."""
+    extras = _torch_extras()
     for cmd in re.split(r"&&|;", line):
         if not re.search(r"\bpip3? install\b", cmd):
             continue
         for token in cmd.split("install", 1)[1].split():
             token = token.strip("\"'")
-            if token in (".", "uav-oa", "torch") or token.startswith((".[", "./", "-e")):
+            if re.match(r"torch\b", token):
+                return True
+            wanted = token.split("[", 1)[1].rstrip("]").split(",") if "[" in token else []
+            if any(extra.strip() in extras for extra in wanted):
                 return True
     return False
 
 
 def test_install_line_detector() -> None:
-    assert _pulls_torch("pip install .") and _pulls_torch('pip install ".[test]"')
-    assert _pulls_torch("cd x && pip install -e .") and _pulls_torch("pip install torch")
-    assert not _pulls_torch("pip install pyulog") and not _pulls_torch("echo install .")
+    assert _pulls_torch('pip install ".[test]"') and _pulls_torch('pip install "uav-oa[torch]"')
+    assert _pulls_torch("cd x && pip install -e '.[torch]'") and _pulls_torch("pip install torch")
+    assert not _pulls_torch("pip install .") and not _pulls_torch("pip install pyulog")
+    assert not _pulls_torch("echo install .")
+
+
+def test_torch_is_an_extra_and_the_test_extra_brings_it() -> None:
+    """The plain install flies the exported networks without PyTorch; training, export and the tests need it."""
+    cfg = configparser.ConfigParser()
+    cfg.read(ROOT / "setup.cfg")
+    assert not re.search(r"^\s*torch\b", cfg["options"]["install_requires"], flags=re.M)
+    assert {"torch", "test"} <= _torch_extras()
 
 
 def test_every_install_line_pins_the_cpu_torch() -> None:

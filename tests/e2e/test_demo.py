@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import queue
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -147,23 +148,43 @@ def test_demo_flies_lands_and_reports(tmp_path: Path, darqn_checkpoint: Path) ->
 def test_missing_shipped_weights_fail_before_anything_starts(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    """Exports without the policy's network, exports without a manifest and (``--backend torch``) a missing ``.pt``:
+    each one error line that says how to get the file or what to fly meanwhile, and nothing started."""
     import gcs_plugin.demo as demo
+    import gcs_plugin.network_files as network_files
     from gcs_plugin.cli import main
+    from models.exported.manifest import MANIFEST_NAME
+    from models.shipped import EXPORTS_DIR
 
     def no_child(*_a: object, **_k: object) -> None:
         raise AssertionError("a child process was started")
 
+    shipped = tmp_path / "shipped"
+    shutil.copytree(EXPORTS_DIR, shipped, ignore=shutil.ignore_patterns("*.pt", "*.md", "darqn.onnx"))
+    manifest = json.loads((shipped / MANIFEST_NAME).read_text())
+    del manifest["networks"]["darqn"]
+    (shipped / MANIFEST_NAME).write_text(json.dumps(manifest))
+    monkeypatch.setattr(network_files, "EXPORTS_DIR", shipped)
     monkeypatch.setattr(demo, "shipped_weights", lambda name: tmp_path / "no-weights" / f"{name}.pt")
     monkeypatch.setattr(demo, "SitlChild", no_child)
     out = tmp_path / "out"
-    rc = main(["demo", "--policy", "darqn", "--out", str(out)])
-    err = capsys.readouterr().err
-    assert rc == 2, err
-    lines = [ln for ln in err.splitlines() if ln.startswith("uav-oa: error:")]
-    assert len(lines) == 1 and "Traceback" not in err
-    for needed in (str(tmp_path / "no-weights" / "darqn.pt"), "uav-oa train control --algo darqn",
-                   "--policy straight", "--checkpoint"):
-        assert needed in lines[0], (needed, lines[0])
+    cases = {
+        (): (f"policy 'darqn' has no exported network in {shipped}", "uav-oa export onnx", "--policy straight",
+             "--checkpoint"),
+        ("--backend", "torch"): (str(tmp_path / "no-weights" / "darqn.pt"), "uav-oa train control --algo darqn",
+                                 "--policy straight", "--checkpoint"),
+    }
+    for extra, needed in cases.items():
+        rc = main(["demo", "--policy", "darqn", "--out", str(out), *extra])
+        err = capsys.readouterr().err
+        assert rc == 2, err
+        lines = [ln for ln in err.splitlines() if ln.startswith("uav-oa: error:")]
+        assert len(lines) == 1 and "Traceback" not in err
+        for text in needed:
+            assert text in lines[0], (text, lines[0])
+    monkeypatch.setattr(network_files, "EXPORTS_DIR", tmp_path / "empty")
+    assert main(["demo", "--policy", "straight", "--out", str(out)]) == 2
+    assert "no manifest.json" in capsys.readouterr().err  # the depth network flies from the exports too
     assert not out.exists(), "nothing is created before the checks pass"
 
 

@@ -15,6 +15,7 @@ import pytest
 
 from gcs_plugin.bench_pipeline import UNTRAINED, add_arguments, run
 from gcs_plugin.controllers import shipped_weights
+from models.shipped import EXPORTS_DIR
 
 
 def _positive(x: Any) -> bool:
@@ -57,6 +58,23 @@ def test_short_run_reports_the_contract(capsys: pytest.CaptureFixture[str]) -> N
     assert rtp["glass_to_command_ms"]["p50"] >= rtp["glass_to_receive_ms"]["p50"]
     expected = str(shipped_weights("darqn")) if shipped_weights("darqn").exists() else UNTRAINED
     assert r["control_weights"] == expected
+    assert r["models_dir"] is None and "in_memory" not in r
+
+
+@pytest.mark.timeout(180)
+def test_models_dir_alternates_the_exports_with_the_in_memory_path(capsys: pytest.CaptureFixture[str]) -> None:
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    args = parser.parse_args(["--frames", "12", "--warmup", "2", "--rounds", "2", "--no-rtp", "--reference-seconds",
+                              "0.3", "--models", str(EXPORTS_DIR), "--json"])
+    assert run(args) == 0
+    r = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert r["models_dir"] == str(EXPORTS_DIR) and r["rounds"] == 2 and r["frames"] == 12
+    for path in (r, r["in_memory"]):
+        assert _positive(path["latency_ms_p50"]) and path["latency_ms_p99"] >= path["latency_ms_p50"]
+        assert len(path["rounds_p50_ms"]) == 2 and all(_positive(v) for v in path["rounds_p50_ms"])
+        assert _positive(path["stages_ms"]["depth"]["p50"]) and _positive(path["stages_ms"]["control"]["p50"])
+    assert r["in_memory"]["weights"][1].endswith("depth_g.pt") and r["depth_weights"] == str(EXPORTS_DIR)
 
 
 def test_rejects_bad_options() -> None:

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-HEAVY = ("torch", "numba", "cv2", "mavsdk", "onnxruntime")
+HEAVY = ("torch", "numba", "cv2", "mavsdk", "onnxruntime", "foxglove")
 
 PROBE = """
 import contextlib, io, json, sys, time
