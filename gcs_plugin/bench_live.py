@@ -36,6 +36,7 @@ import numpy.typing as npt
 from flight.camera import CameraModel
 from flight.commands import CommandConfig
 from flight.safety import Decision as SafetyDecision
+from gcs_plugin.bench_frames import render_frames
 from gcs_plugin.controllers import make_controller
 from gcs_plugin.fly import FlyConfig, make_depth_fn
 from gcs_plugin.link import TelemetrySnapshot
@@ -45,7 +46,6 @@ from gcs_plugin.live_publisher import LivePublisher
 from gcs_plugin.live_server import LiveConfig
 from gcs_plugin.pipeline import CommandGate, DecisionLoop, Perception
 from gcs_plugin.video import Frame, FrameSource
-from sim.env import UavOAEnv
 
 KINDS = ("none", "client")
 
@@ -66,23 +66,6 @@ class BenchLiveConfig:
     checkpoint: Path | None = None
     depth_checkpoint: Path | None = None
     seed: int = 0
-
-
-def render_frames(world: str, count: int, camera: CameraModel, seed: int) -> list[npt.NDArray[np.uint8]]:
-    """``count`` camera frames of ``world`` along a random flight (people walking), at the camera's size."""
-    env = UavOAEnv(world)
-    rng = np.random.default_rng(seed)
-    frames: list[npt.NDArray[np.uint8]] = []
-    try:
-        env.reset(seed=seed)
-        while len(frames) < count:
-            frames.append(env.render_camera(camera.width, camera.height)[0])
-            _obs, _r, terminated, truncated, _info = env.step(int(rng.integers(3)))
-            if terminated or truncated:
-                env.reset()
-    finally:
-        env.close()
-    return frames
 
 
 def _ms(seconds: list[float]) -> dict[str, float | None]:

@@ -46,6 +46,7 @@ import torch
 from flight.camera import CameraModel
 from flight.commands import CommandConfig
 from flight.safety import Decision as SafetyDecision
+from gcs_plugin.bench_frames import render_frames
 from gcs_plugin.cli_options import add_bench_pipeline_arguments
 from gcs_plugin.controllers import Controller, Decision, make_controller, shipped_weights
 from gcs_plugin.fly import FlyConfig, make_depth_fn
@@ -56,7 +57,6 @@ from models.control.networks import default_config, make_network
 from models.depth.bench import measure_fps
 from models.depth.networks import build_reference_generator
 from models.shipped import DEPTH_NAME
-from sim.env import UavOAEnv
 from sim.stream.errors import StreamError
 from sim.stream.rtp import find_ffmpeg
 from sim.stream.stamped import read_timestamp, stamped_sender, stop_sender
@@ -105,23 +105,6 @@ def _summary(seconds: list[float]) -> dict[str, float | None]:
 
 
 # ---- inputs ---------------------------------------------------------------------------------------
-def render_frames(world: str, count: int, camera: CameraModel, seed: int = 0) -> list[npt.NDArray[np.uint8]]:
-    """``count`` camera frames of ``world`` along random-policy flights (people walking), at the camera's size."""
-    env = UavOAEnv(world)
-    rng = np.random.default_rng(seed)
-    frames: list[npt.NDArray[np.uint8]] = []
-    try:
-        env.reset(seed=seed)
-        while len(frames) < count:
-            frames.append(env.render_camera(camera.width, camera.height)[0])
-            _o, _r, terminated, truncated, _i = env.step(int(rng.integers(3)))
-            if terminated or truncated:
-                env.reset()
-    finally:
-        env.close()
-    return frames
-
-
 def control_for_bench(checkpoint: Path | None, scratch: Path, seed: int = 0) -> tuple[Controller, str]:
     """The DARQN controller and what weights it has: ``checkpoint``, the shipped file, or an untrained stand-in."""
     path = checkpoint if checkpoint is not None else shipped_weights("darqn")

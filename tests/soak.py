@@ -192,7 +192,8 @@ class BenchRounds:
         import torch
 
         from flight.camera import CameraModel
-        from gcs_plugin.bench_pipeline import control_for_bench, measure_in_process, render_frames
+        from gcs_plugin.bench_frames import render_frames
+        from gcs_plugin.bench_pipeline import control_for_bench, measure_in_process
         from gcs_plugin.fly import FlyConfig, make_depth_fn
 
         torch.set_num_threads(self.threads)
