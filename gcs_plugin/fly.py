@@ -43,7 +43,7 @@ from gcs_plugin.pipeline import CommandGate, DecisionLoop, DecisionRecord, Depth
 from gcs_plugin.status_line import FpsMeter, StatusFields
 from gcs_plugin.supervision import SupervisorThread
 from gcs_plugin.video import FrameSource
-from models.onnx_runtime import DEFAULT_BACKEND
+from models.onnx_runtime import DEFAULT_BACKEND, OnnxRuntimeError
 from sim.sitl.px4 import COLLISION_TEXT
 
 log = logging.getLogger(__name__)
@@ -271,7 +271,6 @@ def make_depth_fn(config: FlyConfig, threads: int | None = None) -> DepthFn | No
     # deferred: the depth network loads torch, 1.4 s of start-up a true-depth flight never needs (measured 2026-12-20)
     try:
         from models.depth.estimator import DepthEstimator
-        from models.onnx_runtime import OnnxRuntimeError
     except ImportError as err:
         raise PluginError(f"predicted depth needs the depth network (models.depth): {err}") from err
     try:

@@ -67,9 +67,9 @@ def _camera_panel(image: npt.NDArray[np.generic]) -> U8:
 
 
 def _depth_panel(depth_m: npt.NDArray[np.float32]) -> U8:
-    # deferred: sim.view (matplotlib, sim.env) costs 0.37 s of `uav-oa fly` start-up, needed only with --view
+    # deferred: matplotlib's colour maps cost 0.18 s of `uav-oa fly` start-up, needed only with --view
     # (measured 2026-12-20); the colouring of `uav-oa sim view` (turbo, 0-10 m)
-    from sim.view import depth_to_color
+    from sim.depth_color import depth_to_color
 
     panel = _fit_height(np.ascontiguousarray(depth_to_color(depth_m, MAX_DEPTH_M)), PANEL_H)
     _text(panel, f"depth (0-{MAX_DEPTH_M:g} m)", (6, 16), color=(255, 255, 255))

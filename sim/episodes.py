@@ -20,6 +20,8 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any, NamedTuple, Protocol
 
+from tqdm import tqdm
+
 EPISODE_SEED_STRIDE = 1_000_000
 """Room for this many episodes per base seed before two base seeds' episode seeds would meet."""
 
@@ -127,8 +129,6 @@ def fly_episodes(
 ) -> list[EpisodeResult]:
     """Fly episodes ``0 .. episodes-1`` of base ``seed`` (:func:`evaluation_episode_seed`) to their end; when
     ``on_step`` stops an episode, that episode (``stopped``) is the last result."""
-    from tqdm import tqdm
-
     results = []
     for i in tqdm(range(episodes), desc=label, file=sys.stderr, leave=False, disable=not progress):
         results.append(fly_episode(env, policy, evaluation_episode_seed(seed, i), on_step))

@@ -21,6 +21,7 @@ import numpy as np
 
 from flight.actions import Action
 from flight.policy import make_baseline
+from sim.depth_color import depth_to_color
 from sim.env import UavOAEnv
 
 matplotlib.use("Agg")
@@ -149,14 +150,6 @@ def draw_map(world: Any, flight: Flight | None, path: Path, crowd_positions: np.
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
-
-
-def depth_to_color(depth: np.ndarray, max_depth: float = 10.0) -> np.ndarray:
-    """Metric depth -> uint8 RGB (near = dark red/blue... jet-like via matplotlib's turbo)."""
-    d = np.where(np.isfinite(depth), depth, max_depth)
-    norm = np.clip(d / max_depth, 0.0, 1.0)
-    rgba = matplotlib.colormaps["turbo"](norm)
-    return (rgba[..., :3] * 255).astype(np.uint8)
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,6 @@ Pluggable parts:
 from __future__ import annotations
 
 import bisect
-import importlib
 import sys
 import time
 from collections.abc import Callable, Iterable
@@ -32,6 +31,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
+from tqdm import tqdm
 
 from bags.images import decode_image, stamp_ns
 from bags.reader import Bag
@@ -235,8 +235,6 @@ def replay(
 
 
 def _progress(total: int, enabled: bool) -> Any:
-    from tqdm import tqdm
-
     return tqdm(total=total, desc="replay", unit="decision", disable=not enabled, file=sys.stderr, leave=False)
 
 
@@ -271,13 +269,14 @@ def load_depth_fn(checkpoint: Path | None = None) -> DepthFn:
     else ``from_checkpoint`` or the constructor) and called through ``predict_image(rgb)`` (any frame size:
     other stacks' cameras too), else ``predict(rgb)`` or ``__call__``.
     """
+    # deferred: the depth network loads torch, 1.7 s that `analyze --depth recorded` never needs (measured 2026-12-20)
     try:
-        module = importlib.import_module("models.depth.estimator")
-        cls = module.DepthEstimator
-    except (ImportError, AttributeError) as err:
+        from models.depth.estimator import DepthEstimator
+    except ImportError as err:
         raise AnalysisError(
             f"the depth network is not available ({err}); use --depth recorded for bags with a depth topic"
         ) from err
+    cls: Any = DepthEstimator
     try:
         factory = getattr(cls, "load", None) or getattr(cls, "from_checkpoint", None)
         if factory is not None:

@@ -11,8 +11,8 @@
 * :mod:`~models.control.memory_task`: the cue-junction POMDP that proves the memory works;
 * :mod:`~models.control.bench`: :func:`bench_control`.
 
-The trainer, the memory task and the bench import the simulator or matplotlib lazily, so importing this
-package costs only torch.
+The trainer, the memory task and the bench (which need the simulator or matplotlib) are not imported here,
+so importing this package costs only torch.
 """
 
 from models.control.attention import TemporalAttention, masked_softmax, temporal_attention

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 
 class JsonlLog:
@@ -56,7 +57,7 @@ def plot_learning_curves(runs: Path | Sequence[Path], out: Path, smooth: int = 2
     import matplotlib  # deferred: 0.34 s of `uav-oa control pick-seed`, which plots nothing (measured 2026-12-20)
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred with matplotlib, after its use("Agg")
 
     logs = sorted(runs.rglob("log.jsonl")) if isinstance(runs, Path) else [Path(r) / "log.jsonl" for r in runs]
     fig, ax = plt.subplots(figsize=(8, 5))
@@ -91,8 +92,6 @@ def plot_learning_curves(runs: Path | Sequence[Path], out: Path, smooth: int = 2
 @contextlib.contextmanager
 def progress_bar(total: int, initial: int, desc: str, enabled: bool = True) -> Iterator[Any]:
     """A tqdm bar of env steps on stderr (closed however the run ends, so the terminal is left clean)."""
-    from tqdm import tqdm
-
     bar = tqdm(total=total, initial=initial, file=sys.stderr, disable=not enabled, desc=desc, unit="step",
                dynamic_ncols=True)
     try:

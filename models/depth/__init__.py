@@ -5,11 +5,12 @@ scaling), :mod:`~models.depth.losses` (cGAN + lambda L1), :mod:`~models.depth.me
 RMSE, delta on valid pixels), :mod:`~models.depth.augment` (the paper's offline augmentation),
 :mod:`~models.depth.dataset` (the RGB-D pairs' on-disk format), :mod:`~models.depth.views` (viewpoints
 in the simulated worlds and their rendered views), :mod:`~models.depth.export` (``uav-oa dataset depth``),
-:mod:`~models.depth.train` (training, fine-tuning, exact resume), :mod:`~models.depth.evaluate`
-(the paper's table), :mod:`~models.depth.estimator` (:class:`DepthEstimator`),
-:mod:`~models.depth.predict` (image files -> PNGs), :mod:`~models.depth.bench` (FPS vs the
-paper-size net), :mod:`~models.depth.control_eval` (the controller on predicted depth),
-:mod:`~models.depth.cli` (the command-line parsers).
+:mod:`~models.depth.train` (training, fine-tuning, exact resume), :mod:`~models.depth.scoring` (a
+generator's losses, metrics and sample grid on a split), :mod:`~models.depth.training_log` (the training
+losses a run's log gives), :mod:`~models.depth.evaluate` (the paper's table),
+:mod:`~models.depth.estimator` (:class:`DepthEstimator`), :mod:`~models.depth.predict` (image files ->
+PNGs), :mod:`~models.depth.bench` (FPS vs the paper-size net), :mod:`~models.depth.control_eval` (the
+controller on predicted depth), :mod:`~models.depth.cli` (the command-line parsers).
 
 Importing this package does not import torch; the names below load their module on first use.
 """

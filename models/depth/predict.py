@@ -28,7 +28,7 @@ from models.depth.errors import DepthInputError
 from models.depth.estimator import DepthEstimator
 from models.depth.real.camera import Intrinsics
 from models.depth.real.mapping import embed_image, unembed_depth
-from sim.view import depth_to_color
+from sim.depth_color import depth_to_color
 
 
 def read_rgb(path: str | os.PathLike[str]) -> np.ndarray:

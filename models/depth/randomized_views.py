@@ -37,8 +37,15 @@ from models.depth.h264 import h264_frames
 from models.depth.randomize import RandomizeConfig, camera_row, intrinsic_rays, pair_draws, pair_rngs
 from models.depth.real.camera import Intrinsics
 from models.depth.real.mapping import embed_image, embed_nearest
+from models.depth.real.report import label_panel
 from models.depth.views import View, ViewpointConfig, view_plans
-from sim.surfaces import NONE
+from sim.appearance import shade
+from sim.depth_color import depth_to_color
+from sim.raycast import hit_buffers, render_depth_hits
+from sim.simworld import SimulatedWorld
+from sim.surfaces import NONE, static_surfaces, surface_labels
+from sim.world_io import load_world
+from sim.worlds.catalog import world_path
 
 U8 = npt.NDArray[np.uint8]
 F32 = npt.NDArray[np.float32]
@@ -126,13 +133,6 @@ def randomized_views(
     augmentation draws are consumed and ignored, so a split of the same name has the same viewpoints);
     ``seed, split, world_index`` and the view's index seed everything else; ``flip`` allows flips.
     """
-    from sim.appearance import shade
-    from sim.raycast import hit_buffers, render_depth_hits
-    from sim.simworld import SimulatedWorld
-    from sim.surfaces import static_surfaces, surface_labels
-    from sim.world_io import load_world
-    from sim.worlds.catalog import world_path
-
     vcfg = viewpoints or ViewpointConfig()
     world = load_world(world_path(world_name))
     cr = cfg.camera
@@ -176,9 +176,6 @@ def sample_sheet(rgb: U8, depth_m: F32, valid: npt.NDArray[np.bool_], hfov_deg: 
                  columns: int = 8, max_m: float = 10.0) -> U8:
     """Pairs ``(N, S, S, 3)`` / ``(N, S, S)`` as a sheet: each RGB above its true depth (turbo to ``max_m``;
     black where the camera did not see), labelled with its field of view, ``columns`` pairs a row."""
-    from models.depth.real.report import label_panel
-    from sim.view import depth_to_color
-
     cells = []
     for i in range(len(rgb)):
         d = depth_to_color(np.where(np.isfinite(depth_m[i]), depth_m[i], max_m).astype(np.float32), max_m)

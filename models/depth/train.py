@@ -16,7 +16,7 @@ Run folder (``runs/depth/`` by default, or ``runs/depth-ft/`` for fine-tuning):
 * ``log.jsonl``: one JSON object per line -- ``{"event": "train", "step", "elapsed_s", "g_l1",
   "g_gan", "d_loss", "samples_per_s"}`` every ``log_every`` steps (running means since the last
   line; ``g_l1`` in the generator's normalised (-1, 1) space) and ``{"event": "eval", "step", ...}``
-  with the validation metrics of :func:`models.depth.evaluate.evaluate_generator` at each checkpoint;
+  with the validation metrics of :func:`models.depth.scoring.evaluate_generator` at each checkpoint;
 * ``samples/step-NNNNNNN.png`` and ``samples/latest.png``: validation views, RGB | predicted | true.
 
 Budget: ``budget_s`` is the total training time of the run across all its sessions (stored in the
@@ -61,6 +61,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any, NamedTuple
 
+import cv2
 import numpy as np
 import torch
 from tqdm import tqdm
@@ -70,11 +71,12 @@ from models.depth.checkpoint import (
     VERSION,
     config_from_dict,
     config_to_dict,
+    generator_checkpoint,
     generator_from_checkpoint,
     load_checkpoint,
     save_atomic,
 )
-from models.depth.dataset import TEST_WORLDS, DepthSplit, depth_mm_to_m, load_split, spread_indices
+from models.depth.dataset import TEST_WORLDS, DepthSplit, depth_mm_to_m, load_split, read_manifest, spread_indices
 from models.depth.errors import DepthCheckpointError, DepthDatasetError
 from models.depth.losses import discriminator_loss, generator_loss, near_pixel_weights
 from models.depth.networks import (
@@ -86,6 +88,8 @@ from models.depth.networks import (
     normalize_rgb,
 )
 from models.depth.real.training_pairs import real_parts
+from models.depth.scoring import evaluate_generator, sample_grid
+from models.depth.training_log import training_losses
 
 log = logging.getLogger(__name__)
 
@@ -295,8 +299,6 @@ def train(
     resume: bool = True,
 ) -> TrainResult:
     """Train (or resume) a run; see the module docstring. Returns where it stopped."""
-    from models.depth.evaluate import evaluate_generator, sample_grid
-
     run = Path(cfg.run_dir)
     run.mkdir(parents=True, exist_ok=True)
     last_path, best_path, log_path = run / "last.pt", run / "best.pt", run / "log.jsonl"
@@ -365,8 +367,6 @@ def train(
         _log(log_path, record)
         grid = sample_grid(gen, val_set, grid_idx)
         (run / "samples").mkdir(exist_ok=True)
-        import cv2
-
         for name in (f"step-{step:07d}.png", "latest.png"):
             cv2.imwrite(str(run / "samples" / name), cv2.cvtColor(grid, cv2.COLOR_RGB2BGR))
         improved = not best or val["delta1"] > best.get("delta1", -math.inf)
@@ -457,16 +457,6 @@ def train(
     return TrainResult(run, step, elapsed, last_path, best_path if best_path.exists() else None, val)
 
 
-def training_losses(history: list[dict[str, Any]], last_fraction: float = 0.1) -> dict[str, float]:
-    """Mean training L1 (normalised) and cGAN (D) loss over the last ``last_fraction`` of the logged steps."""
-    rows = [h for h in history if h.get("event") == "train"]
-    if not rows:
-        return {"l1": math.nan, "cgan": math.nan}
-    k = max(1, int(len(rows) * last_fraction))
-    tail = rows[-k:]
-    return {"l1": float(np.mean([r["g_l1"] for r in tail])), "cgan": float(np.mean([r["d_loss"] for r in tail]))}
-
-
 def ship_generator(
     source: str | Path, dest: str | Path = "models/weights/depth_g.pt", half: bool = True,
     command: str | None = None,
@@ -476,8 +466,6 @@ def ship_generator(
     ``meta`` records the training command, seed, steps, training time, data, the training losses and
     the last validation metrics of the source checkpoint.
     """
-    from models.depth.checkpoint import generator_checkpoint
-
     src = load_checkpoint(source, kinds=("train",))
     gen = generator_from_checkpoint(src, str(source))
     tcfg = src["train_config"]
@@ -508,8 +496,6 @@ def ship_generator(
 
 def _data_summary(tcfg: dict[str, Any]) -> dict[str, Any] | None:
     """Count, seed and worlds of the training split (None when its folder is not here)."""
-    from models.depth.dataset import read_manifest
-
     try:
         m = read_manifest(Path(str(tcfg.get("data_dir"))) / str(tcfg.get("train_split")))
     except DepthDatasetError:

@@ -15,7 +15,7 @@ import itertools
 import json
 import math
 import sys
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -122,8 +122,6 @@ def summarise(views: list[WallView], period_factors: tuple[float, ...] = ()) -> 
 
 def scaled_walls(world: Any, factor: float) -> Any:
     """``world`` with the texture period of every enclosure wall (``kind == "wall"``) times ``factor``."""
-    from dataclasses import replace
-
     boxes = tuple(replace(b, material=replace(b.material, scale_m=b.material.scale_m * factor)) if b.kind == "wall"
                   else b for b in world.boxes)
     return replace(world, boxes=boxes)

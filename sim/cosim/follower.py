@@ -16,6 +16,8 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
+from pymavlink import mavutil
+
 from flight.frames import Quaternion, euler_from_quaternion
 from sim.errors import SimError
 
@@ -84,8 +86,6 @@ class PoseFollower:
 
     # ---- life cycle ----------------------------------------------------------------------------
     def start(self) -> PoseFollower:
-        from pymavlink import mavutil
-
         try:
             self._conn = mavutil.mavlink_connection(self.url, source_system=SYSTEM_ID, source_component=1,
                                                     dialect="common", autoreconnect=True)

@@ -16,6 +16,7 @@ from typing import Any
 
 import cv2
 import numpy as np
+from ruamel.yaml import YAML, YAMLError
 
 from models.depth.errors import DepthInputError
 from models.depth.real.camera import Intrinsics, parse_intrinsics
@@ -97,8 +98,6 @@ def load_calib(path: str | Path) -> Intrinsics:
             return _opencv(p)
         except cv2.error as err:
             raise DepthInputError(f"{p}: not an OpenCV calibration file: {_one_line(err)}") from err
-    from ruamel.yaml import YAML, YAMLError
-
     try:
         doc = YAML(typ="safe", pure=True).load(text)
     except YAMLError as err:

@@ -11,6 +11,7 @@ import numpy as np
 import numpy.typing as npt
 
 from models.depth.real.protocol import PREDICTORS
+from sim.depth_color import depth_to_color
 
 U8 = npt.NDArray[np.uint8]
 PANEL_HEIGHT = 240
@@ -54,8 +55,6 @@ def colour_scale_m(true_m: np.ndarray) -> float:
 
 
 def _colour(depth_m: np.ndarray, max_m: float) -> U8:
-    from sim.view import depth_to_color
-
     img = depth_to_color(np.asarray(depth_m, np.float32), max_m)
     img[~np.isfinite(depth_m)] = 0  # masked or unseen: black, not far
     return img
