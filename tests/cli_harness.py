@@ -163,6 +163,22 @@ def fly_true_depth(api_port: int, video_port: int, duration_s: float, bag: Path 
                "--policy", "straight", "--duration", f"{duration_s:g}", bag=bag)
 
 
+def refused_with_one_error(args: tuple[str, ...], message: str, timeout_s: float = 60.0) -> tuple[str, str]:
+    """Run ``uav-oa ARGS`` to its end and check the refusal a user must see: exit 2, exactly one ``uav-oa: error:``
+    line matching ``message``, no traceback. Returns (that line, the whole stderr)."""
+    proc = Cli(*args)
+    try:
+        rc = proc.finish(timeout_s=timeout_s)
+    finally:
+        proc.kill()
+    err = proc.stderr
+    assert rc == 2, proc.describe()
+    error_lines = [line for line in err.splitlines() if line.startswith("uav-oa: error: ")]
+    assert len(error_lines) == 1 and re.search(message, error_lines[0]), proc.describe()
+    assert "Traceback" not in err, proc.describe()
+    return error_lines[0], err
+
+
 def summary_of(proc: Cli) -> dict[str, Any]:
     """The ``--json`` summary: the last stdout line, one JSON object."""
     lines = proc.stdout.strip().splitlines()

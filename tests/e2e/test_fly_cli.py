@@ -31,6 +31,7 @@ from cli_harness import (
     index_of,
     is_zero,
     read_bag,
+    refused_with_one_error,
     sitl,
     sitl_events,
     summary_of,
@@ -251,16 +252,7 @@ def test_bad_input_is_a_clear_error_before_take_off(case: str, small_camera_sitl
     if "--video" not in args and "--depth-source" not in args:
         args += ("--video", f"jpeg+udp://127.0.0.1:{jpeg}")
     t0 = time.monotonic()
-    pilot = Cli("fly", "--url", f"udpin://0.0.0.0:{api}", *args, "--duration", "5")
-    try:
-        rc = pilot.finish(timeout_s=60.0)
-    finally:
-        pilot.kill()
-    err = pilot.stderr
-    assert rc == 2, pilot.describe()
-    error_lines = [line for line in err.splitlines() if line.startswith("uav-oa: error: ")]
-    assert len(error_lines) == 1 and re.search(message, error_lines[0]), pilot.describe()
-    assert "Traceback" not in err
+    _line, err = refused_with_one_error(("fly", "--url", f"udpin://0.0.0.0:{api}", *args, "--duration", "5"), message)
     assert time.monotonic() - t0 < 40.0
     # never armed: the plugin did not get as far, and the vehicle says so
     assert "armed; taking off" not in err and "arming" not in err

@@ -8,14 +8,13 @@ Real processes over loopback on free ports, as tests/e2e/test_fly_cli.py runs th
 from __future__ import annotations
 
 import json
-import re
 import shutil
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
-from cli_harness import FLY_UP_S, Cli, fly, index_of, sitl, sitl_events, summary_of
+from cli_harness import FLY_UP_S, Cli, fly, index_of, refused_with_one_error, sitl, sitl_events, summary_of
 from conftest import free_udp_ports
 
 from models.exported.manifest import MANIFEST_NAME
@@ -65,17 +64,10 @@ def test_spoiled_exports_stop_the_plugin_before_take_off(case: str, camera_sitl:
     spoil, message = SPOILED[case]
     spoil(folder)
     events_before = len(sitl_events(vehicle))
-    pilot = Cli("fly", "--url", f"udpin://0.0.0.0:{api}", "--video", f"jpeg+udp://127.0.0.1:{jpeg}",
-                "--models", str(folder), "--duration", "5", "--no-bag")
-    try:
-        rc = pilot.finish(timeout_s=60.0)
-    finally:
-        pilot.kill()
-    err = pilot.stderr
-    assert rc == 2, pilot.describe()
-    error_lines = [line for line in err.splitlines() if line.startswith("uav-oa: error: ")]
-    assert len(error_lines) == 1 and re.search(message, error_lines[0]), pilot.describe()
-    assert f"--models {folder}" in error_lines[0] and "Traceback" not in err
+    line, err = refused_with_one_error(("fly", "--url", f"udpin://0.0.0.0:{api}", "--video",
+                                        f"jpeg+udp://127.0.0.1:{jpeg}", "--models", str(folder), "--duration", "5",
+                                        "--no-bag"), message)
+    assert f"--models {folder}" in line
     assert "armed; taking off" not in err and "arming" not in err
     assert "video: waiting" not in err and "connecting" not in err.lower(), "the check runs before the video and link"
     time.sleep(1.0)  # anything the plugin had sent would be echoed by now
