@@ -441,13 +441,9 @@ def _dispatch(args: argparse.Namespace) -> int:
     if args.command == "eval":
         from models.evaluation.run import EvalConfig
         from models.evaluation.run import main as eval_main
+        from models.named_paths import parse_named_paths
 
-        checkpoints = {}
-        for item in args.checkpoint:
-            name, sep, path = item.partition("=")
-            if not sep or not path:
-                raise ValueError(f"--checkpoint takes NAME=PATH, got {item!r}")
-            checkpoints[name] = Path(path)
+        checkpoints = parse_named_paths(args.checkpoint)
         if args.depth_checkpoint is not None and not args.predicted_depth:
             raise ValueError("--depth-checkpoint needs --predicted-depth (only then does a depth network fly)")
         ecfg = EvalConfig(policies=tuple(args.policy), worlds=tuple(args.world),

@@ -60,6 +60,7 @@ from models.exported.manifest import (
     write_manifest,
 )
 from models.exported.runtime import ExportedDepth, ExportedPolicy
+from models.named_paths import parse_named_paths
 from models.onnx_runtime import OPSET
 from models.shipped import DEPTH_NAME, shipped_weights
 
@@ -313,12 +314,7 @@ def export_onnx(out: Path, policies: tuple[str, ...] = NETWORK_POLICIES, checkpo
 
 def main(args: argparse.Namespace) -> int:
     """Entry point of ``uav-oa export onnx``."""
-    checkpoints = {}
-    for item in args.checkpoint:
-        name, sep, path = item.partition("=")
-        if not sep or not path:
-            raise ValueError(f"--checkpoint takes NAME=PATH, got {item!r}")
-        checkpoints[name] = Path(path)
+    checkpoints = parse_named_paths(args.checkpoint)
     t0 = time.perf_counter()
     manifest = export_onnx(args.out, tuple(args.policy), checkpoints, args.depth_checkpoint)
     result = {"out": str(args.out), "manifest": str(manifest.path), "elapsed_s": round(time.perf_counter() - t0, 1),
