@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
 
+import lz4.frame
 from rosbags.rosbag1 import Writer
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -73,7 +74,7 @@ def _decompress(data: bytes, compression: str, size: int) -> bytes:
             zstd = importlib.import_module("backports.zstd")
         out = zstd.decompress(data)
     elif compression == "lz4":
-        out = importlib.import_module("lz4.frame").decompress(data)
+        out = lz4.frame.decompress(data)
     elif compression == "bz2":
         out = bz2.decompress(data)
     else:
@@ -92,7 +93,7 @@ def _partial_decompress(data: bytes, compression: str) -> bytes:
         if compression == "bz2":
             dec: Any = bz2.BZ2Decompressor()
         elif compression == "lz4":
-            dec = importlib.import_module("lz4.frame").LZ4FrameDecompressor()
+            dec = lz4.frame.LZ4FrameDecompressor()
         else:
             return b""
         step = 4096  # in small pieces, so the output before the damage survives the error

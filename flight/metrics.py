@@ -51,6 +51,22 @@ def path_length(positions: npt.ArrayLike) -> float:
     return float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1)))
 
 
+def flown_distance(times_s: npt.ArrayLike, positions: npt.ArrayLike, max_speed_m_s: float) -> float:
+    """Horizontal length (m) of a path sampled at ``times_s``, leaving out any step faster than ``max_speed_m_s``:
+    such a step is a jump of the reported position (a simulated respawn, an estimator reset), not flight."""
+    t = np.asarray(times_s, dtype=np.float64)
+    xy = np.asarray(positions, dtype=np.float64)
+    if xy.ndim != 2 or xy.shape[0] < 2 or t.shape != (xy.shape[0],):
+        return 0.0
+    keep = np.all(np.isfinite(xy[:, :2]), axis=1) & np.isfinite(t)
+    t, xy = t[keep], xy[keep, :2]
+    if xy.shape[0] < 2:
+        return 0.0
+    steps = np.linalg.norm(np.diff(xy, axis=0), axis=1)
+    dt = np.maximum(np.diff(t), 1e-3)
+    return float(np.sum(steps[steps / dt <= max_speed_m_s]))
+
+
 def energy_per_metre(energy_wh: float | None, distance_m: float) -> float | None:
     """Wh/m, or None when nothing was flown (or energy is unknown)."""
     if energy_wh is None or not math.isfinite(energy_wh) or distance_m <= 1e-6:

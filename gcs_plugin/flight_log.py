@@ -58,7 +58,7 @@ RECORD_PROFILES: dict[str, RecordProfile] = {
     "light": RecordProfile("decisions", 1.0, "16UC1"),
     "no-images": RecordProfile("none", None),
 }
-"""``uav-oa fly --record``'s choices (:data:`gcs_plugin.cli_options.RECORD_CHOICES` lists the same names)."""
+"""``uav-oa fly --record``'s choices (:data:`uav_oa.cli_options.RECORD_CHOICES` lists the same names)."""
 
 
 def folder_bytes(path: Path) -> int:

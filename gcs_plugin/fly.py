@@ -5,6 +5,10 @@ needs -> set the take-off altitude -> arm (retried every ``arm_retry_s`` until `
 -> take off to the avoidance altitude -> stream zero setpoints (> 0.5 s) -> start offboard ->
 avoid -> on any stop: zero velocity, stop offboard (Hold), land, wait for disarm. ``finally``
 makes the vehicle safe on every exception, and the supervisor thread can land it on its own.
+
+The steps live apart: :mod:`gcs_plugin.launch_steps` (parameters, arming, take-off, mode waits),
+:mod:`gcs_plugin.flight_end` (the landing or the pilot's), :mod:`gcs_plugin.flight_listeners` (phases, status,
+decision listeners) and :mod:`gcs_plugin.operator_stop` (signals, the stop file).
 """
 
 from __future__ import annotations
@@ -12,8 +16,6 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
-import os
-import signal
 import threading
 import time
 from collections.abc import Callable
@@ -27,20 +29,23 @@ from flight.actions import VelocityCommand
 from flight.authority import Authority
 from flight.camera import CameraModel
 from flight.commands import CommandConfig
-from flight.metrics import energy_per_metre, path_length
-from flight.phases import FlightPhases, IllegalPhaseChangeError, Phase
+from flight.metrics import energy_per_metre, flown_distance
+from flight.phases import Phase
 from flight.safety import Decision, SupervisorConfig, SupervisorInputs
 from gcs_plugin.camera_info import CameraFit
 from gcs_plugin.controllers import Controller, make_controller
-from gcs_plugin.errors import LinkError, PilotTookOverError, PluginError
+from gcs_plugin.errors import PilotTookOverError, PluginError
+from gcs_plugin.flight_end import make_safe, record_until_disarm
+from gcs_plugin.flight_listeners import LiveFeed, fan_out
 from gcs_plugin.flight_log import FlightLog
 from gcs_plugin.frame_checks import check_frame
+from gcs_plugin.launch_steps import arm_with_retries, check_parameters, takeoff_done, wait_for_mode
 from gcs_plugin.link import LinkConfig, TelemetrySnapshot, VehicleLink
 from gcs_plugin.live_publisher import LivePublisher
 from gcs_plugin.live_server import LiveConfig
 from gcs_plugin.network_files import check_options, depth_torch_option, exported_depth, require_torch
 from gcs_plugin.pipeline import CommandGate, DecisionLoop, DecisionRecord, DepthFn, Perception
-from gcs_plugin.status_line import FpsMeter, StatusFields
+from gcs_plugin.status_line import StatusFields
 from gcs_plugin.supervision import SupervisorThread
 from gcs_plugin.video import FrameSource
 from models.onnx_runtime import DEFAULT_BACKEND, OnnxRuntimeError
@@ -50,14 +55,9 @@ log = logging.getLogger(__name__)
 
 PILOT_TOOK_OVER = "pilot took over"
 """``end_reason`` when the mode left OFFBOARD other than by the plugin's command (a contract)."""
-
-REQUIRED_PARAMS: dict[str, tuple[str, Callable[[float], bool]]] = {
-    "COM_RCL_EXCEPT": ("bit 2 (offboard) set, so offboard flies without RC", lambda v: int(v) & 4 != 0),
-    "COM_OF_LOSS_T": ("<= 1.0 s, so a dead ground station is noticed fast", lambda v: 0 < v <= 1.0),
-    "COM_OBL_RC_ACT": ("a hold or land action (5 Hold, 4 Land) on offboard loss", lambda v: int(v) in (4, 5)),
-    "NAV_DLL_ACT": ("a data-link-loss action (not 0 = disabled)", lambda v: int(v) != 0),
-}
-"""PX4 parameters a real flight needs, what they should be, and the check."""
+POSITION_JUMP_M_S = 10.0
+"""The plugin commands at most 1 m/s forward; a step of the reported position faster than this is a jump (a SITL
+respawn, an EKF reset), left out of the flown distance."""
 
 
 @dataclass(frozen=True)
@@ -177,81 +177,6 @@ class FlightRun:
         self.supervisor = supervisor
 
 
-_GATE_STATES = {Decision.FLY: "avoiding", Decision.HOVER: "hover", Decision.LAND: "landing", Decision.RTL: "rtl"}
-
-
-class _LiveFeed:
-    """Builds :class:`StatusFields` for ``FlightHooks.on_progress``; a failing hook is logged once."""
-
-    def __init__(self, hook: Callable[[StatusFields], None] | None) -> None:
-        self.hook = hook
-        self.t0 = time.monotonic()
-        self.phases = FlightPhases(Phase.VIDEO, self.t0)
-        self.link: VehicleLink | None = None
-        self.run: FlightRun | None = None
-        self._fps = FpsMeter(window_s=1.0)
-        self._failed = False
-
-    def go(self, phase: Phase) -> None:
-        """The flight moves to ``phase`` (checked against :data:`flight.phases.NEXT`). A move the table refuses
-        is a bug here, logged: bookkeeping never stands between the vehicle and its landing."""
-        try:
-            self.phases.go(phase, time.monotonic())
-        except IllegalPhaseChangeError as err:
-            log.error("%s", err)
-        self.push()
-
-    def end(self, *, pilot: bool, disarmed: bool) -> None:
-        """The flight's way out from the phase it stopped in (:meth:`FlightPhases.end`)."""
-        try:
-            self.phases.end(pilot=pilot, disarmed=disarmed, now=time.monotonic())
-        except IllegalPhaseChangeError as err:
-            log.error("%s", err)
-        self.push()
-
-    def push(self) -> None:
-        if self.hook is None:
-            return
-        try:
-            self.hook(self._fields())
-        except Exception as err:  # the status line must never stop the flight (nor its landing)
-            if not self._failed:
-                self._failed = True
-                log.warning("live status failed: %s", err)
-
-    def _fields(self) -> StatusFields:
-        now = time.monotonic()
-        state, fps, latency, action, steps, battery = self.phases.phase.value, None, None, None, 0, None
-        if self.link is not None and self.link.snapshot.battery_remaining is not None:
-            battery = 100.0 * self.link.snapshot.battery_remaining
-        run = self.run
-        if run is not None:
-            fps = self._fps.update(run.perception.frames, now)
-            last = run.decisions.last
-            if last is not None:
-                latency, action = last.latency_s * 1e3, last.decision.action.name
-            steps = run.decisions.decisions
-            if self.phases.phase is Phase.AVOIDING:
-                state = _GATE_STATES.get(run.gate.decision, state)
-        return StatusFields(state, now - self.t0, fps, latency, action, battery, steps)
-
-
-def _fan_out(*listeners: Callable[[DecisionRecord], None] | None) -> Callable[[DecisionRecord], None] | None:
-    """One decision listener calling each of ``listeners``; one failing does not starve the next."""
-    active = [f for f in listeners if f is not None]
-    if not active:
-        return None
-
-    def call(record: DecisionRecord) -> None:
-        for f in active:
-            try:
-                f(record)
-            except Exception as err:
-                log.warning("decision listener failed: %s", err)
-
-    return call
-
-
 def _collision_text() -> str:
     return COLLISION_TEXT
 
@@ -282,35 +207,6 @@ def make_depth_fn(config: FlyConfig, threads: int | None = None) -> DepthFn | No
     return fn
 
 
-async def check_parameters(link: VehicleLink) -> list[str]:
-    """Warnings for PX4 parameters that a real flight needs set differently (docs/px4.md lists them)."""
-    warnings = []
-    for name, (meaning, ok) in REQUIRED_PARAMS.items():
-        try:
-            value = await asyncio.wait_for(link.get_param(name), timeout=5.0)
-        except Exception as err:
-            warnings.append(f"could not read {name} ({err}); it should be {meaning}")
-            continue
-        if not ok(float(value)):
-            warnings.append(f"{name} = {value}: it should be {meaning}")
-    return warnings
-
-
-async def _arm_with_retries(link: VehicleLink, config: FlyConfig, status: Callable[[str], None]) -> None:
-    deadline = time.monotonic() + config.ready_timeout_s
-    attempt = 0
-    while True:
-        attempt += 1
-        try:
-            await link.arm()
-            return
-        except LinkError as err:
-            if time.monotonic() + config.arm_retry_s > deadline:
-                raise LinkError(f"arming refused {attempt} times over {config.ready_timeout_s:g} s: {err}") from err
-            status(f"arming refused ({err}); retry {attempt} in {config.arm_retry_s:g} s")
-            await asyncio.sleep(config.arm_retry_s)
-
-
 def _distance(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
     return math.hypot(a[0] - b[0], a[1] - b[1])
 
@@ -322,7 +218,7 @@ async def run_flight(config: FlyConfig, hooks: FlightHooks | None = None) -> Fli
     live = LivePublisher(config.live) if config.live is not None else None
     flight_log = (FlightLog(config.bag, profile=config.record, live=live)
                   if config.bag is not None or live is not None else None)
-    feed = _LiveFeed(hk.on_progress)
+    feed = LiveFeed(hk.on_progress)
 
     def status(msg: str) -> None:
         log.info("fly: %s", msg)
@@ -411,7 +307,7 @@ def _bag_cost(flight_log: FlightLog, summary: FlightSummary) -> None:
 
 
 async def _fly_from_arming(link: VehicleLink, config: FlyConfig, hk: FlightHooks, summary: FlightSummary,
-                           feed: _LiveFeed, status: Callable[[str], None], controller: Controller,
+                           feed: LiveFeed, status: Callable[[str], None], controller: Controller,
                            depth_fn: DepthFn | None, source: FrameSource, flight_log: FlightLog | None,
                            fault: list[str]) -> bool:
     """Arm, take off, avoid, and end safe: every step from the arming command on is inside the one
@@ -424,6 +320,7 @@ async def _fly_from_arming(link: VehicleLink, config: FlyConfig, hk: FlightHooks
     vehicle_told = threading.Event()  # the supervisor's land / RTL was accepted: leave it alone
     returning = threading.Event()  # ... and it was an RTL (a longer wait for the disarm)
     positions: list[tuple[float, float, float]] = []
+    times: list[float] = []
     if flight_log is not None:
         link.ground_listeners.append(lambda z, n: flight_log.event(
             "state", f"take-off point at estimator z {z:.3f} m (median of {n} samples over the last "
@@ -433,12 +330,12 @@ async def _fly_from_arming(link: VehicleLink, config: FlyConfig, hk: FlightHooks
             "state", reason, time.monotonic(), authority=state.value))
     try:
         feed.go(Phase.ARMING)
-        await _arm_with_retries(link, config, status)
+        await arm_with_retries(link, config.ready_timeout_s, config.arm_retry_s, status)
         feed.go(Phase.TAKING_OFF)
         status(f"armed; taking off (take-off point at estimator z {link.snapshot.ground_z_m})")
         await link.takeoff()
         target = config.commands.altitude_m
-        taken_off = await link.wait_until(lambda s: s.altitude_m >= 0.9 * target or _takeoff_done(link, s),
+        taken_off = await link.wait_until(lambda s: s.altitude_m >= 0.9 * target or takeoff_done(link, s),
                                           config.takeoff_timeout_s,
                                           f"take-off to {target:g} m above the take-off point", progress=status)
         if taken_off.altitude_m < 0.9 * target:  # PX4 judged its take-off by its own altitude (baro, AMSL)
@@ -449,7 +346,7 @@ async def _fly_from_arming(link: VehicleLink, config: FlyConfig, hk: FlightHooks
         perception = Perception(source, config.camera, depth_fn, frame_map=config.camera_fit,
                                 on_result=None if flight_log is None else flight_log.perceived).start()
         decisions = DecisionLoop(perception, controller, gate, lambda: link.snapshot.altitude_m, config.commands,
-                                 on_decision=_fan_out(None if flight_log is None else flight_log.decision,
+                                 on_decision=fan_out(None if flight_log is None else flight_log.decision,
                                                       hk.on_decision))
         stop_event = hk.stop
         flight_start = time.monotonic()
@@ -507,7 +404,7 @@ async def _fly_from_arming(link: VehicleLink, config: FlyConfig, hk: FlightHooks
         await asyncio.sleep(0.7)  # PX4 wants a setpoint stream before OFFBOARD
         await link.start_offboard()
         offboard_started = True
-        authority = await _wait_for_mode(link)
+        authority = await wait_for_mode(link)
         if authority is Authority.REFUSED:
             raise PluginError(f"PX4 did not switch to OFFBOARD: {link.authority.reason}")
         flight_start = time.monotonic()  # avoidance time counts once telemetry shows OFFBOARD
@@ -522,6 +419,7 @@ async def _fly_from_arming(link: VehicleLink, config: FlyConfig, hk: FlightHooks
         while (time.monotonic() - flight_start < config.duration_s and not supervisor.latched.is_set()
                and not link.pilot_has_it):
             positions.append(link.snapshot.position_ned)
+            times.append(time.monotonic())
             if flight_log is not None:  # at each change (on_transition) and once a second
                 flight_log.supervisor_state(supervisor.decision.value, time.monotonic())
             feed.push()
@@ -539,19 +437,19 @@ async def _fly_from_arming(link: VehicleLink, config: FlyConfig, hk: FlightHooks
         if flight_log is not None:
             flight_log.measuring_energy = False
             if not pilot:
-                flight_log.setpoint(VelocityCommand.zero(), time.monotonic())  # _make_safe sends it now
+                flight_log.setpoint(VelocityCommand.zero(), time.monotonic())  # make_safe sends it now
         if pilot:
             summary.end_reason = PILOT_TOOK_OVER
             feed.go(Phase.PILOT)
             status(f"{PILOT_TOOK_OVER}: {link.authority.reason}; the plugin sends nothing more and records "
                    "until the disarm")
-            landed = await _record_until_disarm(link, hk.stop, status)
+            landed = await record_until_disarm(link, hk.stop, status)
         else:
             feed.go(Phase.MAKING_SAFE)
             status(f"ending flight ({summary.end_reason or 'error'}): hold, land, disarm")
-            landed = await _make_safe(link, offboard_started, config, status,
-                                      already_landing=vehicle_told.is_set(),
-                                      returning=returning.is_set() and vehicle_told.is_set())
+            landed = await make_safe(link, offboard_started, status, land_timeout_s=config.land_timeout_s,
+                                     rtl_timeout_s=config.rtl_timeout_s, already_landing=vehicle_told.is_set(),
+                                     returning=returning.is_set() and vehicle_told.is_set())
         feed.end(pilot=pilot, disarmed=not link.snapshot.armed)
         if decisions is not None:
             summary.steps = decisions.decisions
@@ -560,104 +458,8 @@ async def _fly_from_arming(link: VehicleLink, config: FlyConfig, hk: FlightHooks
                 summary.latency_ms_mean = float(lat.mean())
                 summary.latency_ms_p50 = float(np.percentile(lat, 50))
                 summary.latency_ms_p99 = float(np.percentile(lat, 99))
-        summary.distance_m = path_length(np.asarray(positions)[:, :2]) if len(positions) > 1 else 0.0
+        summary.distance_m = flown_distance(times, positions, POSITION_JUMP_M_S)
         if flight_log is not None and flight_log.energy_wh > 0:
             summary.energy_wh = flight_log.energy_wh
             summary.energy_wh_per_m = energy_per_metre(flight_log.energy_wh, summary.distance_m)
     return landed
-
-
-def _takeoff_done(link: VehicleLink, snap: TelemetrySnapshot) -> bool:
-    """PX4 says the take-off is over: telemetry showed TAKEOFF (the authority holds the take-off) and now
-    shows HOLD in the air. PX4 climbs to ``MIS_TAKEOFF_ALT`` by its own (barometric, AMSL) altitude, which
-    on SIH differs from the local z by up to a metre."""
-    cmd = link.authority.command
-    return (cmd is not None and cmd.what == "takeoff" and link.authority.state is Authority.HELD
-            and snap.flight_mode == "HOLD" and snap.landed_state == "IN_AIR")
-
-
-async def _wait_for_mode(link: VehicleLink) -> Authority:
-    """Until telemetry shows the commanded mode (HELD), the grace period ends (REFUSED), or the pilot acts."""
-    while True:
-        state = link.poll_authority()
-        if state is not Authority.PENDING:
-            return state
-        await asyncio.sleep(0.05)
-
-
-async def _record_until_disarm(link: VehicleLink, stop: threading.Event, status: Callable[[str], None]) -> bool:
-    """The pilot has the vehicle: command nothing, keep the telemetry (and the bag) until the disarm, the
-    vehicle being lost, or the operator's stop. Returns True when the disarm was seen."""
-    try:
-        await link.wait_until(lambda s: not s.armed or stop.is_set(), math.inf, "the pilot's landing and disarm",
-                              progress=status, pilot_ok=True)
-    except LinkError as err:
-        log.error("%s", err)
-    if link.snapshot.armed:
-        status("stopped recording with the vehicle still armed: the pilot has it")
-        return False
-    status("disarmed by the pilot or PX4")
-    return True
-
-async def _make_safe(link: VehicleLink, offboard_started: bool, config: FlyConfig,
-                     status: Callable[[str], None], already_landing: bool = False, returning: bool = False) -> bool:
-    """Zero velocity, leave offboard, land, wait for disarm; each step tolerates the previous failing.
-
-    ``already_landing``: the vehicle accepted the supervisor's land or RTL; it is not switched to Hold
-    (offboard stop) and back, which would interrupt the descent and cancel an RTL. A vehicle whose
-    telemetry is gone gets no commands that would only time out (PX4 lands on its own on data-link
-    loss when ``NAV_DLL_ACT`` is set). Returns True when the disarm was seen.
-    """
-    try:
-        link.send_velocity(VelocityCommand.zero())
-    except LinkError as err:
-        log.error("could not send zero velocity: %s", err)
-    seen = link.snapshot.position_time
-    if seen is not None and time.monotonic() - seen > link.config.lost_after_s:
-        log.error("vehicle lost: no telemetry for %.1f s; it is not commanded any more, PX4's data-link-loss "
-                  "failsafe (NAV_DLL_ACT) must bring it down", time.monotonic() - seen)
-        return False
-    if offboard_started and not already_landing:
-        try:
-            await asyncio.wait_for(link.stop_offboard(), timeout=5.0)
-        except Exception as err:
-            log.error("could not stop offboard: %s", err)
-    snap = link.snapshot
-    if snap.armed and not already_landing:
-        try:  # also on the ground: the landed state telemetry lags a take-off, and PX4 disarms after a land
-            await asyncio.wait_for(link.land(), timeout=5.0)
-        except Exception as err:
-            log.error("could not command land: %s", err)
-    try:
-        timeout, what = (config.rtl_timeout_s, "return to launch and disarm") if returning else (
-            config.land_timeout_s, "landing and disarm")
-        await link.wait_until(lambda s: not s.armed, timeout, what, progress=status)
-        status("landed and disarmed")
-        return True
-    except LinkError as err:
-        log.error("%s", err)
-        return False
-
-
-def install_signal_stop(stop: threading.Event) -> Callable[[], None]:
-    """SIGINT/SIGTERM set ``stop`` (a safe landing follows); returns a function restoring the handlers."""
-    previous: dict[int, Any] = {}
-
-    def handler(signum: int, _frame: object) -> None:
-        log.warning("signal %s: stopping the flight (land)", signum)
-        stop.set()
-
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            previous[sig] = signal.signal(sig, handler)
-
-    def restore() -> None:
-        for sig, h in previous.items():
-            signal.signal(sig, h)
-
-    return restore
-
-
-def stop_file_default() -> Path:
-    """Where an operator can drop a file to stop the flight (``uav-oa fly --stop-file``)."""
-    return Path(os.environ.get("TMPDIR", "/tmp")) / "uav-oa.stop"

@@ -24,6 +24,10 @@ Why it is built this way:
   same nearest hit, so the two agree bit for bit (the tests check it).
 * A camera that starts inside a primitive sees that primitive's inside (the exit hit), as a ray
   tracer would; collisions are the simulator's business, via :func:`sim.raycast.nearest_obstacle_distance`.
+* One file, 840 lines, on purpose: the kernels are cached on disk (``cache=True``) and numba keys a cached
+  kernel on its own source file only, so an intersection helper moved to another module could change without
+  the cached ``render_kernel`` that inlined it being recompiled (numba PRs #8396 and #9563, "Extend cache
+  invalidation to include changes in other files", were not merged as of numba 0.68).
 """
 
 from __future__ import annotations

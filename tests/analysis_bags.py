@@ -355,7 +355,7 @@ def analyze(argv: list[str], capsys: Any) -> tuple[int, str, str]:
     """``uav-oa analyze ARGV`` in process: (exit code, stdout, stderr) captured by pytest's ``capsys``."""
     import argparse
 
-    from gcs_plugin.analysis.cli import add_analyze_parser, main_analyze
+    from uav_oa.analyze_cli import add_analyze_parser, main_analyze
 
     parser = argparse.ArgumentParser(prog="uav-oa")
     add_analyze_parser(parser.add_subparsers(dest="command", required=True))

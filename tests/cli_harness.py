@@ -22,7 +22,7 @@ from gcs_plugin import topics
 from sim.sitl.runner import EVENT_PREFIX
 
 ROOT = Path(__file__).resolve().parents[1]
-CLI = (sys.executable, "-m", "gcs_plugin.cli")
+CLI = (sys.executable, "-m", "uav_oa.cli")
 SITL_UP_S = 60.0
 """Longest wait for the SITL's "Running for" line (imports and numba on a loaded machine)."""
 FLY_UP_S = 90.0

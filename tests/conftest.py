@@ -1,5 +1,5 @@
-"""Shared test set-up: the layout mirrors the packages (tests/flight, bags, sim, models, gcs_plugin), and
-tests/e2e holds the multi-process tests (real MAVSDK against a SITL or the stock PX4, CLI flights), marked
+"""Shared test set-up: the layout mirrors the packages (tests/flight, bags, sim, models, gcs_plugin, uav_oa),
+and tests/e2e holds the multi-process tests (real MAVSDK against a SITL or the stock PX4, CLI flights), marked
 ``e2e``: ``pytest tests/sim`` runs one package's unit tests in seconds, ``pytest -m "not e2e"`` all of them.
 
 This folder is on ``sys.path`` (pytest puts a rootless conftest's folder there), so the test helpers beside

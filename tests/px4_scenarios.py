@@ -169,11 +169,20 @@ def with_cosim(kind: str, on_collision: str, fn: Callable[[Cosim], dict[str, Any
                       camera=camera(kind), pose_timeout_s=60.0)
     cosim = Cosim(cfg).start()
     try:
+        _wait_first_frame(cosim, 60.0)
         out = fn(cosim)
     finally:
         cosim.stop()
     out["cosim"] = cosim.summary()
     return out
+
+
+def _wait_first_frame(cosim: Cosim, timeout_s: float) -> None:
+    """Until the co-simulation has sent a frame: its first render compiles the ray caster (numba), which on a
+    cold cache and a loaded machine takes longer than the plugin's 10 s wait for video."""
+    end = time.monotonic() + timeout_s
+    while (cosim.streamer is None or cosim.streamer.frames == 0) and time.monotonic() < end:
+        time.sleep(0.2)
 
 
 def _track(marks: dict[str, Any]) -> Callable[[FlightRun], None]:
@@ -297,7 +306,7 @@ def scenario_sigint(tap: WireTap) -> dict[str, Any]:
     def fly(_cosim: Cosim) -> dict[str, Any]:
         t_start = time.monotonic()
         proc = subprocess.Popen(
-            [sys.executable, "-m", "gcs_plugin.cli", "fly", "--url", f"udpin://0.0.0.0:{PLUGIN_PORT}",
+            [sys.executable, "-m", "uav_oa.cli", "fly", "--url", f"udpin://0.0.0.0:{PLUGIN_PORT}",
              "--policy", "straight", "--depth-source", "true", "--depth-url", "depth+udp://0.0.0.0:5602",
              "--duration", "60", "--no-bag", "--json", "--quiet"],
             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -430,6 +439,7 @@ def scenario_darqn60(tap: WireTap, start: tuple[float, float, float] = SPAWN) ->
                       camera=camera("jpeg"), pose_timeout_s=60.0)
     cosim = Cosim(cfg).start()
     try:
+        _wait_first_frame(cosim, 60.0)
         out = fly(cosim)
     finally:
         cosim.stop()

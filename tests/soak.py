@@ -4,7 +4,7 @@
 so a crash does not end it) is flown by ``uav-oa fly`` (the shipped depth network and DARQN, the camera's full
 rate, a bag) for ``--minutes``. Meanwhile the RSS of both process trees (VmRSS of each process and its
 children) is sampled every ``--sample-s`` and, every few minutes, a short in-process ``bench pipeline`` round
-(:func:`gcs_plugin.bench_pipeline.measure_in_process`, the same frames -> Perception.process ->
+(:func:`uav_oa.bench_pipeline.measure_in_process`, the same frames -> Perception.process ->
 DecisionLoop.step) measures this machine's pure frame -> command compute in the same window. At the end:
 
 * RSS growth of each process after its first minute (percent; passes under 5 %);
@@ -47,8 +47,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from gcs_plugin import topics  # noqa: E402
-from gcs_plugin.sitl_child import READY_MARKERS, sitl_command  # noqa: E402
 from sim.sitl.px4 import COLLISION_TEXT  # noqa: E402
+from uav_oa.sitl_child import READY_MARKERS, sitl_command  # noqa: E402
 
 RESPAWN_MARK = "Respawned after collision"
 """How the SITL's echoed respawn events start (``sim.sitl.px4.respawn_text``)."""
@@ -192,9 +192,9 @@ class BenchRounds:
         import torch
 
         from flight.camera import CameraModel
-        from gcs_plugin.bench_frames import render_frames
-        from gcs_plugin.bench_pipeline import control_for_bench, measure_in_process
         from gcs_plugin.fly import FlyConfig, make_depth_fn
+        from uav_oa.bench_frames import render_frames
+        from uav_oa.bench_pipeline import control_for_bench, measure_in_process
 
         torch.set_num_threads(self.threads)
         camera = CameraModel()
@@ -226,7 +226,7 @@ def sitl_args(args: argparse.Namespace) -> list[str]:
 
 def fly_args(args: argparse.Namespace, bag: Path) -> list[str]:
     seconds = args.minutes * 60.0
-    return [sys.executable, "-m", "gcs_plugin.cli", "fly", "--url", f"udpin://127.0.0.1:{args.api_port}",
+    return [sys.executable, "-m", "uav_oa.cli", "fly", "--url", f"udpin://127.0.0.1:{args.api_port}",
             "--video", f"jpeg+udp://127.0.0.1:{args.video_port}", "--policy", "darqn", "--duration", f"{seconds:g}",
             "--max-flight-time", f"{seconds + 60.0:g}", "--bag", str(bag), "--json", "--quiet"]
 
@@ -389,7 +389,7 @@ def last_window_p99(series: dict[str, Any], bench_spans: Sequence[Sequence[float
 
 def analyze(paths: Sequence[Path]) -> dict[str, Any]:
     """``uav-oa analyze PATHS --json`` in this process: exit status, the JSON (None if none) and the last error."""
-    from gcs_plugin.cli import main
+    from uav_oa.cli import main
 
     out, err = io.StringIO(), io.StringIO()
     try:

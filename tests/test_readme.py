@@ -112,9 +112,9 @@ def test_the_readme_is_a_manual_and_nothing_reads_like_a_diary() -> None:
 
 def test_the_import_layers_are_checked() -> None:
     """The README's test command runs import-linter on the layers flight | bags <- sim <- models <- gcs_plugin
-    (flight and bags independent of each other)."""
+    <- uav_oa (flight and bags independent of each other; the application layer on top)."""
     assert "lint-imports" in _setup_commands()[1]
     cfg = (ROOT / "setup.cfg").read_text()
     layers = cfg.split("[importlinter:contract:layers]", 1)[1].split("layers =", 1)[1].split("\n[", 1)[0].split()
-    assert layers == ["gcs_plugin", "models", "sim", "flight", "|", "bags"], layers
+    assert layers == ["uav_oa", "gcs_plugin", "models", "sim", "flight", "|", "bags"], layers
     assert "ignore_imports" not in cfg, "a wrong-way import is fixed by moving code, not by an exception"

@@ -9,6 +9,7 @@ that rigid transform of the autopilot's.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from flight.frames import ned_yaw_to_enu
@@ -51,3 +52,19 @@ class FrameAlignment:
         yaw = ned_yaw_to_enu(yaw_ned) + self.rotation
         return WorldPose(self.spawn[0] + c * dx - s * dy, self.spawn[1] + s * dx + c * dy, self.rest_z_m + dz,
                          roll, pitch, math.atan2(math.sin(yaw), math.cos(yaw)))
+
+
+NedPose = tuple[tuple[float, float, float], float]
+"""A local NED position and heading (rad) as the autopilot reports them."""
+
+
+def arming_origin(ground: Sequence[NedPose]) -> NedPose:
+    """The autopilot's local pose at arming, from its poses of the last seconds on the ground (oldest first):
+    across and in yaw the newest, in height the lowest. Why: an estimator that jumps before it settles (a stock
+    PX4's before it is armable, our SITL's 5 m jumps of its first 2 s) must not move the frame, so no older
+    horizontal position may stand for the arming one; the arming HEARTBEAT can come after the climb began, so the
+    height is the lowest of the last seconds."""
+    if not ground:
+        raise ValueError("arming_origin needs at least one pose on the ground")
+    (north, east, _), yaw = ground[-1]
+    return (north, east, max(ned[2] for ned, _ in ground)), yaw

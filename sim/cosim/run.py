@@ -24,7 +24,7 @@ import numpy.typing as npt
 
 from flight.camera import CameraModel
 from flight.reward import DRONE_RADIUS_M
-from sim.cosim.alignment import FrameAlignment, WorldPose
+from sim.cosim.alignment import FrameAlignment, WorldPose, arming_origin
 from sim.cosim.follower import MAV_CMD_DO_SET_MODE, MAV_CMD_NAV_LAND, AutopilotPose, CosimError, PoseFollower
 from sim.raycast import render_rgbd
 from sim.scene import World
@@ -181,10 +181,10 @@ class Cosim:
         self._check_collision(wp, now, armed)
 
     def _align(self, at_arming: AutopilotPose) -> FrameAlignment:
-        """The lowest pose of the last 2 s on the ground (the arming HEARTBEAT can come after the climb began)."""
+        """Fixed from the poses of the last 2 s on the ground (:func:`arming_origin`)."""
         recent = [p for p in self._ground if p.position_time >= at_arming.position_time - 2.0] or [at_arming]
-        ground = max(recent, key=lambda p: p.ned[2])
-        return FrameAlignment(ground.ned, ground.yaw_ned, self.spawn, self.rest_z)
+        origin, yaw = arming_origin([(p.ned, p.yaw_ned) for p in recent])
+        return FrameAlignment(origin, yaw, self.spawn, self.rest_z)
 
     def _check_collision(self, wp: WorldPose, now: float, armed: bool) -> None:
         world = self.sim.world

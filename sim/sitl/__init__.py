@@ -4,6 +4,9 @@
 * :mod:`sim.sitl.params` -- PX4's parameter table and its byte-wise encoding (pure logic);
 * :mod:`sim.sitl.clock` -- the simulated clock (``speedup``) and which timers stay wall-clock;
 * :mod:`sim.sitl.estimator` -- how the reported local frame differs from the world, as PX4's does;
+* :mod:`sim.sitl.config` -- :class:`SitlConfig`, everything that defines one vehicle (checked when made);
+* :mod:`sim.sitl.snapshot` -- :class:`VehicleSnapshot`, the vehicle after one physics step;
+* :mod:`sim.sitl.streams` -- the telemetry streams by name: MAVLink ids, default rates, rate limits;
 * :mod:`sim.sitl.vehicle` -- :class:`SitlVehicle`, the MAVLink 2 endpoint flying the world (its thread and physics);
 * :mod:`sim.sitl.links` -- the vehicle's UDP links: ports, peers, received frames;
 * :mod:`sim.sitl.telemetry` -- what the vehicle sends: streams, rates, message encoding;

@@ -25,10 +25,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from sim.sitl.config import SitlConfig
 from sim.sitl.links import Link
 from sim.sitl.params import ParamStore
 from sim.sitl.px4 import (
@@ -41,10 +42,8 @@ from sim.sitl.px4 import (
     SetpointKind,
     Severity,
 )
-from sim.sitl.telemetry import MAX_STREAM_RATE_HZ, MIN_STREAM_RATE_HZ, REQUESTABLE, STREAM_IDS
-
-if TYPE_CHECKING:
-    from sim.sitl.vehicle import SitlConfig
+from sim.sitl.streams import MAX_STREAM_RATE_HZ, MIN_STREAM_RATE_HZ, STREAM_IDS
+from sim.sitl.telemetry import REQUESTABLE
 
 __all__ = ["FTP_ERR_FILE_NOT_FOUND", "FTP_ERR_UNKNOWN_COMMAND", "FTP_NAK", "FTP_OPEN_OPCODES", "Inbound"]
 

@@ -2,7 +2,7 @@
 
 The receivers live in the plugin: :class:`gcs_plugin.video.FrameSource` reads both, through
 :mod:`gcs_plugin.capture` (RTP) and :mod:`gcs_plugin.jpeg_udp_receiver`; ``uav-oa bench stream``
-(:mod:`gcs_plugin.bench_stream`) measures both transports.
+(:mod:`uav_oa.bench_stream`) measures both transports.
 """
 
 from sim.stream.errors import StreamError

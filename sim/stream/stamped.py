@@ -6,7 +6,7 @@ render and streams it. JPEG/UDP carries the capture time in its header; for RTP/
 32 bits) is drawn into the frame as a barcode in the top 16 rows (:func:`embed_timestamp` /
 :func:`read_timestamp`: one row of 32 black/white blocks and its inverse below, so a block the codec blurred
 is detected and the frame skipped). The receiving half, which needs the plugin's receiver, is
-:mod:`gcs_plugin.bench_stream`.
+:mod:`uav_oa.bench_stream`.
 """
 
 from __future__ import annotations

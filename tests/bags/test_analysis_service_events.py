@@ -111,7 +111,7 @@ def test_service_event_topic_is_skipped_and_the_rest_read(
 def test_service_event_bag_with_the_uav_oa_command(tmp_path: Path) -> None:
     bag = service_bag(tmp_path / "svc_cli", "mcap")
     script = Path(sys.executable).with_name("uav-oa")
-    command = [str(script)] if script.is_file() else [sys.executable, "-m", "gcs_plugin.cli"]
+    command = [str(script)] if script.is_file() else [sys.executable, "-m", "uav_oa.cli"]
     proc = subprocess.run([*command, "analyze", str(bag), "--json"], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     check(json.loads(proc.stdout.strip().splitlines()[-1]))

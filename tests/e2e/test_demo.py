@@ -24,7 +24,7 @@ from conftest import free_udp_ports
 from processes import alive
 
 from gcs_plugin import topics
-from gcs_plugin.demo import DEMO_WORLD
+from uav_oa.demo import DEMO_WORLD
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -41,7 +41,7 @@ def darqn_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def _demo_cmd(out: Path, api_port: int, video_port: int, *extra: str) -> list[str]:
-    return [sys.executable, "-m", "gcs_plugin.cli", "demo", "--out", str(out), "--api-port", str(api_port),
+    return [sys.executable, "-m", "uav_oa.cli", "demo", "--out", str(out), "--api-port", str(api_port),
             "--video-port", str(video_port), *extra]
 
 
@@ -150,11 +150,11 @@ def test_missing_shipped_weights_fail_before_anything_starts(
 ) -> None:
     """Exports without the policy's network, exports without a manifest and (``--backend torch``) a missing ``.pt``:
     each one error line that says how to get the file or what to fly meanwhile, and nothing started."""
-    import gcs_plugin.demo as demo
     import gcs_plugin.network_files as network_files
-    from gcs_plugin.cli import main
+    import uav_oa.demo as demo
     from models.exported.manifest import MANIFEST_NAME
     from models.shipped import EXPORTS_DIR
+    from uav_oa.cli import main
 
     def no_child(*_a: object, **_k: object) -> None:
         raise AssertionError("a child process was started")
@@ -189,7 +189,7 @@ def test_missing_shipped_weights_fail_before_anything_starts(
 
 
 def test_bad_checkpoint_and_world_are_clear_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from gcs_plugin.cli import main
+    from uav_oa.cli import main
 
     junk = tmp_path / "junk.pt"
     junk.write_bytes(b"not a checkpoint")
@@ -230,7 +230,7 @@ def test_sigint_lands_then_exits(running_demo: tuple[subprocess.Popen[str], _Lin
 
 def test_sitl_child_that_dies_or_hangs_is_a_clear_error() -> None:
     from gcs_plugin.errors import PluginError
-    from gcs_plugin.sitl_child import SitlChild
+    from uav_oa.sitl_child import SitlChild
 
     dies = [sys.executable, "-c", "import sys; print('no world here', file=sys.stderr); sys.exit(3)"]
     with pytest.raises(PluginError, match=r"exited with status 3.*no world here"):

@@ -117,6 +117,8 @@ def test_a_crash_ends_the_flight_and_a_simulated_respawn_does_not(on_collision: 
         assert summary.end_reason == "duration", summary.end_reason
         assert summary.collisions == 0 and not crashed and respawns >= 1
         assert summary.steps >= 35  # 8 s of decisions at 0.2 s
+        # flown at most 1 m/s for 8 s: the respawns' jumps back to the start are not flown distance
+        assert 0.5 < summary.distance_m <= 8.0 * 1.1, (summary.distance_m, respawns)
     assert summary.landed and not vehicle.armed
 
 

@@ -1,6 +1,6 @@
 """``uav-oa sitl`` and ``uav-oa fly`` as a user runs them: two real processes, real MAVSDK, real video.
 
-Each test starts the SITL and the plugin as ``python -m gcs_plugin.cli ...`` subprocesses over loopback
+Each test starts the SITL and the plugin as ``python -m uav_oa.cli ...`` subprocesses over loopback
 (ports of their own, free ones picked per test), then does to them what a user or the world does: Ctrl-C
 mid-flight, the vehicle vanishing, the camera over RTP/H.264 (SDP) and over MPEG-TS, bad input. What
 happened is read from the outside only: the SITL's console (it echoes every vehicle event, as PX4's
@@ -239,6 +239,8 @@ BAD_INPUT = {
     "colour frames as true depth": (("--depth-source", "true", "--depth-url", "jpeg+udp://127.0.0.1:{jpeg}"),
                                     r"true depth needs \(H, W\) uint16"),
     "no flight-time limit": (("--max-flight-time", "0"), r"--max-flight-time must be > 0 seconds, got 0\.0"),
+    "duration past the flight-time limit": (("--max-flight-time", "4"),
+                                            r"--duration 5 s is longer than --max-flight-time 4 s"),
 }
 
 

@@ -63,8 +63,8 @@ def test_a_port_in_use_for_live_is_one_error_before_take_off(camera_sitl: tuple[
 
 def test_the_demo_refuses_a_port_in_use_before_its_sitl_starts(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                                                capsys: pytest.CaptureFixture[str]) -> None:
-    import gcs_plugin.demo as demo
-    from gcs_plugin.cli import main
+    import uav_oa.demo as demo
+    from uav_oa.cli import main
 
     def no_child(*_a: object, **_k: object) -> None:
         raise AssertionError("a SITL was started")

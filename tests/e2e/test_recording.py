@@ -44,7 +44,7 @@ def untouched(folder: Path) -> bool:
 def run_cli(cwd: Path, *args: str, timeout_s: float = 90.0) -> subprocess.CompletedProcess[str]:
     """``uav-oa ARGS`` from ``cwd`` (relative default folders land there), the code of this checkout."""
     env = os.environ | {"PYTHONPATH": str(ROOT), "PYTHONUNBUFFERED": "1"}
-    return subprocess.run([sys.executable, "-m", "gcs_plugin.cli", *args], cwd=cwd, env=env, capture_output=True,
+    return subprocess.run([sys.executable, "-m", "uav_oa.cli", *args], cwd=cwd, env=env, capture_output=True,
                           text=True, timeout=timeout_s)
 
 
@@ -106,13 +106,13 @@ def test_a_demo_whose_sitl_fails_leaves_no_out_folder(tmp_path: Path, monkeypatc
                                                       capsys: pytest.CaptureFixture[str]) -> None:
     """The demo's ``--out`` is made with the bag, once the vehicle is connected: a SITL that never comes up
     leaves none (and an existing ``--out`` is left as it was)."""
-    import gcs_plugin.demo as demo
-    from gcs_plugin.cli import main
+    import uav_oa.demo as demo
     from gcs_plugin.errors import PluginError
+    from uav_oa.cli import main
 
     class DeadSitl:
         def __init__(self, *_args: object, **_kw: object) -> None:
-            """Stands in for :class:`gcs_plugin.sitl_child.SitlChild`."""
+            """Stands in for :class:`uav_oa.sitl_child.SitlChild`."""
 
         def start(self) -> DeadSitl:
             raise PluginError("the SITL child exited with status 1")

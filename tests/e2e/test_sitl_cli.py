@@ -25,7 +25,7 @@ def _start(tmp_path: Path, api_port: int, rtp_port: int, jpeg_port: int,
            *extra: str) -> tuple[subprocess.Popen[str], list[str]]:
     """``uav-oa sitl`` sending to these ports (its own local port: any free one), up and announced."""
     sdp = tmp_path / "cam.sdp"
-    cmd = [sys.executable, "-m", "gcs_plugin.cli", "sitl", "--world", "Env-1", "--api-port", str(api_port),
+    cmd = [sys.executable, "-m", "uav_oa.cli", "sitl", "--world", "Env-1", "--api-port", str(api_port),
            "--api-local-port", "0", "--gcs-port", "0", "--rtp-port", str(rtp_port), "--sdp", str(sdp),
            "--jpeg-url", f"jpeg+udp://127.0.0.1:{jpeg_port}", *extra]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -100,26 +100,26 @@ def test_killed_sitl_leaves_no_ffmpeg(tmp_path: Path) -> None:
 
 def test_sitl_duration_and_bad_world(tmp_path: Path) -> None:
     api = free_udp_port()
-    done = subprocess.run([sys.executable, "-m", "gcs_plugin.cli", "sitl", "--no-video", "--duration", "2",
+    done = subprocess.run([sys.executable, "-m", "uav_oa.cli", "sitl", "--no-video", "--duration", "2",
                            "--api-port", str(api), "--api-local-port", "0", "--gcs-port", "0"],
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
     assert "stopped after" in done.stdout
-    bad = subprocess.run([sys.executable, "-m", "gcs_plugin.cli", "sitl", "--world", "Nowhere", "--no-video",
+    bad = subprocess.run([sys.executable, "-m", "uav_oa.cli", "sitl", "--world", "Nowhere", "--no-video",
                           "--duration", "1"], capture_output=True, text=True, timeout=60)
     assert bad.returncode != 0 and "Nowhere" in bad.stderr and "Traceback" not in bad.stderr
 
 
 @pytest.mark.parametrize("speedup", ["0", "nan"])
 def test_sitl_bad_speedup(speedup: str) -> None:
-    bad = subprocess.run([sys.executable, "-m", "gcs_plugin.cli", "sitl", "--speedup", speedup, "--no-video",
+    bad = subprocess.run([sys.executable, "-m", "uav_oa.cli", "sitl", "--speedup", speedup, "--no-video",
                           "--duration", "1"], capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "speedup" in bad.stderr and "Traceback" not in bad.stderr
 
 
 @pytest.mark.parametrize("capacity", ["0", "-5", "nan", "inf"])
 def test_sitl_bad_battery_capacity_is_a_one_line_error(capacity: str) -> None:
-    bad = subprocess.run([sys.executable, "-m", "gcs_plugin.cli", "sitl", "--battery-capacity-ah", capacity,
+    bad = subprocess.run([sys.executable, "-m", "uav_oa.cli", "sitl", "--battery-capacity-ah", capacity,
                           "--no-video", "--duration", "1"], capture_output=True, text=True, timeout=60)
     lines = bad.stderr.strip().splitlines()
     assert bad.returncode == 2 and len(lines) == 1, bad.stderr

@@ -2,7 +2,7 @@
 ``uav-oa demo`` flies the SITL from the shipped exported networks with ONNX Runtime alone.
 
 ``import torch`` fails there (asserted), so no code path of the flight can have needed it; on top of that the demo
-runs through a three-line ``python -c`` wrapper around the console script's own function (``gcs_plugin.cli:main``)
+runs through a three-line ``python -c`` wrapper around the console script's own function (``uav_oa.cli:main``)
 that writes ``sys.modules`` at exit, and torch is not among them. The console script itself refuses ``--int8``
 in one line naming the ``torch`` extra.
 
@@ -35,7 +35,7 @@ SKIP_IN_COPY = ("*.egg-info", "build", "dist", "runs", "results", "__pycache__",
 MODULES_AT_EXIT = """
 import atexit, json, os, sys
 atexit.register(lambda: open(os.environ["UAV_OA_MODULES_OUT"], "w").write(json.dumps(sorted(sys.modules))))
-from gcs_plugin.cli import main
+from uav_oa.cli import main
 sys.exit(main(sys.argv[1:]))
 """
 
@@ -78,8 +78,8 @@ def test_the_install_has_no_torch_and_names_the_extra(torch_free_venv: Path, tmp
                            text=True, check=True, cwd=tmp_path).stdout.strip()
     assert Path(where).is_relative_to(_site_packages(torch_free_venv)), where  # the install, not this tree
     t0 = time.monotonic()
-    subprocess.run([str(python), "-c", "import gcs_plugin.fly, gcs_plugin.demo"], check=True, cwd=tmp_path)
-    print(f"\nimport gcs_plugin.fly, gcs_plugin.demo (torch-free venv): {time.monotonic() - t0:.2f} s with the "
+    subprocess.run([str(python), "-c", "import gcs_plugin.fly, uav_oa.demo"], check=True, cwd=tmp_path)
+    print(f"\nimport gcs_plugin.fly, uav_oa.demo (torch-free venv): {time.monotonic() - t0:.2f} s with the "
           "interpreter")
 
 

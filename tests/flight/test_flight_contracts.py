@@ -24,7 +24,7 @@ from flight import (
 from flight.camera import body_to_world
 from flight.commands import altitude_hold_down_speed
 from flight.errors import ConfigError
-from flight.metrics import WobbleConfig, energy_per_metre, flight_metrics, path_length, wobble_count
+from flight.metrics import WobbleConfig, energy_per_metre, flight_metrics, flown_distance, path_length, wobble_count
 from flight.policy import RandomPolicy, StraightPolicy, make_baseline
 
 
@@ -184,3 +184,11 @@ def test_baselines() -> None:
     assert np.all(np.abs(counts / 3000 - 1 / 3) < 0.04)
     with pytest.raises(ValueError, match="unknown baseline"):
         make_baseline("dqn")
+
+
+def test_a_jump_of_the_position_is_not_flown_distance() -> None:
+    times = [0.0, 0.1, 0.2, 0.3, 0.4, 1.4]
+    flown = [(0.0, 0.0), (0.1, 0.0), (0.2, 0.0), (2.4, 0.0), (2.5, 0.0), (3.5, 0.0)]  # a respawn 2.2 m on in 0.1 s
+    assert path_length(flown) == pytest.approx(3.5)
+    assert flown_distance(times, flown, max_speed_m_s=10.0) == pytest.approx(1.3)  # 1 m in the last 1 s counts
+    assert flown_distance(times[:1], flown[:1], max_speed_m_s=10.0) == 0.0

@@ -14,12 +14,12 @@ import pytest
 
 from flight.camera import CameraModel
 from gcs_plugin.camera_info import load_camera_fit
-from gcs_plugin.cli import main
 from gcs_plugin.errors import PluginError, VideoError
 from gcs_plugin.frame_checks import to_camera_model
 from gcs_plugin.pipeline import Perception
 from gcs_plugin.video import Frame
 from models.depth.real.mapping import model_focal
+from uav_oa.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
 DISTORTION = (-0.22, 0.05, 0.0005, -0.0004, 0.0)
@@ -101,7 +101,7 @@ def test_a_narrower_camera_is_refused_before_anything_connects(tmp_path: Path, u
     narrow = ros_yaml(tmp_path / "realsense.yaml", 615.0, 615.0, 319.5, 239.5)
     bag = tmp_path / "bag"
     t0 = time.monotonic()
-    proc = subprocess.run([sys.executable, "-m", "gcs_plugin.cli", "fly", "--camera-info", str(narrow), "--url",
+    proc = subprocess.run([sys.executable, "-m", "uav_oa.cli", "fly", "--camera-info", str(narrow), "--url",
                            f"udpin://127.0.0.1:{udp_port}", "--bag", str(bag), "--quiet"],
                           cwd=ROOT, capture_output=True, text=True, timeout=300)
     elapsed = time.monotonic() - t0

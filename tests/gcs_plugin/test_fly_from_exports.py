@@ -28,8 +28,8 @@ ROOT = Path(__file__).resolve().parents[2]
 FLY_SETUP = """
 import json, sys
 import numpy as np
-from gcs_plugin.cli import build_parser
-import gcs_plugin.demo  # the demo's whole import path too
+from uav_oa.cli_parser import build_parser
+import uav_oa.demo  # the demo's whole import path too
 from gcs_plugin.controllers import make_controller
 from gcs_plugin.fly import FlyConfig, make_depth_fn
 from flight.observation import History, depth_to_observation
@@ -79,7 +79,7 @@ NEEDS_TORCH = {
                            "--depth-checkpoint models/weights/depth_g.pt"),
     "demo --backend torch": (("demo", "--backend", "torch"), "--backend torch"),
 }
-BLOCKED = ("import sys; sys.modules['torch'] = None\nfrom gcs_plugin.cli import main\n"
+BLOCKED = ("import sys; sys.modules['torch'] = None\nfrom uav_oa.cli import main\n"
            "sys.exit(main(sys.argv[1:]))")
 
 

@@ -14,8 +14,6 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from flight.actions import Action, VelocityCommand
 from gcs_plugin import topics
-from gcs_plugin.cli import _live_config, build_parser
-from gcs_plugin.cli_options import LIVE_DEFAULT
 from gcs_plugin.live_address import (
     DEFAULT_LIVE,
     LiveAddress,
@@ -27,6 +25,9 @@ from gcs_plugin.live_policy import DropQueue, RateCap
 from gcs_plugin.live_schemas import schema_text
 from gcs_plugin.live_server import LiveConfig
 from gcs_plugin.ros_messages import FlightMessages
+from uav_oa.cli_options import LIVE_DEFAULT
+from uav_oa.cli_parser import build_parser
+from uav_oa.vehicle_commands import live_config
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -185,17 +186,17 @@ def test_an_unknown_type_has_no_schema() -> None:
 def test_live_options_on_fly_and_demo() -> None:
     parser = build_parser()
     for command in ("fly", "demo"):
-        assert _live_config(parser.parse_args([command])) is None
-        alone = _live_config(parser.parse_args([command, "--live"]))
+        assert live_config(parser.parse_args([command])) is None
+        alone = live_config(parser.parse_args([command, "--live"]))
         assert alone == LiveConfig(address=LiveAddress("127.0.0.1", 8765), image_hz=10.0)
-        given = _live_config(parser.parse_args([command, "--live", "0.0.0.0:9100", "--live-image-hz", "4"]))
+        given = live_config(parser.parse_args([command, "--live", "0.0.0.0:9100", "--live-image-hz", "4"]))
         assert given is not None and given.address == LiveAddress("0.0.0.0", 9100) and given.image_hz == 4.0
     with pytest.raises(ValueError, match="--live-image-hz needs --live"):
-        _live_config(parser.parse_args(["fly", "--live-image-hz", "4"]))
+        live_config(parser.parse_args(["fly", "--live-image-hz", "4"]))
     with pytest.raises(ValueError, match=r"--live-image-hz must be a number of Hz > 0, got 0\.0"):
-        _live_config(parser.parse_args(["fly", "--live", "--live-image-hz", "0"]))
+        live_config(parser.parse_args(["fly", "--live", "--live-image-hz", "0"]))
     with pytest.raises(ValueError, match=r"--live 'nope': the port must be a number"):
-        _live_config(parser.parse_args(["demo", "--live", "nope"]))
+        live_config(parser.parse_args(["demo", "--live", "nope"]))
 
 
 def test_the_live_stream_loads_no_network_runtime() -> None:

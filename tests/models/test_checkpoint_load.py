@@ -20,7 +20,7 @@ from models.depth.errors import DepthCheckpointError
 from models.depth.estimator import DepthEstimator
 
 ROOT = Path(__file__).resolve().parents[2]
-CLI = (sys.executable, "-m", "gcs_plugin.cli")
+CLI = (sys.executable, "-m", "uav_oa.cli")
 NOT_LOADED = "it was not loaded"
 CODE = f"{builtins.open.__module__}.{builtins.open.__qualname__}"
 """How a pickle names the payload's callable (``io.open``)."""

@@ -326,7 +326,7 @@ def test_learning_curves_of_several_runs(darqn_run: Path, tmp_path: Path) -> Non
 
 def test_control_ship_exports_the_newest_checkpoint_in_fp16(darqn_run: Path, tmp_path: Path,
                                                            capsys: pytest.CaptureFixture[str]) -> None:
-    from gcs_plugin.cli import main
+    from uav_oa.cli import main
 
     out = tmp_path / "darqn.pt"
     assert main(["control", "ship", str(darqn_run), "--algo", "darqn", "--out", str(out)]) == 0

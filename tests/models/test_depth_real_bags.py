@@ -205,7 +205,7 @@ def ckpt(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def _uav_oa(*args: str) -> subprocess.CompletedProcess[str]:
     script = Path(sys.executable).with_name("uav-oa")
-    command = [str(script)] if script.is_file() else [sys.executable, "-m", "gcs_plugin.cli"]
+    command = [str(script)] if script.is_file() else [sys.executable, "-m", "uav_oa.cli"]
     return subprocess.run([*command, *args], capture_output=True, text=True, timeout=300)
 
 

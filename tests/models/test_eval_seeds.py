@@ -12,7 +12,6 @@ from typing import Any
 import pytest
 import torch
 
-from gcs_plugin.cli import main
 from models.control.checkpoints import checkpoint_dirs
 from models.control.networks import DQNConfig, EncoderConfig
 from models.control.trainer import TrainConfig, train
@@ -26,6 +25,7 @@ from models.evaluation.seeds import (
     seeds_stem,
     weights_problem,
 )
+from uav_oa.cli import main
 
 torch.set_num_threads(1)
 

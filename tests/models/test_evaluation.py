@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 import torch
 
-from gcs_plugin.cli import main
 from models.control.networks import make_network
 from models.control.trainer import export_policy
+from uav_oa.cli import main
 
 
 def test_eval_contract_and_resume(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -140,7 +140,7 @@ def test_output_names_carry_the_episode_count_and_seed() -> None:
 
 
 def test_circled_episodes_are_those_that_lasted_without_leaving_the_start() -> None:
-    from models.evaluation.run import CIRCLE_REACH_M, circled_episodes
+    from models.evaluation.results import CIRCLE_REACH_M, circled_episodes
 
     steps = [1000, 1000, 1000, 120, 40]
     reach = [1.2, CIRCLE_REACH_M, 14.0, 0.8, 2.0]  # circled; left the disc; flew; crashed early (twice)

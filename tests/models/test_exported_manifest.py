@@ -160,7 +160,7 @@ def test_a_changed_file_after_the_check_is_not_loaded(exported: Path, tmp_path: 
 
 def test_the_export_command_prints_one_json_line(checkpoints: dict[str, Path], tmp_path: Path,
                                                  capsys: pytest.CaptureFixture[str]) -> None:
-    from gcs_plugin.cli import main
+    from uav_oa.cli import main
 
     out = tmp_path / "out"
     rc = main(["export", "onnx", str(out), "--policy", "drqn", "--checkpoint", f"drqn={checkpoints['drqn']}",
@@ -178,7 +178,7 @@ def test_the_export_command_prints_one_json_line(checkpoints: dict[str, Path], t
 
 def test_export_without_pytorch_names_the_extra(tmp_path: Path) -> None:
     """Where torch cannot be imported (blocked here as a torch-free install lacks it), one line naming the extra."""
-    code = ("import sys; sys.modules['torch'] = None\nfrom gcs_plugin.cli import main\n"
+    code = ("import sys; sys.modules['torch'] = None\nfrom uav_oa.cli import main\n"
             f"sys.exit(main(['export', 'onnx', {str(tmp_path / 'x')!r}]))")
     done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert done.returncode == 2, done.stderr

@@ -9,8 +9,8 @@ from typing import Any
 
 import pytest
 
-from gcs_plugin.cli import main
 from models.control.pick_seed import LAST_EVALUATIONS, evaluations, pick_seeds, read_run
+from uav_oa.cli import main
 
 
 def _rows(algo: str, seed: int, evals: Sequence[float], stage_two_from: int | None = 100_000,

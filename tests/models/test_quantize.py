@@ -9,7 +9,6 @@ import pytest
 import torch
 from torch import nn
 
-from gcs_plugin.cli import main
 from gcs_plugin.controllers import make_controller, shipped_weights
 from models.control.incremental import IncrementalPolicy
 from models.control.networks import make_network
@@ -21,6 +20,7 @@ from models.control.quantize import (
     quantize_rows,
 )
 from models.control.trainer import load_policy
+from uav_oa.cli import main
 
 pytestmark = pytest.mark.skipif(not int8_supported(), reason="this torch has no CPU weight-only int8 kernel")
 

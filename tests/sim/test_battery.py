@@ -105,7 +105,8 @@ def _seconds_to(remaining: float, config: BatteryConfig, power_w: float) -> int:
 def test_sitl_battery_capacity_option_makes_the_pack_last_proportionally_longer() -> None:
     """``uav-oa sitl --battery-capacity-ah 12.5``: the SITL's pack is 2.5 times the default 5 Ah, so at the same
     (hover-class) power it reaches the plugin's 20 % floor 2.5 times later; the default stays the 5 Ah pack."""
-    from gcs_plugin.cli import build_parser, sitl_config
+    from uav_oa.cli_parser import build_parser
+    from uav_oa.vehicle_commands import sitl_config
 
     default = sitl_config(build_parser().parse_args(["sitl"])).battery
     big = sitl_config(build_parser().parse_args(["sitl", "--battery-capacity-ah", "12.5"])).battery

@@ -20,7 +20,7 @@ from sim.world_io import load_world, loads_world, world_from_dict
 from sim.worlds.catalog import world_path
 
 ROOT = Path(__file__).resolve().parents[2]
-CLI = (sys.executable, "-m", "gcs_plugin.cli")
+CLI = (sys.executable, "-m", "uav_oa.cli")
 HEAD = 'name = "big"\n[spawn]\nx = [0, 1]\ny = [0, 1]\n'
 SPHERE = "[[spheres]]\ncenter = [0, 0, 1]\nradius = 0.5\n"
 QUICK_S = 1.0

@@ -36,7 +36,6 @@ import numpy.typing as npt
 from flight.camera import CameraModel
 from flight.commands import CommandConfig
 from flight.safety import Decision as SafetyDecision
-from gcs_plugin.bench_frames import render_frames
 from gcs_plugin.controllers import make_controller
 from gcs_plugin.fly import FlyConfig, make_depth_fn
 from gcs_plugin.link import TelemetrySnapshot
@@ -46,6 +45,7 @@ from gcs_plugin.live_publisher import LivePublisher
 from gcs_plugin.live_server import LiveConfig
 from gcs_plugin.pipeline import CommandGate, DecisionLoop, Perception
 from gcs_plugin.video import Frame, FrameSource
+from uav_oa.bench_frames import render_frames
 
 KINDS = ("none", "client")
 

@@ -17,7 +17,7 @@ HEAVY = ("torch", "numba", "cv2", "mavsdk", "onnxruntime", "foxglove")
 PROBE = """
 import contextlib, io, json, sys, time
 t0 = time.perf_counter()
-from gcs_plugin.cli import main
+from uav_oa.cli import main
 out = io.StringIO()
 with contextlib.redirect_stdout(out):
     try:

@@ -43,7 +43,7 @@ def sitl_command(
     """The argument list of a loopback-only SITL: MAVSDK link to ``api_port``, JPEG/UDP camera to
     ``video_port``, no ground-station link, no RTP (so no ffmpeg), any free local ports."""
     cmd = [
-        sys.executable, "-m", "gcs_plugin.cli", "sitl", "--world", world, "--seed", str(seed),
+        sys.executable, "-m", "uav_oa.cli", "sitl", "--world", world, "--seed", str(seed),
         "--api-port", str(api_port), "--api-local-port", "0", "--bind-host", "127.0.0.1", "--gcs-port", "0",
         "--rtp-port", "0", "--jpeg-url", f"jpeg+udp://127.0.0.1:{video_port}",
     ]

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from flight.actions import Action
-from gcs_plugin.analysis.cli import add_analyze_parser, main_analyze
+from uav_oa.analyze_cli import add_analyze_parser, main_analyze
 
 
 def analyze(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:

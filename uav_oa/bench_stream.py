@@ -10,7 +10,7 @@ the capture time in its header; for RTP/H.264 it is drawn into the frame as a ba
 With ``cpu_load`` (default 1) that many busy processes spin for the whole run, standing in for the
 plugin's inference on a 2-core machine. Everything (render, encoder, decoder, load) shares the machine, so the
 figures are the whole pipeline's on this CPU. ``uav-oa bench stream`` or
-``python -m gcs_plugin.bench_stream [--duration S] [--load N | --no-load]`` prints them as JSON.
+``python -m uav_oa.bench_stream [--duration S] [--load N | --no-load]`` prints them as JSON.
 """
 
 from __future__ import annotations
@@ -138,8 +138,8 @@ def measure_transports(
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m gcs_plugin.bench_stream``: print :func:`measure_transports` as one JSON line."""
-    p = argparse.ArgumentParser(prog="python -m gcs_plugin.bench_stream", description=__doc__.splitlines()[0])
+    """``python -m uav_oa.bench_stream``: print :func:`measure_transports` as one JSON line."""
+    p = argparse.ArgumentParser(prog="python -m uav_oa.bench_stream", description=__doc__.splitlines()[0])
     p.add_argument("--duration", type=float, default=5.0, help="measured seconds per transport")
     p.add_argument("--load", type=int, default=1, help="busy processes running meanwhile (default 1)")
     p.add_argument("--no-load", action="store_true", help="same as --load 0")

@@ -46,8 +46,6 @@ import torch
 from flight.camera import CameraModel
 from flight.commands import CommandConfig
 from flight.safety import Decision as SafetyDecision
-from gcs_plugin.bench_frames import render_frames
-from gcs_plugin.cli_options import add_bench_pipeline_arguments
 from gcs_plugin.controllers import Controller, Decision, make_controller, shipped_weights
 from gcs_plugin.fly import FlyConfig, make_depth_fn
 from gcs_plugin.pipeline import CommandGate, DecisionLoop, DecisionRecord, DepthFn, Perceived, Perception
@@ -60,6 +58,8 @@ from models.shipped import DEPTH_NAME
 from sim.stream.errors import StreamError
 from sim.stream.rtp import find_ffmpeg
 from sim.stream.stamped import read_timestamp, stamped_sender, stop_sender
+from uav_oa.bench_frames import render_frames
+from uav_oa.cli_options import add_bench_pipeline_arguments
 
 UNTRAINED = "untrained (same shape)"
 

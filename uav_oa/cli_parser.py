@@ -1,23 +1,10 @@
-"""``uav-oa``: one console script, thin parsers over importable ``main(config)`` functions.
-
-Subcommands import their modules lazily so ``uav-oa sim view`` does not pay for MAVSDK or torch.
-Every ``--json`` output is one JSON object on one line, the last line on stdout; logs go to stderr.
-User errors (a bad world file, a bad option value) print one ``error:`` line and exit with 2.
-"""
+"""The ``uav-oa`` argument parser: every subcommand, flag and default (the packages add their own subcommands:
+``models.depth.cli``, ``models.exported.cli``, ``uav_oa.analyze_cli``). No command runs here."""
 
 from __future__ import annotations
 
 import argparse
-import sys
-from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
-
-from models.torch_extra import is_missing_torch, torch_missing
-
-if TYPE_CHECKING:
-    from gcs_plugin.live_server import LiveConfig
-    from sim.sitl.vehicle import SitlConfig
 
 
 def _add_sim(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -62,14 +49,18 @@ def _add_bench(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> argp
     ctl.add_argument("--rounds", type=int, default=5, help="timed rounds (the best and the median are reported)")
     ctl.add_argument("--updates", type=int, default=8, help="training updates per timed round")
     ctl.add_argument("--json", action="store_true")
-    from gcs_plugin.cli_options import add_bench_pipeline_arguments as add_pipeline_arguments
+    from uav_oa.cli_options import add_bench_pipeline_arguments as add_pipeline_arguments
 
     pl = bench_sub.add_parser("pipeline", help="frame -> command latency in process, glass-to-command over RTP")
     add_pipeline_arguments(pl)
-    from gcs_plugin.cli_options import add_bench_live_arguments
+    from uav_oa.cli_options import add_bench_live_arguments
 
     lv = bench_sub.add_parser("live", help="decision latency with a Foxglove client watching --live against none")
     add_bench_live_arguments(lv)
+    from uav_oa.bench_ray import add_bench_ray_arguments
+
+    ry = bench_sub.add_parser("ray", help="evaluation episodes/s on Ray with 1 and 2 workers against this process")
+    add_bench_ray_arguments(ry)
     return bench_sub
 
 
@@ -174,7 +165,7 @@ def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="the flight's ROS 2 bag (MCAP) folder, which must not exist yet; it is created once the "
                         "vehicle is connected (default: uav-oa-flights/<date>-<time>)")
     p.add_argument("--no-bag", action="store_true", help="record no bag")
-    from gcs_plugin.cli_options import add_live_arguments, add_record_argument
+    from uav_oa.cli_options import add_live_arguments, add_record_argument
 
     add_record_argument(p)
     add_live_arguments(p)
@@ -200,7 +191,7 @@ def _add_console_options(p: argparse.ArgumentParser) -> None:
 
 
 def _add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    from gcs_plugin.cli_options import (
+    from uav_oa.cli_options import (
         DEMO_API_PORT,
         DEMO_DURATION_S,
         DEMO_OUT,
@@ -256,6 +247,16 @@ def _add_train(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> argp
                         "folder); only the budget and the stall rule may differ")
     c.add_argument("--device", default="auto", help="auto (CUDA when present), cpu or cuda")
     c.add_argument("--no-progress", action="store_true")
+    c.add_argument("--replay-ratio", type=int, default=4, metavar="STEPS",
+                   help="env steps per learner update (default 4, the trainer's as ever; docs/training.md)")
+    c.add_argument("--actors", type=int, default=None, metavar="N",
+                   help="collect experience with N actor processes on Ray (Ape-X epsilon ladder), one central "
+                        "replay and learner; not bit-exact (docs/training.md#actor-training). Default: one process")
+    c.add_argument("--sync-every", type=int, default=100, metavar="K",
+                   help="with --actors: learner updates between weight publications to the actors (default 100)")
+    from models.cluster.options import add_ray_arguments
+
+    add_ray_arguments(c, "the actors (with --actors)", promise="not bit-exact: actors run in parallel")
     return train_sub
 
 
@@ -290,6 +291,9 @@ def _add_eval(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--out", type=Path, default=Path("results"), help="output folder (default: results)")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--json", action="store_true", help="print the results as one JSON line")
+    from models.cluster.options import add_ray_arguments
+
+    add_ray_arguments(p, "the episodes")
 
 
 DESCRIPTION = (
@@ -337,7 +341,7 @@ def build_parser() -> argparse.ArgumentParser:
     pick.add_argument("runs", type=Path, nargs="+", help="run folders, e.g. runs/control/*-stall50 (any networks)")
     pick.add_argument("--last", type=int, default=5, help="evaluations averaged, the newest (default 5)")
     pick.add_argument("--json", action="store_true", help="print the picks as one JSON line")
-    from gcs_plugin.analysis.cli import add_analyze_parser
+    from uav_oa.analyze_cli import add_analyze_parser
 
     add_analyze_parser(sub)
     _accept_verbose_anywhere(parser)
@@ -352,390 +356,3 @@ def _accept_verbose_anywhere(parser: argparse.ArgumentParser) -> None:
             for child in action.choices.values():
                 child.add_argument("--verbose", action="store_true", default=argparse.SUPPRESS, help=VERBOSE_HELP)
                 _accept_verbose_anywhere(child)
-
-
-def _positive(name: str, value: int) -> int:
-    if value <= 0:
-        raise ValueError(f"--{name} must be > 0, got {value}")
-    return value
-
-
-def _non_negative(name: str, value: int) -> int:
-    if value < 0:
-        raise ValueError(f"--{name} must be >= 0, got {value}")
-    return value
-
-
-def _dispatch(args: argparse.Namespace) -> int:
-    depth_main = getattr(args, "depth_main", None)
-    if depth_main is not None:  # uav-oa train/dataset/bench depth, uav-oa depth ...
-        return int(depth_main(args))
-    if args.command == "sim":
-        if args.sim_command == "view":
-            from sim.view import ViewConfig
-            from sim.view import main as view_main
-
-            cfg = ViewConfig(world=args.world, out=args.out, policy=args.policy,
-                             steps=_positive("steps", args.steps), poses=_positive("poses", args.poses),
-                             seed=args.seed)
-            return view_main(cfg, as_json=args.json)
-        if args.sim_command == "generate":
-            from sim.worlds.catalog import regenerate_all
-
-            written = regenerate_all(args.out)
-            print(f"wrote {len(written)} world files", file=sys.stderr)
-            return 0
-        if args.sim_command == "calibrate":
-            from sim.calibrate import CalibrateConfig
-            from sim.calibrate import main as calibrate_main
-
-            ccfg = CalibrateConfig(episodes=_positive("episodes", args.episodes), seed=args.seed,
-                                   worlds=tuple(args.worlds))
-            return calibrate_main(ccfg, as_json=args.json)
-        if args.sim_command == "list":
-            import json
-
-            from sim.worlds.catalog import CATALOG
-
-            if args.json:
-                print(json.dumps({"worlds": list(CATALOG)}))
-            else:
-                for name in CATALOG:
-                    print(f"UavOA/{name}-v0")
-            return 0
-    if args.command == "sitl":
-        return _run_sitl(args)
-    if args.command == "cosim":
-        return _run_cosim(args)
-    if args.command == "fly":
-        return _run_fly(args)
-    if args.command == "demo":
-        from gcs_plugin.demo import DemoConfig
-        from gcs_plugin.demo import main as demo_main
-
-        dcfg = DemoConfig(world=args.world, policy=args.policy, checkpoint=args.checkpoint, duration_s=args.duration,
-                          out=args.out, seed=args.seed, view=args.view, status=not args.quiet,
-                          api_port=args.api_port, video_port=args.video_port, backend=args.backend, models=args.models,
-                          record=args.record, live=_live_config(args))
-        return demo_main(dcfg, as_json=args.json)
-    if args.command == "export":  # export onnx, the one export subcommand
-        from models.exported.export import main as export_main
-
-        return export_main(args)
-    if args.command == "analyze":
-        from gcs_plugin.analysis.cli import main_analyze
-
-        return main_analyze(args)
-    if args.command == "train" and args.train_command == "control":
-        from models.control.trainer import TrainConfig
-        from models.control.trainer import main as train_main
-
-        stage = f"-stall{args.stall_steps}" if args.stall_steps else ""
-        run_dir = args.run_dir or Path("runs") / "control" / f"{args.algo}-seed{args.seed}{stage}"
-        tcfg = TrainConfig(algo=args.algo, seed=args.seed, total_env_steps=_positive("env-steps", args.env_steps),
-                           torch_threads=args.threads, device=args.device, progress=not args.no_progress,
-                           stall_steps=args.stall_steps, stall_radius_m=args.stall_radius_m)
-        if args.init_from is not None and run_dir.resolve() == args.init_from.resolve():
-            raise ValueError("--init-from must name another run than --run-dir (it is left as it was)")
-        return train_main(tcfg, run_dir, args.init_from)
-    if args.command == "eval":
-        from models.evaluation.run import EvalConfig
-        from models.evaluation.run import main as eval_main
-        from models.named_paths import parse_named_paths
-
-        checkpoints = parse_named_paths(args.checkpoint)
-        if args.depth_checkpoint is not None and not args.predicted_depth:
-            raise ValueError("--depth-checkpoint needs --predicted-depth (only then does a depth network fly)")
-        ecfg = EvalConfig(policies=tuple(args.policy), worlds=tuple(args.world),
-                          episodes=_positive("episodes", args.episodes), seed=_non_negative("seed", args.seed),
-                          noise=not args.clean,
-                          predicted_depth=args.predicted_depth, depth_checkpoint=args.depth_checkpoint,
-                          checkpoints=checkpoints, energy=not args.no_energy, progress=not args.no_progress,
-                          energy_episodes=_positive("energy-episodes", args.energy_episodes),
-                          max_episode_steps=_positive("max-steps", args.max_steps))
-        if args.seeds is not None:
-            from models.evaluation.seeds import main as seeds_main
-
-            if checkpoints:
-                raise ValueError("--checkpoint names one set of weights; with --seeds use --seed-run ALGO:SEED=PATH")
-            return seeds_main(ecfg, args.seeds, args.runs_root, args.seed_run, args.out, as_json=args.json)
-        if args.seed_run:
-            raise ValueError("--seed-run needs --seeds")
-        return eval_main(ecfg, args.out, as_json=args.json)
-    if args.command == "bench" and args.bench_command == "control":
-        import json
-
-        from models.control.bench import bench_control
-
-        bres = bench_control(steps=_positive("steps", args.steps), rounds=_positive("rounds", args.rounds),
-                             updates=_positive("updates", args.updates))
-        print(json.dumps(bres) if args.json else json.dumps(bres, indent=2))
-        return 0
-    if args.command == "control" and args.control_command == "pick-seed":
-        from models.control.pick_seed import main as pick_main
-
-        return pick_main(args.runs, _positive("last", args.last), as_json=args.json)
-    if args.command == "control" and args.control_command == "ship":
-        import json
-
-        from models.control.ship import ship_policy
-
-        shipped = ship_policy(args.source, args.algo, args.out)
-        print(json.dumps({"shipped": str(shipped), "bytes": shipped.stat().st_size}))
-        return 0
-    if args.command == "bench" and args.bench_command == "pipeline":
-        from gcs_plugin.bench_pipeline import run as bench_pipeline_run
-
-        return bench_pipeline_run(args)
-    if args.command == "bench" and args.bench_command == "live":
-        from gcs_plugin.bench_live import run as bench_live_run
-
-        return bench_live_run(args)
-    if args.command == "bench" and args.bench_command == "stream":
-        import json
-
-        from gcs_plugin.bench_stream import measure_transports
-
-        result = measure_transports(duration_s=args.duration, cpu_load=max(0, args.load))
-        if args.json:
-            print(json.dumps(result))
-        else:
-            print(json.dumps(result, indent=2))
-        return 0
-    if args.command == "bench" and args.bench_command == "sim":
-        from sim.bench import BenchSimConfig
-        from sim.bench import main as bench_main
-
-        bcfg = BenchSimConfig(worlds=tuple(args.worlds), steps=_positive("steps", args.steps), seed=args.seed,
-                              pin_core=not args.no_pin)
-        return bench_main(bcfg, as_json=args.json)
-    raise AssertionError(f"unhandled command {args}")  # argparse guarantees a known subcommand
-
-
-def _live_config(args: argparse.Namespace) -> LiveConfig | None:
-    """``--live`` and ``--live-image-hz``, checked (one error line each); None without ``--live``."""
-    if args.live is None:
-        if args.live_image_hz is not None:
-            raise ValueError("--live-image-hz needs --live")
-        return None
-    import math
-
-    from gcs_plugin.cli_options import LIVE_IMAGE_HZ
-
-    # deferred: the live server loads the Foxglove SDK, which `uav-oa --help` does not need
-    from gcs_plugin.live_address import parse_live_address
-    from gcs_plugin.live_server import LiveConfig
-
-    hz = LIVE_IMAGE_HZ if args.live_image_hz is None else args.live_image_hz
-    if not (math.isfinite(hz) and hz > 0):
-        raise ValueError(f"--live-image-hz must be a number of Hz > 0, got {hz}")
-    return LiveConfig(address=parse_live_address(args.live), image_hz=hz)
-
-
-def _flight_bag(args: argparse.Namespace) -> Path | None:
-    """``--bag``, else a new timestamped folder under ``uav-oa-flights/``; None with ``--no-bag``."""
-    if args.no_bag:
-        if args.bag is not None:
-            raise ValueError("--bag and --no-bag contradict each other")
-        return None
-    if args.bag is not None:
-        return Path(args.bag)
-    import time
-
-    return Path("uav-oa-flights") / time.strftime("%Y%m%d-%H%M%S")
-
-
-def _run_fly(args: argparse.Namespace) -> int:
-    import asyncio
-    import json
-    import threading
-
-    from flight.commands import CommandConfig
-    from flight.safety import SupervisorConfig
-    from gcs_plugin.console import FlightConsole
-    from gcs_plugin.fly import PILOT_TOOK_OVER, FlyConfig, install_signal_stop, run_flight
-    from gcs_plugin.link import LinkConfig
-
-    if not (args.duration > 0 and args.duration < 1e6):
-        raise ValueError(f"--duration must be > 0 seconds, got {args.duration}")
-    if not (args.max_flight_time > 0 and args.max_flight_time < 1e6):
-        raise ValueError(f"--max-flight-time must be > 0 seconds, got {args.max_flight_time}")
-    camera_fit = None
-    if args.camera_info is not None:
-        if args.depth_source == "true":
-            raise ValueError("--camera-info remaps a colour camera; --depth-source true flies the SITL's depth stream")
-        # deferred with the rest of fly: it loads OpenCV, which `uav-oa --help` does not need
-        from gcs_plugin.camera_info import load_camera_fit
-
-        camera_fit = load_camera_fit(args.camera_info)  # refused here, before anything connects
-    cfg = FlyConfig(
-        link=LinkConfig(url=args.url, sysid=args.sysid), video_url=args.video, depth_source=args.depth_source,
-        depth_url=args.depth_url, policy=args.policy, checkpoint=args.checkpoint, int8=args.int8,
-        depth_checkpoint=args.depth_checkpoint, backend=args.backend, models=args.models, duration_s=args.duration,
-        commands=CommandConfig(altitude_m=args.altitude), stop_file=args.stop_file, seed=args.seed,
-        bag=_flight_bag(args), supervisor=SupervisorConfig(max_flight_time_s=args.max_flight_time),
-        record=args.record, camera_fit=camera_fit, live=_live_config(args),
-    )
-    stop = threading.Event()
-    restore = install_signal_stop(stop)
-    try:
-        with FlightConsole(status=not args.quiet, view_dir=args.view) as console:
-            summary = asyncio.run(run_flight(cfg, console.hooks(stop)))
-    finally:
-        restore()
-    result = summary.as_dict()
-    if args.json:
-        print(json.dumps(result))
-    else:
-        for key in ("steps", "collisions", "distance_m", "latency_ms_p50", "latency_ms_p99", "end_reason", "landed"):
-            print(f"{key}: {result[key]}")
-        if summary.bag is not None:
-            print(f"bag: {summary.bag} ({summary.bag_mb} MB, {summary.bag_mb_per_min} MB per minute, "
-                  f"--record {summary.record})")
-    if summary.end_reason == PILOT_TOOK_OVER:  # the pilot's flight now: nothing of ours failed
-        if not summary.landed:
-            print("uav-oa: the pilot has the vehicle; it was still armed when recording stopped", file=sys.stderr)
-        return 0
-    if not summary.landed:
-        print("uav-oa: the landing was never confirmed (no disarm seen): check the vehicle", file=sys.stderr)
-        return 3
-    return 0
-
-
-def _param(item: str) -> tuple[str, float]:
-    name, sep, value = item.partition("=")
-    try:
-        if not sep or not name:
-            raise ValueError
-        return name.strip(), float(value)
-    except ValueError:
-        raise ValueError(f"--param {item!r}: expected NAME=VALUE with a number, e.g. COM_RCL_EXCEPT=4") from None
-
-
-def sitl_config(args: argparse.Namespace) -> SitlConfig:
-    """The vehicle ``uav-oa sitl ARGS`` runs (the camera stream aside)."""
-    import math
-
-    from sim.battery import BatteryConfig
-    from sim.sitl.px4 import CommanderConfig
-    from sim.sitl.vehicle import SitlConfig
-
-    capacity = args.battery_capacity_ah
-    if capacity is not None and not (math.isfinite(capacity) and 1e-3 <= capacity <= 1000.0):
-        raise ValueError(f"--battery-capacity-ah must be a number of Ah in [0.001, 1000], got {capacity}")
-    return SitlConfig(world=args.world, seed=args.seed, speedup=args.speedup, api_port=args.api_port,
-                      api_local_port=args.api_local_port, bind_host=args.bind_host, gcs_port=args.gcs_port or None,
-                      params=tuple(_param(item) for item in args.param),
-                      commander=CommanderConfig(arming_delay_s=args.arming_delay_s),
-                      battery=BatteryConfig() if capacity is None else BatteryConfig(capacity_ah=capacity),
-                      on_collision=args.on_collision)
-
-
-def _run_sitl(args: argparse.Namespace) -> int:
-    from sim.sitl.runner import run_sitl
-    from sim.stream.service import CameraStreamConfig, CameraStreamer, camera_service
-
-    cfg = sitl_config(args)
-    services = []
-    if not args.no_video:
-        cam = CameraStreamConfig(
-            width=args.camera_width, height=args.camera_height, fps=args.fps,
-            rtp_port=args.rtp_port or None, sdp_path=args.sdp,
-            jpeg_url=args.jpeg_url or None, depth_url=args.depth_url or None,
-        )
-
-        def announce(streamer: CameraStreamer) -> None:
-            for line in streamer.describe():
-                print(line, flush=True)
-
-        services.append(camera_service(cam, on_start=announce))
-    return run_sitl(cfg, duration_s=args.duration, services=services)
-
-
-def _run_cosim(args: argparse.Namespace) -> int:
-    import json
-    import signal
-    import threading
-
-    from sim.cosim.run import CosimConfig, parse_spawn, run_cosim
-    from sim.stream.service import CameraStreamConfig
-
-    cam = CameraStreamConfig(width=args.camera_width, height=args.camera_height, fps=args.fps,
-                             rtp_port=None if args.no_video else (args.rtp_port or None), sdp_path=args.sdp,
-                             jpeg_url=None if args.no_video else (args.jpeg_url or None),
-                             depth_url=None if args.no_video else (args.depth_url or None))
-    cfg = CosimConfig(world=args.world, autopilot=args.autopilot,
-                      spawn=None if args.spawn is None else parse_spawn(args.spawn), on_collision=args.on_collision,
-                      events=args.events, duration_s=args.duration, camera=cam, seed=args.seed)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-
-    def announce(cosim: object) -> None:
-        streamer = getattr(cosim, "streamer", None)
-        print(f"cosim: following {args.autopilot} in {args.world}", flush=True)
-        for line in [] if streamer is None else streamer.describe():
-            print(line, flush=True)
-
-    summary = run_cosim(cfg, stop, on_start=announce)
-    if args.json:
-        print(json.dumps(summary), flush=True)
-    return 0
-
-
-_USER_ERRORS = {"bags.errors": "BagError", "flight.errors": "FlightError", "sim.errors": "SimError",
-                "gcs_plugin.errors": "PluginError", "models.depth.errors": "DepthError",
-                "models.control.errors": "ControlError", "models.exported.errors": "ExportError"}
-"""The packages' base error classes, by module."""
-
-
-def _user_error(err: BaseException) -> bool:
-    """A bad input the user can fix (one ``uav-oa: error:`` line), not a bug. The error classes are looked up
-    among the modules already loaded, never imported: an error of a module that was never imported cannot be
-    one of its errors, and importing ``models.control`` here would load torch (1.2 s, and missing where only
-    the exported networks are installed)."""
-    classes = tuple(getattr(sys.modules[m], name) for m, name in _USER_ERRORS.items() if m in sys.modules)
-    return isinstance(err, (*classes, ValueError, FileNotFoundError))
-
-
-def _command(args: argparse.Namespace) -> str:
-    """``uav-oa`` and the subcommands that ran, e.g. ``uav-oa train control``."""
-    words = [args.command]
-    for attr in ("sim_command", "bench_command", "train_command", "export_command", "dataset_command",
-                 "depth_command", "control_command"):
-        if isinstance(getattr(args, attr, None), str):
-            words.append(getattr(args, attr))
-    return "uav-oa " + " ".join(words)
-
-
-def _print_causes(err: BaseException) -> None:
-    """The error's traceback with its chained causes (a library's own message, e.g. PyTorch's), for ``--verbose``."""
-    import traceback
-
-    print("uav-oa: the error in full (--verbose):", file=sys.stderr)
-    traceback.print_exception(err, file=sys.stderr)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Console-script entry point."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
-        return _dispatch(args)
-    except Exception as err:
-        if is_missing_torch(err):  # training, export, evaluation, benchmarks: PyTorch is the torch extra
-            print(f"uav-oa: error: {torch_missing(_command(args))}", file=sys.stderr)
-            return 2
-        if not _user_error(err):
-            raise
-        print(f"uav-oa: error: {err}", file=sys.stderr)
-        if args.verbose:
-            _print_causes(err)
-        return 2
-    except KeyboardInterrupt:
-        print("uav-oa: interrupted", file=sys.stderr)
-        return 130
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -13,9 +13,9 @@ from typing import Any
 
 import pytest
 
-from gcs_plugin.bench_pipeline import UNTRAINED, add_arguments, run
 from gcs_plugin.controllers import shipped_weights
 from models.shipped import EXPORTS_DIR
+from uav_oa.bench_pipeline import UNTRAINED, add_arguments, run
 
 
 def _positive(x: Any) -> bool:

@@ -1,4 +1,4 @@
-"""``uav-oa analyze BAG...``: the command line of bag analysis (mounted by :mod:`gcs_plugin.cli`).
+"""``uav-oa analyze BAG...``: the command line of bag analysis (mounted by :mod:`uav_oa.cli`).
 
 ``add_analyze_parser(subparsers)`` adds the subcommand; ``main_analyze(args)`` runs it and returns the
 exit status: 0, or 2 after one ``error:`` line on stderr for a user error (bad bag, bad option, missing

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from gcs_plugin.cli import main
+from uav_oa.cli import main
 
 
 def test_sim_view_writes_pngs_and_one_json_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

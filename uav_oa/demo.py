@@ -8,7 +8,7 @@ flight over the world and says what happened and where the bag and the picture a
 Everything that can be checked is checked before any process starts: the world, the weights (the
 trained controllers ship later; a missing file says how to get one or what to fly meanwhile), the
 ports, the output folder. SIGINT/SIGTERM land the vehicle first; SIGKILL takes the child along
-(:mod:`gcs_plugin.sitl_child`).
+(:mod:`uav_oa.sitl_child`).
 """
 
 from __future__ import annotations
@@ -24,7 +24,22 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from gcs_plugin.cli_options import (
+from flight.safety import SupervisorConfig
+from gcs_plugin.controllers import NETWORK_POLICIES, POLICIES, make_controller, shipped_weights
+from gcs_plugin.errors import PluginError
+from gcs_plugin.flight_map import draw_flight_map
+from gcs_plugin.fly import FlightSummary, FlyConfig, run_flight
+from gcs_plugin.folders import folder_problem
+from gcs_plugin.link import LinkConfig
+from gcs_plugin.live_server import LiveConfig, check_address_free
+from gcs_plugin.network_files import open_exports
+from gcs_plugin.operator_stop import install_signal_stop
+from models.exported.manifest import DEPTH
+from models.onnx_runtime import DEFAULT_BACKEND
+from models.shipped import DEPTH_NAME
+from sim.scene import World
+from sim.worlds.catalog import resolve_world
+from uav_oa.cli_options import (
     DEMO_API_PORT,
     DEMO_DURATION_S,
     DEMO_OUT,
@@ -32,21 +47,8 @@ from gcs_plugin.cli_options import (
     DEMO_WORLD,
     RECORD_CHOICES,
 )
-from gcs_plugin.console import FlightConsole
-from gcs_plugin.controllers import NETWORK_POLICIES, POLICIES, make_controller, shipped_weights
-from gcs_plugin.errors import PluginError
-from gcs_plugin.flight_map import draw_flight_map
-from gcs_plugin.fly import FlightSummary, FlyConfig, install_signal_stop, run_flight
-from gcs_plugin.folders import folder_problem
-from gcs_plugin.link import LinkConfig
-from gcs_plugin.live_server import LiveConfig, check_address_free
-from gcs_plugin.network_files import open_exports
-from gcs_plugin.sitl_child import SitlChild, sitl_command
-from models.exported.manifest import DEPTH
-from models.onnx_runtime import DEFAULT_BACKEND
-from models.shipped import DEPTH_NAME
-from sim.scene import World
-from sim.worlds.catalog import resolve_world
+from uav_oa.console import FlightConsole
+from uav_oa.sitl_child import SitlChild, sitl_command
 
 log = logging.getLogger(__name__)
 
@@ -183,6 +185,8 @@ def fly_config(cfg: DemoConfig, bag: Path) -> FlyConfig:
         seed=cfg.seed, bag=bag, video_open_timeout_s=DEMO_FIRST_FRAME_S, backend=cfg.backend, record=cfg.record,
         models=cfg.models,
         live=cfg.live,
+        # the simulated flight lasts what --duration asks: the supervisor's limit follows it (never below its default)
+        supervisor=SupervisorConfig(max_flight_time_s=max(SupervisorConfig.max_flight_time_s, cfg.duration_s + 30.0)),
     )
 
 
