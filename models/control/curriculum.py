@@ -36,6 +36,22 @@ def promotion(config: TrainConfig, cur: CurriculumState, env_step: int) -> str |
     return None
 
 
+def record_episode(config: TrainConfig, cur: CurriculumState, steps: int, env_step: int) -> tuple[str, str] | None:
+    """Count a finished training episode of ``steps`` steps on the current world; when :func:`promotion` says to
+    move on, move ``cur`` to the next stage and return ``(reason, next world or "mix")``, else None."""
+    if cur.stage >= len(config.curriculum):
+        return None
+    cur.recent_steps = [*cur.recent_steps, steps][-config.promote_window :]
+    reason = promotion(config, cur, env_step)
+    if reason is None:
+        return None
+    nxt = config.curriculum[cur.stage + 1] if cur.stage + 1 < len(config.curriculum) else "mix"
+    cur.stage += 1
+    cur.stage_start_step = env_step
+    cur.recent_steps = []
+    return reason, nxt
+
+
 def episode_world(config: TrainConfig, cur: CurriculumState, rng: np.random.Generator) -> str:
     """The world of the next episode."""
     if cur.stage < len(config.curriculum):

@@ -58,10 +58,10 @@ def restore_rng(rng: np.random.Generator, state: dict[str, Any]) -> None:
 
 
 def save_checkpoint(run_dir: Path, config: TrainConfig, learner: Learner, replay: ReplayBuffer,
-                    progress: Progress, rng: np.random.Generator) -> Path:
+                    progress: Progress, rng: np.random.Generator, extra: dict[str, Any] | None = None) -> Path:
     """Write ``checkpoints/step_<env_step>/`` (``state.pt``, and ``replay.pt`` with ``checkpoint_replay``) into
     a temporary folder renamed into place, so a checkpoint is complete or absent; keep the newest
-    ``keep_checkpoints``."""
+    ``keep_checkpoints``. ``extra`` (plain values) joins ``state.pt``'s keys (the actor trainer's ``actors``)."""
     root = run_dir / "checkpoints"
     root.mkdir(parents=True, exist_ok=True)
     final = root / f"step_{progress.env_step:010d}"
@@ -88,6 +88,8 @@ def save_checkpoint(run_dir: Path, config: TrainConfig, learner: Learner, replay
         "rng": rng_state(rng),
         "replay": "replay.pt" if config.checkpoint_replay else None,
     }
+    if extra:
+        state.update(extra)
     torch.save(state, tmp / "state.pt")
     if config.checkpoint_replay:
         torch.save(replay.state_dict(), tmp / "replay.pt")

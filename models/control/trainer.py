@@ -93,7 +93,7 @@ from models.control.checkpoints import (
     load_network_state,
     load_policy,
 )
-from models.control.curriculum import CurriculumState, episode_world, promotion
+from models.control.curriculum import CurriculumState, episode_world, promotion, record_episode
 from models.control.incremental import IncrementalPolicy
 from models.control.learner import Learner, window_q
 from models.control.networks import QNetwork, make_network
@@ -285,7 +285,25 @@ def _copy_log(source_run: Path, log: JsonlLog, env_step: int) -> None:
             log.write(row)
 
 
-def _train(config: TrainConfig, run_dir: Path, init_from: Path | None = None) -> TrainResult:
+class RunStart(NamedTuple):
+    """A run set up by :func:`prepare_run`: fresh, resumed from its newest checkpoint, or staged (``init_from``)."""
+
+    device: torch.device
+    rng: np.random.Generator
+    learner: Learner
+    replay: ReplayBuffer
+    progress: Progress
+    log: JsonlLog
+    learning_from: int
+    """The env step of the first update (later on a resume that refills the replay)."""
+    found: list[Path]
+    """The checkpoint the run continues from (empty for a fresh run)."""
+
+
+def prepare_run(config: TrainConfig, run_dir: Path, init_from: Path | None = None) -> RunStart:
+    """Seed, build the networks, the learner and the replay, and resume (or stage) from a checkpoint, writing
+    the log's ``config``, ``resume`` or ``init`` row: the start that the single-process trainer and the actor
+    trainer (:mod:`models.cluster.actor_training`) share."""
     run_dir.mkdir(parents=True, exist_ok=True)
     device = resolve_device(config.device)
     if device.type == "cuda":  # same code on a GPU; deterministic kernels so a seed means one run
@@ -329,6 +347,11 @@ def _train(config: TrainConfig, run_dir: Path, init_from: Path | None = None) ->
         log.write({"kind": "config", "env_step": 0, "algo": config.algo, "config": config.to_dict(),
                    "device": str(device), "torch_threads": torch.get_num_threads()})
 
+    return RunStart(device, rng, learner, replay, progress, log, learning_from, found)
+
+
+def _train(config: TrainConfig, run_dir: Path, init_from: Path | None = None) -> TrainResult:
+    _device, rng, learner, replay, progress, log, learning_from, found = prepare_run(config, run_dir, init_from)
     behaviour = _Behaviour(IncrementalPolicy(learner.online), config.epsilon(), rng, progress)
     envs: dict[str, Any] = {}
     eval_envs: dict[str, Any] = {}
@@ -354,16 +377,10 @@ def _train(config: TrainConfig, run_dir: Path, init_from: Path | None = None) ->
                     "wall_s": round(time.perf_counter() - t_start, 3),
                 })
                 progress.episode += 1
-                if cur.stage < len(config.curriculum):
-                    cur.recent_steps = [*cur.recent_steps, steps][-config.promote_window :]
-                    reason = promotion(config, cur, progress.env_step)
-                    if reason is not None:
-                        nxt = config.curriculum[cur.stage + 1] if cur.stage + 1 < len(config.curriculum) else "mix"
-                        log.write({"kind": "promote", "env_step": progress.env_step, "from": world, "to": nxt,
-                                   "reason": reason})
-                        cur.stage += 1
-                        cur.stage_start_step = progress.env_step
-                        cur.recent_steps = []
+                promoted = record_episode(config, cur, steps, progress.env_step)
+                if promoted is not None:
+                    log.write({"kind": "promote", "env_step": progress.env_step, "from": world, "to": promoted[1],
+                               "reason": promoted[0]})
                 if progress.env_step >= progress.next_checkpoint or progress.env_step >= config.total_env_steps:
                     while progress.next_checkpoint <= progress.env_step:
                         progress.next_checkpoint += config.checkpoint_every

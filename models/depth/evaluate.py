@@ -23,15 +23,17 @@ from __future__ import annotations
 import json
 import math
 import sys
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple, Protocol
 
 import cv2
 import numpy as np
 import numpy.typing as npt
 import torch
 
+from models.cluster.session import RayOptions
 from models.depth.checkpoint import config_from_dict, generator_from_checkpoint, load_checkpoint
 from models.depth.dataset import DepthSplit, depth_mm_to_m, load_split
 from models.depth.errors import DepthCheckpointError
@@ -41,18 +43,51 @@ from models.depth.scoring import evaluate_generator, sample_grid
 from models.depth.training_log import training_losses
 
 
+class ScoreJob(NamedTuple):
+    """One :func:`evaluate_generator` call of ``depth evaluate``: a model on a split (or one world of it)."""
+
+    model: str
+    """The checkpoint's path."""
+    split: str
+    world: int | None = None
+    """Score only the pairs of this world index; None: the whole split."""
+    disc: bool = False
+    """Also the cGAN loss, with the checkpoint's discriminator where it has one."""
+    wall_ceiling: bool = False
+
+
+Model = tuple["UNetGenerator", "PatchDiscriminator | None", dict[str, float]]
+
+
+def score(model: Model, split: DepthSplit, job: ScoreJob, batch: int) -> dict[str, Any]:
+    """What ``job`` scores (the local evaluation and a Ray task, :mod:`models.cluster.depth_tasks`, alike)."""
+    gen, disc, _ = model
+    idx = None if job.world is None else np.flatnonzero(split.world == job.world)
+    return evaluate_generator(gen, split, disc if job.disc else None, batch, idx=idx, wall_ceiling=job.wall_ceiling)
+
+
+def world_jobs(model: str, split_name: str, split: DepthSplit) -> list[tuple[str, ScoreJob]]:
+    """``(name, job)`` per world of the split that has pairs, then ``"all"``, which alone has the all-wall
+    ceiling: it is an expectation over the generator's walls, and one world's few walls can beat it by luck (a
+    period near the one the network assumes) (pure)."""
+    jobs = [(name, ScoreJob(model, split_name, wi)) for wi, name in enumerate(split.manifest["worlds"])
+            if np.any(split.world == wi)]
+    return [*jobs, ("all", ScoreJob(model, split_name, wall_ceiling=True))]
+
+
 def per_world(gen: UNetGenerator, split: DepthSplit, batch: int = 32) -> dict[str, dict[str, Any]]:
-    """:func:`evaluate_generator` per world of the split (the test worlds), plus ``"all"``, which alone has the
-    all-wall ceiling: it is an expectation over the generator's walls, and one world's few walls can beat
-    it by luck (a period near the one the network assumes)."""
-    out: dict[str, dict[str, Any]] = {}
-    names = split.manifest["worlds"]
-    for wi, name in enumerate(names):
-        idx = np.flatnonzero(split.world == wi)
-        if len(idx):
-            out[name] = evaluate_generator(gen, split, batch=batch, idx=idx)
-    out["all"] = evaluate_generator(gen, split, batch=batch, wall_ceiling=True)
-    return out
+    """:func:`evaluate_generator` per world of the split (the test worlds), plus ``"all"`` (:func:`world_jobs`)."""
+    model: Model = (gen, None, {})
+    return {name: score(model, split, job, batch) for name, job in world_jobs("", "", split)}
+
+
+class Scorer(Protocol):
+    """Scores ``depth evaluate``'s jobs somewhere else (a Ray cluster: :class:`models.cluster.depth_tasks.RayScorer`):
+    the results in the jobs' order."""
+
+    def score(self, cfg: EvalConfig, jobs: Sequence[ScoreJob],
+              splits: Mapping[str, DepthSplit]) -> list[dict[str, Any]]:
+        """Each job's :func:`score`."""
 
 
 # ---- the report -------------------------------------------------------------------------------
@@ -92,45 +127,49 @@ def _load_model(path: str) -> tuple[UNetGenerator, PatchDiscriminator | None, di
     return gen, disc, losses
 
 
-def evaluate(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
-    """Both tables as a JSON-able dict."""
+def evaluate(cfg: EvalConfig, progress: bool = True, scorer: Scorer | None = None) -> dict[str, Any]:
+    """Both tables as a JSON-able dict; with ``scorer``, the networks are scored there (a Ray cluster) and the
+    tables are the same."""
     torch.set_num_threads(cfg.threads)
     data = Path(cfg.data_dir)
-
-    def split(name: str) -> DepthSplit:
-        return load_split(data / name, limit=cfg.limit)
-
-    gen, disc, losses = _load_model(cfg.checkpoint)
-    rows: list[dict[str, Any]] = []
-    val, shift_test = split("val"), split("shift_test")
-
-    def row(train: str, test: str, model: str, g: UNetGenerator, d: PatchDiscriminator | None,
-            tl: dict[str, float], s: DepthSplit) -> dict[str, Any]:
-        if progress:
-            print(f"evaluating {model} on {test} ...", file=sys.stderr)
-        return {"training_set": train, "testing_set": test, "model": model, "train_l1": tl.get("l1"),
-                "train_cgan": tl.get("cgan"), "test": evaluate_generator(g, s, d, cfg.batch)}
-
-    rows.append(row("Depth-*", "Depth-* held-out views", cfg.checkpoint, gen, disc, losses, val))
-    rows.append(row("Depth-* (same training)", "Shift-* held-out views", cfg.checkpoint, gen, disc, losses,
-                    shift_test))
+    splits = {name: load_split(data / name, limit=cfg.limit) for name in ("val", "shift_test", "test")}
+    models: dict[str, Model] = {cfg.checkpoint: _load_model(cfg.checkpoint)}
     ft_path = cfg.finetuned if cfg.finetuned and Path(cfg.finetuned).is_file() else None
     if ft_path is not None:
-        fgen, fdisc, flosses = _load_model(ft_path)
-        rows.append(row("Depth-* + fine-tune on Shift-*", "Shift-* held-out views", ft_path, fgen, fdisc,
-                        flosses, shift_test))
-    else:
-        rows.append({"training_set": "Depth-* + fine-tune on Shift-*", "testing_set": "Shift-* held-out views",
-                     "model": None, "train_l1": None, "train_cgan": None, "test": None})
-    if progress:
-        print("evaluating on the test worlds Env-1..6 ...", file=sys.stderr)
-    test = split("test")
-    envs = {"depth": per_world(gen, test, cfg.batch)}
+        models[ft_path] = _load_model(ft_path)
+    rows: list[tuple[str, str, str]] = [("Depth-*", "Depth-* held-out views", "val"),
+                                        ("Depth-* (same training)", "Shift-* held-out views", "shift_test")]
+    jobs = [ScoreJob(cfg.checkpoint, split, disc=True) for _, _, split in rows]
     if ft_path is not None:
-        envs["finetuned"] = per_world(fgen, test, cfg.batch)
+        rows.append(("Depth-* + fine-tune on Shift-*", "Shift-* held-out views", "shift_test"))
+        jobs.append(ScoreJob(ft_path, "shift_test", disc=True))
+    worlds = {"depth": world_jobs(cfg.checkpoint, "test", splits["test"])}
+    if ft_path is not None:
+        worlds["finetuned"] = world_jobs(ft_path, "test", splits["test"])
+    jobs += [job for named in worlds.values() for _, job in named]
+    if scorer is not None:
+        results = scorer.score(cfg, jobs, splits)
+    else:
+        results = []
+        for k, job in enumerate(jobs):
+            if progress and k < len(rows):
+                print(f"evaluating {job.model} on {rows[k][1]} ...", file=sys.stderr)
+            elif progress and k == len(rows):
+                print("evaluating on the test worlds Env-1..6 ...", file=sys.stderr)
+            results.append(score(models[job.model], splits[job.split], job, cfg.batch))
+    table: list[dict[str, Any]] = []
+    for (train, test, _), job, result in zip(rows, jobs, results, strict=False):
+        tl = models[job.model][2]
+        table.append({"training_set": train, "testing_set": test, "model": job.model, "train_l1": tl.get("l1"),
+                      "train_cgan": tl.get("cgan"), "test": result})
+    if ft_path is None:
+        table.append({"training_set": "Depth-* + fine-tune on Shift-*", "testing_set": "Shift-* held-out views",
+                      "model": None, "train_l1": None, "train_cgan": None, "test": None})
+    rest = iter(results[len(rows):])
+    envs = {key: {name: next(rest) for name, _ in named} for key, named in worlds.items()}
     fit = load_split(data / "train", limit=cfg.baseline_fit)
-    baselines = {"val": trivial_baselines(fit, val), "test": trivial_baselines(fit, test)}
-    return {"table": rows, "test_worlds": envs, "baselines": baselines, "checkpoint": cfg.checkpoint,
+    baselines = {"val": trivial_baselines(fit, splits["val"]), "test": trivial_baselines(fit, splits["test"])}
+    return {"table": table, "test_worlds": envs, "baselines": baselines, "checkpoint": cfg.checkpoint,
             "finetuned": ft_path, "data_dir": cfg.data_dir, "limit": cfg.limit}
 
 
@@ -239,11 +278,18 @@ def write_test_world_samples(cfg: EvalConfig) -> Path:
     return out
 
 
-def main(cfg: EvalConfig, as_json: bool = False) -> int:
-    """Entry point of ``uav-oa depth evaluate``."""
+def main(cfg: EvalConfig, as_json: bool = False, ray: RayOptions | None = None) -> int:
+    """Entry point of ``uav-oa depth evaluate``; with ``ray``, scored on a Ray cluster
+    (:mod:`models.cluster.depth_tasks`, imported only then)."""
     if not Path(cfg.checkpoint).is_file():
         raise DepthCheckpointError(f"depth checkpoint {cfg.checkpoint} does not exist")
-    result = evaluate(cfg)
+    if ray is None:
+        result = evaluate(cfg)
+    else:
+        from models.cluster.depth_tasks import scorer  # deferred: the ray extra
+
+        with scorer(ray) as on_ray:
+            result = evaluate(cfg, scorer=on_ray)
     md, js = write_report(result, cfg.out_dir)
     png = write_test_world_samples(cfg)
     print(markdown(result), file=sys.stderr if as_json else sys.stdout)

@@ -21,10 +21,10 @@ from __future__ import annotations
 
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from tqdm import tqdm
 
@@ -34,7 +34,7 @@ from models.depth.dataset import TEST_WORLDS, SplitWriter
 from models.depth.errors import DepthDatasetError
 from models.depth.randomize import RandomizeConfig
 from models.depth.randomized_views import randomized_views, split_meta
-from models.depth.views import ViewpointConfig, view_rng, world_views
+from models.depth.views import View, ViewpointConfig, view_rng, world_views
 from sim.worlds.catalog import world_names
 
 
@@ -98,9 +98,11 @@ def _config_dict(obj: Any) -> dict[str, Any]:
     return out
 
 
-def export_split(cfg: ExportConfig, spec: SplitSpec, progress: bool = True, fresh: bool = False) -> Path:
+def export_split(cfg: ExportConfig, spec: SplitSpec, progress: bool = True, fresh: bool = False,
+                 runner: SplitRunner | None = None) -> Path:
     """Write one split; returns its manifest path. A split folder of the same settings is resumed where it
-    stopped (or left as it is when complete; see :class:`SplitWriter`); ``fresh`` replaces it instead."""
+    stopped (or left as it is when complete; see :class:`SplitWriter`); ``fresh`` replaces it instead. With
+    ``runner`` the pairs are rendered there (a Ray cluster) and written here in the same order."""
     camera = CameraModel()
     rcfg = cfg.randomize
     meta: dict[str, Any] = {
@@ -125,28 +127,58 @@ def export_split(cfg: ExportConfig, spec: SplitSpec, progress: bool = True, fres
         print(f"depth data {spec.name}: resuming after {start} of {total} pairs", file=sys.stderr)
     bar = tqdm(total=total, initial=start, desc=f"depth data {spec.name}", unit="pair", disable=not progress,
                dynamic_ncols=True)
-    for wi, name in enumerate(spec.worlds):
-        first = wi * spec.per_world
-        if first + spec.per_world <= start:
-            continue
-        skip = max(0, start - first)
-        rng = view_rng(cfg.seed, spec.name, wi)
-        aug = cfg.augment if spec.augment else None
-        if rcfg is None:
-            views = world_views(name, spec.per_world, rng, cfg.size, aug, cfg.viewpoints, camera, start=skip)
-        else:
-            views = randomized_views(name, spec.per_world, rng, rcfg, seed=cfg.seed, split=spec.name,
-                                     world_index=wi, size=cfg.size, flip=spec.augment, augment=aug,
-                                     viewpoints=cfg.viewpoints, camera=camera, start=skip)
-        for view in views:
-            writer.add(view.rgb, view.depth_m, wi, view.pose, view.kind, view.aug, view.surface, view.extra)
+    if runner is not None:
+        runner.export_split(cfg, spec, writer, start, bar)
+    else:
+        for wi, view in _views_after(cfg, spec, start, camera):
+            write_view(writer, wi, view)
             bar.update(1)
     bar.close()
     return writer.close()
 
 
+def world_views_of(cfg: ExportConfig, spec: SplitSpec, wi: int, start: int, stop: int,
+                   camera: CameraModel | None = None) -> Iterator[View]:
+    """Views ``start .. stop-1`` of world ``wi`` of ``spec``: the same pairs however the world's views are cut
+    (view ``k`` depends on the seed, the split, the world and ``k`` alone). The local export and a Ray task
+    (:mod:`models.cluster.depth_tasks`) both render through here."""
+    camera = camera or CameraModel()
+    name = spec.worlds[wi]
+    rng = view_rng(cfg.seed, spec.name, wi)
+    aug = cfg.augment if spec.augment else None
+    if cfg.randomize is None:
+        return iter(world_views(name, stop, rng, cfg.size, aug, cfg.viewpoints, camera, start=start))
+    return iter(randomized_views(name, stop, rng, cfg.randomize, seed=cfg.seed, split=spec.name, world_index=wi,
+                                 size=cfg.size, flip=spec.augment, augment=aug, viewpoints=cfg.viewpoints,
+                                 camera=camera, start=start))
+
+
+def _views_after(cfg: ExportConfig, spec: SplitSpec, start: int, camera: CameraModel) -> Iterator[tuple[int, View]]:
+    """``(world index, view)`` of the split's pairs after the first ``start``, in the split's order."""
+    for wi in range(len(spec.worlds)):
+        first = wi * spec.per_world
+        if first + spec.per_world <= start:
+            continue
+        for view in world_views_of(cfg, spec, wi, max(0, start - first), spec.per_world, camera):
+            yield wi, view
+
+
+def write_view(writer: SplitWriter, wi: int, view: View) -> None:
+    """One view of world ``wi`` into the split."""
+    writer.add(view.rgb, view.depth_m, wi, view.pose, view.kind, view.aug, view.surface, view.extra)
+
+
+class SplitRunner(Protocol):
+    """Renders a split's pairs elsewhere (a Ray cluster: :class:`models.cluster.depth_tasks.RaySplitRunner`) and
+    writes them through ``writer`` in the split's order, the ``start`` first ones being there already."""
+
+    def export_split(self, cfg: ExportConfig, spec: SplitSpec, writer: SplitWriter, start: int, bar: Any) -> None:
+        """Write every pair after ``start``, updating ``bar``."""
+
+
 def export_dataset(
-    cfg: ExportConfig, progress: bool = True, only: Sequence[str] | None = None, fresh: bool = False
+    cfg: ExportConfig, progress: bool = True, only: Sequence[str] | None = None, fresh: bool = False,
+    runner: SplitRunner | None = None,
 ) -> dict[str, Path]:
     """Write every split of ``cfg`` (or those named in ``only``), resuming or (``fresh``) replacing each;
     returns the manifest paths."""
@@ -155,4 +187,4 @@ def export_dataset(
         unknown = set(only) - set(names)
         if unknown:
             raise DepthDatasetError(f"unknown split(s) {sorted(unknown)}; splits: {', '.join(names)}")
-    return {s.name: export_split(cfg, s, progress, fresh) for s in cfg.splits if not only or s.name in only}
+    return {s.name: export_split(cfg, s, progress, fresh, runner) for s in cfg.splits if not only or s.name in only}

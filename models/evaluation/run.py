@@ -29,27 +29,36 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Protocol, TypeVar
 
 import gymnasium as gym
-import matplotlib
 import numpy as np
+from tqdm import tqdm
 
 from flight.metrics import flight_metrics
 from flight.policy import make_baseline
+from models.cluster.session import RayOptions
 from models.control.checkpoints import load_policy
 from models.control.incremental import IncrementalPolicy
 from models.depth.control_eval import PredictedDepth
 from models.depth.estimator import DepthEstimator
 from models.evaluation.attention import write_attention_figure
+from models.evaluation.episodes import (
+    EpisodeRecord,
+    columns,
+    episode_record,
+    partial_dict,
+    partial_path,
+    read_partial,
+    write_partial,
+)
+from models.evaluation.paper import BASELINES, POLICIES, TEST_WORLDS
 from models.evaluation.results import (
-    CIRCLE_REACH_M,
     EnergyRun,
     EnergyShard,
     EvalSummary,
@@ -58,29 +67,13 @@ from models.evaluation.results import (
     StepsShard,
     circled_episodes,
 )
+from models.evaluation.table_views import bar_chart, csv_text, energy_paths_png, markdown
 from models.onnx_runtime import DEFAULT_BACKEND
 from models.shipped import DEPTH_NAME, shipped_weights
 from sim.env import EnvConfig, UavOAEnv
-from sim.episodes import Step, evaluation_episode_seed, fly_episodes
-from sim.world_io import load_world
-from sim.worlds.catalog import resolve_world, world_path
+from sim.episodes import Step, evaluation_episode_seed, fly_episode, fly_episodes
+from sim.worlds.catalog import resolve_world
 from sim.wrappers import DepthNoise
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
-
-BASELINES = ("straight", "random")
-"""Policies without weights."""
-POLICIES = (*BASELINES, "dqn", "d3qn", "drqn", "darqn")
-TEST_WORLDS = ("Env-1", "Env-2", "Env-3", "Env-4", "Env-5", "Env-6")
-PAPER_TABLE: dict[str, tuple[int, ...]] = {
-    "straight": (61, 58, 76, 65, 42, 27),
-    "random": (125, 176, 113, 162, 121, 42),
-    "dqn": (207, 229, 286, 634, 384, 162),
-    "d3qn": (248, 271, 297, 658, 414, 177),
-    "darqn": (323, 342, 326, 764, 652, 247),
-}
-"""Mean steps until collision in the paper's Table (DRQN is not in it)."""
 
 
 @dataclass(frozen=True)
@@ -215,20 +208,109 @@ def _load_shard(path: Path, expected: Fingerprint, seed: int, kind: type[_Shard]
         return None
 
 
-def steps_shard(policy: str, world: str, cfg: EvalConfig, weights: Fingerprint) -> StepsShard:
-    """Episodes of one (policy, world): steps of each, whether it collided; ``weights`` is its
-    :func:`fingerprint`."""
-    agent = _Agent(policy, cfg.checkpoints.get(policy), cfg.seed)
-    env = _make_env(world, cfg)
-    try:
-        results = fly_episodes(env, agent, cfg.episodes, cfg.seed, f"{policy:>8s} {world}", cfg.progress)
-    finally:
-        env.close()
+RNG_ACROSS_EPISODES = ("random",)
+"""Policies whose episodes are not independent: ``random`` draws every episode's actions from one generator
+seeded once per shard, so episode ``i`` depends on the steps of the episodes before it. Elsewhere (a Ray
+cluster) they fly a shard's episodes in order, in one place; every other policy's episodes fly anywhere."""
+
+
+class EpisodeFlyer:
+    """One policy in one world, as a shard's episodes are flown: the agent and the env, built once and flown
+    episode by episode (:meth:`fly`). Locally one per shard; on a Ray cluster one per worker and
+    (policy, world) (:mod:`models.cluster.eval_tasks`), the same code either way."""
+
+    def __init__(self, policy: str, world: str, cfg: EvalConfig) -> None:
+        self.policy, self.world, self.cfg = policy, world, cfg
+        self._agent = _Agent(policy, cfg.checkpoints.get(policy), cfg.seed)
+        self._env = _make_env(world, cfg)
+
+    def skip(self, records: Sequence[EpisodeRecord]) -> None:
+        """Take the agent past episodes flown elsewhere (``records``, the first ones of the shard): the random
+        policy draws one action per step, so it draws their steps' actions again; the others keep no state."""
+        if self.policy in RNG_ACROSS_EPISODES:
+            nothing = np.zeros(0)  # the random policy never reads its observation
+            for _ in range(sum(int(r["steps"]) for r in records)):
+                self._agent.act(nothing)
+
+    def fly(self, index: int) -> EpisodeRecord:
+        """Episode ``index`` of the shard (reset with :func:`evaluation_episode_seed` of the config's seed)."""
+        return episode_record(fly_episode(self._env, self._agent, evaluation_episode_seed(self.cfg.seed, index)))
+
+    def close(self) -> None:
+        self._env.close()
+
+
+def shard_of(policy: str, world: str, cfg: EvalConfig, weights: Fingerprint,
+             records: Sequence[EpisodeRecord]) -> StepsShard:
+    """The steps shard of a (policy, world) from its episodes' records, in episode order (pure)."""
+    c = columns(records)
     return StepsShard(
-        policy, world, steps=[r.steps for r in results], collided=[r.collided for r in results],
-        distance_m=[round(r.distance_m, 3) for r in results], reach_m=[round(r.reach_m, 3) for r in results],
-        straight_fraction=[round(r.straight_fraction, 4) for r in results], seed=cfg.seed,
+        policy, world, steps=c["steps"], collided=c["collided"], distance_m=c["distance_m"], reach_m=c["reach_m"],
+        straight_fraction=c["straight_fraction"], seed=cfg.seed,
         first_episode_seed=evaluation_episode_seed(cfg.seed, 0), noise=cfg.noise, fingerprint=weights)
+
+
+def steps_shard(policy: str, world: str, cfg: EvalConfig, weights: Fingerprint, path: Path | None = None,
+                kept: Sequence[EpisodeRecord] = ()) -> StepsShard:
+    """Episodes of one (policy, world): steps of each, whether it collided; ``weights`` is its
+    :func:`fingerprint`. ``kept``: its first episodes, flown before (they are not flown again); with ``path``
+    (the shard's file), the finished episodes are kept in its partial file after each one."""
+    flyer = EpisodeFlyer(policy, world, cfg)
+    records = list(kept)
+    try:
+        flyer.skip(records)
+        for i in tqdm(range(len(records), cfg.episodes), desc=f"{policy:>8s} {world}", file=sys.stderr,
+                      leave=False, disable=not cfg.progress, initial=len(records), total=cfg.episodes):
+            records.append(flyer.fly(i))
+            if path is not None:
+                write_partial(path, partial_dict(policy, world, cfg.seed, evaluation_episode_seed(cfg.seed, 0),
+                                                 weights, records))
+    finally:
+        flyer.close()
+    return shard_of(policy, world, cfg, weights, records)
+
+
+@dataclass
+class ShardTodo:
+    """A steps shard still to fly: its file, its fingerprint and the episodes already kept in its partial file.
+    :meth:`add` keeps further episodes (in order), :meth:`finish` writes the shard and drops the partial file."""
+
+    policy: str
+    world: str
+    path: Path
+    weights: Fingerprint
+    records: list[EpisodeRecord]
+    shard: StepsShard | None = None
+    """Set by :meth:`finish`."""
+
+    def add(self, records: Sequence[EpisodeRecord], cfg: EvalConfig) -> None:
+        if not records:
+            return
+        self.records.extend(records)
+        write_partial(self.path, partial_dict(self.policy, self.world, cfg.seed,
+                                              evaluation_episode_seed(cfg.seed, 0), self.weights, self.records))
+
+    def finish(self, cfg: EvalConfig) -> StepsShard:
+        if len(self.records) != cfg.episodes:
+            raise AssertionError(f"{self.path.name}: {len(self.records)} of {cfg.episodes} episodes")
+        shard = shard_of(self.policy, self.world, cfg, self.weights, self.records)
+        _atomic_json(shard.as_dict(), self.path)
+        partial_path(self.path).unlink(missing_ok=True)
+        self.shard = shard
+        return shard
+
+
+class ShardRunner(Protocol):
+    """Flies the shards :func:`fly_shards` did not find finished somewhere else than in this loop (a Ray cluster:
+    :class:`models.cluster.eval_tasks.RayShardRunner`)."""
+
+    def steps_shards(self, cfg: EvalConfig, todo: Sequence[ShardTodo], label: str) -> None:
+        """Fly every shard of ``todo`` to its end, handing each shard's episodes to it in order
+        (:meth:`ShardTodo.add`) and finishing it (:meth:`ShardTodo.finish`)."""
+
+    def energy_shards(self, cfg: EvalConfig, policies: Sequence[str],
+                      prints: Mapping[str, Fingerprint]) -> dict[str, EnergyShard]:
+        """The energy shards of ``policies``."""
 
 
 def energy_shard(policy: str, cfg: EvalConfig, weights: Fingerprint) -> EnergyShard:
@@ -283,79 +365,6 @@ def summarise(shards: Sequence[StepsShard], energy: Sequence[EnergyShard], cfg: 
                        depth=depth_tag(cfg), episodes=cfg.episodes, max_episode_steps=cfg.max_episode_steps)
 
 
-def markdown(result: EvalSummary) -> str:
-    """The paper's table layout: rows policies, columns worlds, mean +- std (paper's figure)."""
-    table = result.steps_until_collision
-    worlds = sorted({w for row in table.values() for w in row})
-    lines = ["| policy | " + " | ".join(worlds) + " | Wh/m (hallway) | wobbles |",
-             "|---|" + "---|" * (len(worlds) + 2)]
-    for policy, row in table.items():
-        cells = []
-        for w in worlds:
-            r = row.get(w)
-            if r is None:
-                cells.append("")
-                continue
-            paper = PAPER_TABLE.get(policy)
-            ref = f" ({paper[TEST_WORLDS.index(w)]})" if paper and w in TEST_WORLDS else ""
-            trunc = f", {r.truncated} at {result.max_episode_steps}" if r.truncated else ""
-            cells.append(f"{r.mean:.0f} +- {r.std:.0f}{ref}{trunc}")
-        e = result.energy_wh_per_m.get(policy)
-        wob = result.wobble_count.get(policy)
-        cells.append("" if e is None else f"{e:.4f}")
-        cells.append("" if wob is None else f"{wob:.1f}")
-        lines.append(f"| {policy} | " + " | ".join(cells) + " |")
-    text = "\n".join(lines) + (f"\n\nMean +- std of steps until collision over {result.episodes} episodes per "
-                               f"world ({result.depth} depth, seed {result.seed}); the paper's mean in parentheses.\n")
-    if any(r.reach_m is not None for row in table.values() for r in row.values()):
-        how = ["| policy | " + " | ".join(worlds) + " |", "|---|" + "---|" * len(worlds)]
-        for policy, row in table.items():
-            cells = []
-            for w in worlds:
-                c = row.get(w)
-                if c is None or c.reach_m is None or c.distance_m is None or c.straight_fraction is None:
-                    cells.append("")
-                    continue
-                circled = f", {c.circled} circled" if c.circled else ""
-                cells.append(f"{c.distance_m:.0f} m, reach {c.reach_m:.1f} m, {100 * c.straight_fraction:.0f} % S"
-                             f"{circled}")
-            how.append(f"| {policy} | " + " | ".join(cells) + " |")
-        text += ("\nHow they flew: mean path length per episode, mean reach (farthest from the start; a policy "
-                 "circling on the spot stays under ~1.3 m), the share of \"go straight\" actions, and how many "
-                 f"episodes circled (lasted {result.max_episode_steps} steps without getting "
-                 f"{CIRCLE_REACH_M:g} m from the start).\n\n"
-                 + "\n".join(how) + "\n")
-    return text
-
-
-def csv_text(result: EvalSummary) -> str:
-    rows = ["policy,world,mean,std,episodes,truncated"]
-    for policy, row in result.steps_until_collision.items():
-        for world, r in row.items():
-            rows.append(f"{policy},{world},{r.mean:.3f},{r.std:.3f},{r.episodes},{r.truncated}")
-    return "\n".join(rows) + "\n"
-
-
-def bar_chart(result: EvalSummary, path: Path) -> None:
-    table = result.steps_until_collision
-    policies = list(table)
-    worlds = sorted({w for row in table.values() for w in row})
-    fig, ax = plt.subplots(figsize=(10, 4.5), dpi=110)
-    width = 0.8 / max(len(policies), 1)
-    for k, p in enumerate(policies):
-        cells = [table[p].get(w) for w in worlds]
-        means = [math.nan if c is None else c.mean for c in cells]
-        stds = [0.0 if c is None else c.std for c in cells]
-        ax.bar(np.arange(len(worlds)) + k * width, means, width, yerr=stds, capsize=2, label=p)
-    ax.set_xticks(np.arange(len(worlds)) + width * (len(policies) - 1) / 2, worlds)
-    ax.set_ylabel("steps until collision")
-    ax.legend(ncol=len(policies), fontsize=8)
-    ax.set_title(f"Steps until collision ({result.depth} depth)")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-
-
 def preflight(cfg: EvalConfig) -> None:
     """Fail before anything flies: every world must resolve and every network's weights must load (and
     fit its network), the depth network's too on predicted depth. Otherwise a typo in the last world or
@@ -379,41 +388,63 @@ def shard_dir(cfg: EvalConfig, out: Path) -> Path:
     return out / "shards" / f"{depth_tag(cfg)}-seed{cfg.seed}-n{cfg.episodes}{trunc}"
 
 
-def fly_shards(cfg: EvalConfig, folder: Path, label: str = "") -> tuple[list[StepsShard], list[EnergyShard]]:
+def fly_shards(cfg: EvalConfig, folder: Path, label: str = "",
+               runner: ShardRunner | None = None) -> tuple[list[StepsShard], list[EnergyShard]]:
     """The steps shards and energy shards of ``cfg`` in ``folder``: finished ones read back, the rest flown and
-    written as each completes. ``label`` is added to the progress lines (``uav-oa eval --seeds`` names the seed)."""
-    shards = []
+    written as each completes (here, or by ``runner`` on a cluster). A shard flown in part keeps its finished
+    episodes in its partial file (:mod:`models.evaluation.episodes`) and goes on after them. ``label`` is added
+    to the progress lines (``uav-oa eval --seeds`` names the seed)."""
     prints = {policy: fingerprint(policy, cfg) for policy in cfg.policies}  # hashes each weights file once
+    first = evaluation_episode_seed(cfg.seed, 0)
+    found: dict[tuple[str, str], StepsShard] = {}
+    todo: list[ShardTodo] = []
     for policy in cfg.policies:
         expected = prints[policy]
         for world in cfg.worlds:
             path = folder / f"{policy}__{world}.json"
             done = _load_shard(path, expected, cfg.seed, StepsShard)
             if done is not None:
-                shards.append(done)
+                found[(policy, world)] = done
                 continue
-            print(f"eval: {policy}{label} in {world} ({cfg.episodes} episodes)", file=sys.stderr)
-            shard = steps_shard(policy, world, cfg, expected)
+            kept = read_partial(path, policy, world, first, expected, cfg.episodes)
+            resumed = f", resuming after {len(kept)}" if kept else ""
+            if runner is not None:
+                todo.append(ShardTodo(policy, world, path, expected, kept))
+                continue
+            print(f"eval: {policy}{label} in {world} ({cfg.episodes} episodes{resumed})", file=sys.stderr)
+            shard = steps_shard(policy, world, cfg, expected, path, kept)
             _atomic_json(shard.as_dict(), path)
-            shards.append(shard)
-    energy = []
+            partial_path(path).unlink(missing_ok=True)
+            found[(policy, world)] = shard
+    if runner is not None and todo:
+        runner.steps_shards(cfg, todo, label)
+        for t in todo:
+            found[(t.policy, t.world)] = t.shard if t.shard is not None else t.finish(cfg)
+    shards = [found[(policy, world)] for policy in cfg.policies for world in cfg.worlds]
+    energy: dict[str, EnergyShard] = {}
     if cfg.energy:
+        missing = []
         for policy in cfg.policies:
-            path = folder / f"{policy}__Hallway-energy.json"
-            flown = _load_shard(path, prints[policy], cfg.seed, EnergyShard)
+            flown = _load_shard(folder / f"{policy}__Hallway-energy.json", prints[policy], cfg.seed, EnergyShard)
             if flown is not None:
-                energy.append(flown)
-                continue
-            en = energy_shard(policy, cfg, prints[policy])
-            _atomic_json(en.as_dict(), path)
-            energy.append(en)
-    return shards, energy
+                energy[policy] = flown
+            elif runner is None:
+                energy[policy] = energy_shard(policy, cfg, prints[policy])
+                _atomic_json(energy[policy].as_dict(), folder / f"{policy}__Hallway-energy.json")
+            else:
+                missing.append(policy)
+        if missing and runner is not None:
+            for policy, en in runner.energy_shards(cfg, missing, prints).items():
+                _atomic_json(en.as_dict(), folder / f"{policy}__Hallway-energy.json")
+                energy[policy] = en
+    return shards, [energy[policy] for policy in cfg.policies if policy in energy]
 
 
-def run(cfg: EvalConfig, out: Path) -> EvalSummary:
-    """Every shard (resuming finished ones), then the tables, the chart and the JSON."""
+def run(cfg: EvalConfig, out: Path, runner: ShardRunner | None = None) -> EvalSummary:
+    """Every shard (resuming finished ones; flown by ``runner`` where given), then the tables, the chart and the
+    JSON."""
     preflight(cfg)
-    shards, energy = fly_shards(cfg, shard_dir(cfg, out))
+    shards, energy = fly_shards(cfg, shard_dir(cfg, out), runner=runner)
     result = summarise(shards, energy, cfg)
     out.mkdir(parents=True, exist_ok=True)
     suffix = output_suffix(cfg)
@@ -443,33 +474,16 @@ def output_suffix(cfg: EvalConfig) -> str:
     return "".join(f"_{p}" for p in parts)
 
 
-def energy_paths_png(energy: Sequence[EnergyShard], path: Path) -> None:
-    """The flown paths in the energy hallway, one colour per policy."""
-    world = load_world(world_path("Hallway"))
-    fig, ax = plt.subplots(figsize=(8, 6), dpi=110)
-    for b in world.boxes:
-        c, s = math.cos(math.radians(b.yaw_deg)), math.sin(math.radians(b.yaw_deg))
-        hx, hy = b.size[0] / 2, b.size[1] / 2
-        xs = [b.center[0] + c * u - s * v for u, v in ((-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy), (-hx, -hy))]
-        ys = [b.center[1] + s * u + c * v for u, v in ((-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy), (-hx, -hy))]
-        ax.fill(xs, ys, color="0.6")
-    for k, en in enumerate(energy):
-        for j, r in enumerate(en.runs):
-            p = np.asarray(r.path)
-            ax.plot(p[:, 0], p[:, 1], color=f"C{k}", lw=1.2, alpha=0.8, label=en.policy if j == 0 else None)
-    if world.goal is not None:
-        ax.plot(world.goal.x, world.goal.y, "*", color="gold", ms=16, label="goal")
-    ax.set_aspect("equal")
-    ax.legend(fontsize=8)
-    ax.set_title("Energy hallway: flown paths")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+def main(cfg: EvalConfig, out: Path, as_json: bool = False, ray: RayOptions | None = None) -> int:
+    """Entry point of ``uav-oa eval``; with ``ray``, the episodes fly on a Ray cluster
+    (:mod:`models.cluster.eval_tasks`, imported only then)."""
+    if ray is None:
+        result = run(cfg, out)
+    else:
+        from models.cluster.eval_tasks import ray_runner  # deferred: the ray extra
 
-
-def main(cfg: EvalConfig, out: Path, as_json: bool = False) -> int:
-    """Entry point of ``uav-oa eval``."""
-    result = run(cfg, out)
+        with ray_runner(ray, progress=cfg.progress) as runner:
+            result = run(cfg, out, runner)
     text = markdown(result)
     print(text, file=sys.stderr if as_json else sys.stdout)
     print(f"eval: wrote {out}/control_eval{output_suffix(cfg)}.json, .md, .csv and PNGs", file=sys.stderr)

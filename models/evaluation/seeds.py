@@ -33,15 +33,15 @@ from typing import Any, TypeVar
 import matplotlib
 import numpy as np
 
+from models.cluster.session import RayOptions
 from models.control.checkpoints import CHECKPOINT_FORMAT, checkpoint_dirs, load_tagged
 from models.control.errors import CheckpointError
 from models.evaluation.across_seeds import SeedsTable, Spread, across_seeds, with_flies
+from models.evaluation.paper import BASELINES, PAPER_TABLE, TEST_WORLDS
 from models.evaluation.results import EnergyShard, EvalSummary, StepsShard
 from models.evaluation.run import (
-    BASELINES,
-    PAPER_TABLE,
-    TEST_WORLDS,
     EvalConfig,
+    ShardRunner,
     depth_tag,
     fly_shards,
     output_suffix,
@@ -253,8 +253,9 @@ class SeedsResult:
 
 
 def run_seeds(cfg: EvalConfig, seeds: Sequence[int], weights: Mapping[str, Mapping[int, SeedWeights]],
-              out: Path) -> SeedsResult:
-    """Fly (or read back) every seed's shards, then the per-seed summaries and the table across seeds."""
+              out: Path, runner: ShardRunner | None = None) -> SeedsResult:
+    """Fly (or read back) every seed's shards, then the per-seed summaries and the table across seeds; with
+    ``runner``, the shards fly on a cluster (the same shards, so the same files)."""
     networks = tuple(p for p in cfg.policies if p not in BASELINES)
     baselines = tuple(p for p in cfg.policies if p in BASELINES)
     base = shard_dir(cfg, out)
@@ -267,14 +268,14 @@ def run_seeds(cfg: EvalConfig, seeds: Sequence[int], weights: Mapping[str, Mappi
     preflight(dataclasses.replace(cfg, policies=baselines, checkpoints={}))  # worlds (and depth network) once
     for seed in seeds:  # every seed's weights load before anything flies
         preflight(dataclasses.replace(seed_config(seed, ("shipped", "run", "given")), worlds=()))
-    flown_once = fly_shards(dataclasses.replace(cfg, policies=baselines, checkpoints={}), base)
+    flown_once = fly_shards(dataclasses.replace(cfg, policies=baselines, checkpoints={}), base, runner=runner)
     summaries = {}
     for seed in seeds:
         shards, energy = list(flown_once[0]), list(flown_once[1])
         for origins, folder in ((("shipped",), base), (("run", "given"), weights_shard_dir(base, seed))):
             seed_cfg = seed_config(seed, origins)
             if seed_cfg.policies:
-                more = fly_shards(seed_cfg, folder, f" (seed {seed})")
+                more = fly_shards(seed_cfg, folder, f" (seed {seed})", runner=runner)
                 shards += more[0]
                 energy += more[1]
         shards, energy = _ordered(shards, cfg.policies), _ordered(energy, cfg.policies)
@@ -418,12 +419,19 @@ def write_outputs(result: SeedsResult, out: Path, stem: str) -> list[Path]:
 
 
 def main(cfg: EvalConfig, seeds: Sequence[int], runs_root: Path, seed_runs: Sequence[str], out: Path,
-         as_json: bool = False) -> int:
-    """Entry point of ``uav-oa eval --seeds``."""
+         as_json: bool = False, ray: RayOptions | None = None) -> int:
+    """Entry point of ``uav-oa eval --seeds``; with ``ray``, the shards fly on a Ray cluster
+    (:mod:`models.cluster.eval_tasks`, imported only then)."""
     seeds = check_seeds(seeds)
     networks = tuple(p for p in cfg.policies if p not in BASELINES)
     weights = resolve_weights(networks, seeds, runs_root, parse_seed_runs(seed_runs, networks, seeds))
-    result = run_seeds(cfg, seeds, weights, out)
+    if ray is None:
+        result = run_seeds(cfg, seeds, weights, out)
+    else:
+        from models.cluster.eval_tasks import ray_runner  # deferred: the ray extra
+
+        with ray_runner(ray, progress=cfg.progress) as runner:
+            result = run_seeds(cfg, seeds, weights, out, runner)
     paths = write_outputs(result, out, seeds_stem(seeds) + output_suffix(cfg))
     print(markdown(result), file=sys.stderr if as_json else sys.stdout)
     print(f"eval: wrote {', '.join(str(p) for p in paths)}", file=sys.stderr)
