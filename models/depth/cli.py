@@ -3,7 +3,7 @@
 :func:`add_depth_commands` adds ``depth`` to the ``train``, ``dataset`` and ``bench`` groups and
 ``predict``, ``evaluate``, ``walls``, ``ship`` to the ``depth`` group; every parser it adds sets
 ``depth_main`` (call ``args.depth_main(args)``; it returns the exit code). Stand-alone:
-``python -m models.depth.cli {dataset,train,predict,evaluate,walls,ship,bench} ...``. Errors of the
+``python -m models.depth.cli {dataset,train,predict,evaluate,walls,compare,ship,bench} ...``. Errors of the
 depth package (all ``ValueError`` subclasses) print one ``error:`` line and exit with 2.
 """
 
@@ -17,6 +17,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from models.cluster.errors import ClusterError
+from models.cluster.options import add_ray_arguments, ray_options
 from models.depth.errors import DepthCheckpointError, DepthError
 from models.shipped import DEPTH_NAME, shipped_weights
 
@@ -46,7 +48,15 @@ def main_dataset(args: argparse.Namespace) -> int:
                        splits=splits, compress=not args.no_compress,
                        randomize=PROFILES[args.randomize] if args.randomize else None)
     t0 = time.perf_counter()
-    paths = export_dataset(cfg, progress=not args.no_progress, only=args.splits or None, fresh=args.fresh)
+    ray = ray_options(args)
+    if ray is None:
+        paths = export_dataset(cfg, progress=not args.no_progress, only=args.splits or None, fresh=args.fresh)
+    else:
+        from models.cluster.depth_tasks import split_runner  # deferred: the ray extra
+
+        with split_runner(ray, progress=not args.no_progress) as runner:
+            paths = export_dataset(cfg, progress=not args.no_progress, only=args.splits or None, fresh=args.fresh,
+                                   runner=runner)
     splits_summary: dict[str, Any] = {}
     summary = {"out": str(out), "splits": splits_summary, "elapsed_s": round(time.perf_counter() - t0, 1)}
     for name, path in paths.items():
@@ -68,6 +78,8 @@ def main_train(args: argparse.Namespace) -> int:
         raise ValueError("--real fine-tunes a trained generator: add --finetune (the shipped one) or --finetune CKPT")
     if args.freeze is not None and not finetune:
         raise ValueError("--freeze applies to --finetune only (other training trains every layer)")
+    if args.mix_sim and not args.real:
+        raise ValueError("--mix-sim mixes simulated pairs into real ones: it needs --finetune --real SOURCE...")
     run_dir = args.run_dir or Path("runs/depth-ft" if finetune else "runs/depth")
     if args.fresh and (run_dir / "last.pt").exists():
         raise DepthCheckpointError(
@@ -75,7 +87,7 @@ def main_train(args: argparse.Namespace) -> int:
         )
     cfg = TrainConfig(
         data_dir=str(args.data), run_dir=str(run_dir),
-        train_split=args.train_split or ("shift_train" if finetune else "train"),
+        train_split=args.train_split or ("shift_train" if finetune and not args.mix_sim else "train"),
         val_split=args.val_split or ("shift_test" if finetune else "val"),
         batch_size=args.batch, lr=args.lr, lambda_l1=args.lambda_l1, budget_s=args.budget_min * 60.0,
         max_steps=args.max_steps, checkpoint_every_s=args.checkpoint_min * 60.0, threads=args.threads,
@@ -83,6 +95,7 @@ def main_train(args: argparse.Namespace) -> int:
         val_limit=args.val_limit, init_from=str(args.init_from) if args.init_from else None,
         lr_decay_start=args.lr_decay_start, near_weight=args.near_weight, near_depth_m=args.near_depth_m,
         real=tuple(args.real or ()), real_split=args.split, freeze=args.freeze or "encoder",
+        mix_sim=args.mix_sim, mix_limit=args.mix_limit,
     )  # fmt: skip
     gcfg = GeneratorConfig(input_size=args.input_size, base_filters=args.filters, scaling=args.scaling)
     dcfg = DiscriminatorConfig(base_filters=args.disc_filters)
@@ -116,6 +129,8 @@ def main_evaluate(args: argparse.Namespace) -> int:
     real RGB-D sources only (no simulated data needed)."""
     if args.split is not None and not args.real:
         raise ValueError("--split chooses real pairs: it needs --real SOURCE...")
+    if args.real and args.ray is not None:
+        raise ValueError("--ray scores the simulated splits; --real runs on this machine")
     if args.real:
         from models.depth.real.evaluate import RealEvalConfig
         from models.depth.real.evaluate import main as real_main
@@ -130,7 +145,7 @@ def main_evaluate(args: argparse.Namespace) -> int:
     cfg = EvalConfig(checkpoint=str(args.checkpoint or "runs/depth/best.pt"),
                      finetuned=str(args.finetuned) if args.finetuned else None, data_dir=str(args.data),
                      out_dir=str(args.out or "runs/depth/eval"), limit=args.limit, threads=args.threads)
-    return eval_main(cfg, as_json=args.json)
+    return eval_main(cfg, as_json=args.json, ray=ray_options(args))
 
 
 def main_walls(args: argparse.Namespace) -> int:
@@ -139,6 +154,14 @@ def main_walls(args: argparse.Namespace) -> int:
 
     return walls_main(str(args.checkpoint) if args.checkpoint else None, str(args.data), args.split, str(args.out),
                       args.threads, as_json=args.json, period_factors=tuple(args.period_factors))
+
+
+def main_compare(args: argparse.Namespace) -> int:
+    """``depth compare``: parts 1 and 2 of the shipping rule, a candidate against the shipped generator."""
+    from models.depth.compare import main as compare_main
+
+    return compare_main(args.candidate, args.against, args.data, args.split, tuple(args.real or ()),
+                        args.real_split, args.part, args.threads, args.json)
 
 
 def main_ship(args: argparse.Namespace) -> int:
@@ -188,6 +211,7 @@ def add_dataset_parser(sub: _Sub) -> argparse.ArgumentParser:
     p.add_argument("--no-compress", action="store_true", help="np.savez instead of savez_compressed")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--json", action="store_true")
+    add_ray_arguments(p, "the worlds' views")
     p.set_defaults(depth_main=main_dataset)
     return p
 
@@ -220,6 +244,11 @@ def add_train_parser(sub: _Sub) -> argparse.ArgumentParser:
                    help="--real: which pairs train, never by random frame: time:F (stamped in the first F of each "
                         "recording's time span), order:F (the first F in its list) or recording (all); default "
                         "%(default)s")
+    p.add_argument("--mix-sim", type=float, default=0.0, metavar="SHARE",
+                   help="--real: draw this share of each batch from --data's --train-split (default train), so the "
+                        "network keeps the simulated worlds while it learns the real ones (default 0: real only)")
+    p.add_argument("--mix-limit", type=int, default=4000,
+                   help="--mix-sim: simulated pairs held in memory, spread over the split (default %(default)s)")
     p.add_argument("--init-from", type=Path, default=None,
                    help="start a new run from this checkpoint's weights (a run's .pt or a shipped depth_g.pt)")
     p.add_argument("--lr-decay-start", type=float, default=None,
@@ -244,7 +273,7 @@ def add_train_parser(sub: _Sub) -> argparse.ArgumentParser:
 
 
 def add_depth_group(sub: _Sub) -> None:
-    """``predict``, ``evaluate``, ``walls`` and ``ship`` under the ``depth`` group."""
+    """``predict``, ``evaluate``, ``walls``, ``compare`` and ``ship`` under the ``depth`` group."""
     pr = sub.add_parser("predict", help="depth PNGs of image files (coloured; --metric adds 16-bit mm)")
     pr.add_argument("images", nargs="+", type=Path, help="image files")
     pr.add_argument("--out", type=Path, required=True, help="output folder")
@@ -266,7 +295,8 @@ def add_depth_group(sub: _Sub) -> None:
     ev.add_argument("--real", nargs="+", metavar="SOURCE", default=None,
                     help="score real RGB-D pairs instead: [KIND:]PATH[,KEY=VALUE]..., e.g. "
                          "tum:DIR,scale=1000,intrinsics=615,615,319.5,239.5, pairs:DIR,intrinsics=... or "
-                         "bag:FLIGHT.bag (a ROS 1/2 bag with colour, depth and CameraInfo; docs/depth.md#real-images)")
+                         "bag:FLIGHT.bag (a ROS 1/2 bag with colour, depth and CameraInfo) or nyu:FILE.mat (NYU Depth "
+                         "v2's labelled file; the nyu extra); docs/depth.md#real-images")
     ev.add_argument("--real-view", choices=("embed", "squash"), default="embed",
                     help="--real: map each image into the network's camera with its intrinsics (embed, default) or "
                          "squash it to the input as depth predict does")
@@ -280,6 +310,7 @@ def add_depth_group(sub: _Sub) -> None:
     ev.add_argument("--limit", type=int, default=None, help="score only the first N pairs of each split")
     ev.add_argument("--threads", type=int, default=1)
     ev.add_argument("--json", action="store_true")
+    add_ray_arguments(ev, "the scoring (a row or a test world per task)")
     ev.set_defaults(depth_main=main_evaluate)
     wa = sub.add_parser("walls", help="wall-filled views: the error against the wall's texture period (md, json, png)")
     wa.add_argument("--checkpoint", type=Path, default=None, help="default: models/weights/depth_g.pt")
@@ -291,6 +322,21 @@ def add_depth_group(sub: _Sub) -> None:
     wa.add_argument("--threads", type=int, default=1)
     wa.add_argument("--json", action="store_true")
     wa.set_defaults(depth_main=main_walls)
+    co = sub.add_parser("compare", help="the shipping rule's parts 1 and 2: a candidate generator against the shipped "
+                                        "one on real pairs and on the simulated test worlds (docs/depth.md)")
+    co.add_argument("candidate", type=Path, help="the candidate's checkpoint (a run's .pt or a generator file)")
+    co.add_argument("--against", type=Path, default=None, help="default: the shipped models/weights/depth_g.pt")
+    co.add_argument("--data", type=Path, default=None, help="dataset root whose --split (default test: Env-1..6) "
+                                                            "both generators score view by view")
+    co.add_argument("--split", default="test", help="split folder under --data (default test)")
+    co.add_argument("--real", nargs="+", metavar="SOURCE", default=None,
+                    help="real RGB-D sources as depth evaluate --real takes them (frames the candidate trained on "
+                         "are refused: give --real-split and --part test)")
+    co.add_argument("--real-split", default=None, help="--real: score one part of each source (time:F, order:F)")
+    co.add_argument("--part", choices=("test", "train"), default="test", help="--real-split: which part")
+    co.add_argument("--threads", type=int, default=1)
+    co.add_argument("--json", action="store_true")
+    co.set_defaults(depth_main=main_compare)
     sh = sub.add_parser("ship", help="a training checkpoint's generator -> models/weights/depth_g.pt")
     sh.add_argument("checkpoint", type=Path)
     sh.add_argument("--out", type=Path, default=Path("models/weights/depth_g.pt"))
@@ -339,7 +385,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.depth_main(args))
-    except (DepthError, ValueError, FileNotFoundError) as err:
+    except (DepthError, ClusterError, ValueError, FileNotFoundError) as err:
         print(f"uav-oa: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -89,6 +89,12 @@ def valid_mask(true_m: npt.ArrayLike, min_m: float = 0.3, max_m: float = 10.0) -
     return np.isfinite(t) & (t >= min_m) & (t <= max_m)
 
 
+def clip_prediction(pred_m: npt.ArrayLike, min_m: float = 0.3, max_m: float = 10.0) -> npt.NDArray[np.float64]:
+    """A prediction as the metrics score it: NaN and infinity read as ``max_m``, then clipped to the range."""
+    p = np.asarray(pred_m, dtype=np.float64)
+    return np.clip(np.nan_to_num(p, nan=max_m, posinf=max_m), min_m, max_m)
+
+
 class MetricAccumulator:
     """Running sums of the metrics over many images (pixel-pooled)."""
 
@@ -125,7 +131,7 @@ class MetricAccumulator:
         if (labels is not None) != self.labelled and (self.labelled or self.n):
             raise ValueError("surface labels were given for some images and not for others")
         tv = t[m]
-        pv = np.clip(np.nan_to_num(p[m], nan=self.max_m, posinf=self.max_m), self.min_m, self.max_m)
+        pv = clip_prediction(p[m], self.min_m, self.max_m)
         err = pv - tv
         self.n += int(tv.size)
         self.sum_abs += float(np.abs(err).sum())

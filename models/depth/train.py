@@ -66,6 +66,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from models.depth.batches import mix_takes, mixed_indices
 from models.depth.checkpoint import (
     FORMAT,
     VERSION,
@@ -149,6 +150,11 @@ class TrainConfig:
     """Which pairs of ``real`` train (``time:F``, ``order:F`` or ``recording``); the rest are held out."""
     freeze: str = "encoder"
     """What fine-tuning freezes: ``encoder`` (the down-sampling path) or ``none`` (every layer trains)."""
+    mix_sim: float = 0.0
+    """With ``real``: the share of each batch drawn from ``data_dir / train_split`` (simulated pairs), so the
+    decoder keeps the simulated worlds while it learns the real ones (0: real pairs only)."""
+    mix_limit: int = 4000
+    """With ``mix_sim``: simulated pairs kept in memory, spread evenly over the split (every world in it)."""
 
     def __post_init__(self) -> None:
         if self.batch_size < 1 or self.log_every < 1 or self.threads < 1:
@@ -166,6 +172,11 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.freeze must be one of {FREEZE_CHOICES}, got {self.freeze!r}")
         if self.real and not self.finetune_from:
             raise ValueError("TrainConfig: real pairs fine-tune a trained generator: give finetune_from")
+        if not 0.0 <= self.mix_sim < 1.0 or self.mix_limit < 1:
+            raise ValueError(f"TrainConfig: mix_sim must be in [0, 1) and mix_limit >= 1, got {self.mix_sim}, "
+                             f"{self.mix_limit}")
+        if self.mix_sim and not self.real:
+            raise ValueError("TrainConfig: mix_sim mixes simulated pairs into real ones: give real sources")
 
 
 def learning_rate(base_lr: float, elapsed_s: float, budget_s: float, decay_start: float | None) -> float:
@@ -233,11 +244,6 @@ def real_pair_depth(y: torch.Tensor, fake: torch.Tensor, seen: torch.Tensor | No
     return y if seen is None else torch.where(seen > 0, y, fake)
 
 
-def _epoch_perm(n: int, seed: int, epoch: int) -> np.ndarray:
-    g = torch.Generator().manual_seed(int(seed) * 1_000_003 + int(epoch))
-    return torch.randperm(n, generator=g).numpy()
-
-
 class _Stop:
     """SIGTERM sets ``requested``; the loop saves and returns."""
 
@@ -271,13 +277,26 @@ def _check_train_worlds(split: DepthSplit, name: str) -> None:
         raise DepthDatasetError(f"training split {name!r} contains test worlds {leaked}; Env-1..6 are evaluation only")
 
 
-def _training_data(cfg: TrainConfig, gcfg: GeneratorConfig) -> tuple[DepthSplit, DepthSplit, str]:
-    """The training split, the split the checkpoints score, and that one's name in the log."""
+def _concat(a: DepthSplit, b: DepthSplit) -> DepthSplit:
+    """``b``'s pairs after ``a``'s (worlds renumbered after ``a``'s; a split without masks is all seen)."""
+    def valid(s: DepthSplit) -> np.ndarray:
+        return s.valid if s.valid is not None else np.ones(s.depth_mm.shape, bool)
+    worlds = [*a.manifest.get("worlds", []), *b.manifest.get("worlds", [])]
+    return DepthSplit(np.concatenate([a.rgb, b.rgb]), np.concatenate([a.depth_mm, b.depth_mm]),
+                      np.concatenate([a.world, b.world + len(a.manifest.get("worlds", []))]).astype(np.int16),
+                      {**a.manifest, "worlds": worlds, "count": len(a.rgb) + len(b.rgb)}, None,
+                      np.concatenate([valid(a), valid(b)]))
+
+
+def _training_data(cfg: TrainConfig, gcfg: GeneratorConfig) -> tuple[DepthSplit, tuple[int, ...], DepthSplit, str]:
+    """The training split, the sizes of its parts (real, then simulated with ``mix_sim``), the split the
+    checkpoints score, and that one's name in the log."""
     if not cfg.real:
         data = Path(cfg.data_dir)
         train_set = load_split(data / cfg.train_split, limit=cfg.train_limit)
         _check_train_worlds(train_set, cfg.train_split)
-        return train_set, load_split(data / cfg.val_split, limit=cfg.val_limit, spread=True), cfg.val_split
+        val = load_split(data / cfg.val_split, limit=cfg.val_limit, spread=True)
+        return train_set, (len(train_set.rgb),), val, cfg.val_split
     train_set, fit = real_parts(cfg.real, cfg.real_split, gcfg.input_size)
     if cfg.train_limit is not None and cfg.train_limit < len(train_set.rgb):
         train_set = train_set._replace(rgb=train_set.rgb[: cfg.train_limit],
@@ -288,7 +307,12 @@ def _training_data(cfg: TrainConfig, gcfg: GeneratorConfig) -> tuple[DepthSplit,
         keep = spread_indices(len(fit.rgb), cfg.val_limit)
         fit = fit._replace(rgb=fit.rgb[keep], depth_mm=fit.depth_mm[keep], world=fit.world[keep],
                            valid=None if fit.valid is None else fit.valid[keep])
-    return train_set, fit, f"real-train ({cfg.real_split}, fit)"
+    name = f"real-train ({cfg.real_split}, fit)"
+    if not cfg.mix_sim:
+        return train_set, (len(train_set.rgb),), fit, name
+    sim = load_split(Path(cfg.data_dir) / cfg.train_split, limit=cfg.mix_limit, spread=True)
+    _check_train_worlds(sim, cfg.train_split)
+    return _concat(train_set, sim), (len(train_set.rgb), len(sim.rgb)), fit, name
 
 
 def train(
@@ -353,10 +377,9 @@ def train(
         history, best = list(ckpt.get("history", [])), dict(ckpt.get("best", {}))
         torch.set_rng_state(ckpt["torch_rng"])
 
-    train_set, val_set, val_name = _training_data(cfg, gcfg)
-    n = len(train_set.rgb)
-    bs = min(cfg.batch_size, n)
-    steps_per_epoch = max(1, n // bs)
+    train_set, part_sizes, val_set, val_name = _training_data(cfg, gcfg)
+    takes = mix_takes(cfg.batch_size, cfg.mix_sim)[: len(part_sizes)]
+    bs = sum(min(t, n) for t, n in zip(takes, part_sizes, strict=True))
     near_t = float(normalize_depth(torch.tensor(cfg.near_depth_m), gcfg))  # threshold in the output space
     grid_idx = spread_indices(len(val_set.rgb), min(6, len(val_set.rgb)))  # first and last view included
 
@@ -400,16 +423,12 @@ def train(
     _set_train_mode(gen, disc, frozen)
     sums = {"g_l1": 0.0, "g_gan": 0.0, "d_loss": 0.0}
     count, t_log, t_ckpt = 0, time.perf_counter(), time.perf_counter()
-    perm_epoch, perm = -1, np.arange(n)
     bar = tqdm(total=int(cfg.budget_s), initial=int(min(elapsed, cfg.budget_s)), unit="s", disable=not progress,
                desc=f"train depth {run.name}", dynamic_ncols=True, file=sys.stderr)
     with _Stop() as stop:
         try:
             while not done(elapsed) and not stop.requested:
-                epoch, offset = divmod(step, steps_per_epoch)
-                if epoch != perm_epoch:
-                    perm, perm_epoch = _epoch_perm(n, cfg.seed, epoch), epoch
-                batch_idx = perm[offset * bs : (offset + 1) * bs]
+                batch_idx = mixed_indices(step, part_sizes, takes, cfg.seed)
                 x, y = batch_tensors(train_set, batch_idx, gcfg)
                 seen = batch_valid(train_set, batch_idx)
                 lr = learning_rate(cfg.lr, elapsed, cfg.budget_s, cfg.lr_decay_start)

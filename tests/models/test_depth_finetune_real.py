@@ -4,6 +4,7 @@ exact resume, and `depth evaluate --real --split ... --part test` on the held-ou
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -14,9 +15,10 @@ from real_rgbd import INTR, write_tum
 from flight.camera import CameraModel
 from models.depth.checkpoint import generator_checkpoint, load_checkpoint, save_atomic
 from models.depth.cli import build_parser, main
+from models.depth.dataset import SplitWriter
 from models.depth.networks import GeneratorConfig, UNetGenerator
 from models.depth.real.training_pairs import real_parts
-from models.depth.train import TrainConfig, real_pair_depth, train
+from models.depth.train import TrainConfig, _training_data, real_pair_depth, train
 from models.shipped import DEPTH_NAME, shipped_weights
 
 torch.set_num_threads(1)
@@ -107,6 +109,36 @@ def test_cli_finetunes_then_scores_only_the_held_out_part(generator_file: Path, 
     assert result["pairs"] == 3  # pairs 3, 4, 5: stamped in the second half
     assert main(["train", "depth", "--real", office, "--run-dir", str(tmp_path / "x")]) == 2
     assert "add --finetune" in capsys.readouterr().err
+
+
+def _sim_split(root: Path, n: int) -> Path:
+    """A simulated training split of two worlds: a 32 px view at 5 m everywhere, a quarter of each masked."""
+    valid = np.ones((32, 32), np.uint8)
+    valid[:8] = 0  # not seen (a narrow camera's frame, as a randomised split stores it)
+    with SplitWriter(root / "train", "train", ("Depth-01", "Depth-02")) as w:
+        for k in range(n):
+            w.add(np.full((32, 32, 3), 40 + k, np.uint8), np.full((32, 32), 5.0, np.float32), world=k % 2,
+                  extra={"valid": valid})
+    return root
+
+
+def test_mixed_finetune_draws_each_batch_from_real_and_simulated_pairs(generator_file: Path, office: str,
+                                                                       tmp_path: Path) -> None:
+    data = _sim_split(tmp_path / "sim", 20)
+    cfg = _cfg(generator_file, office, tmp_path / "mix", 3, mix_sim=0.5, data_dir=str(data), train_split="train")
+    both, sizes, fit, _ = _training_data(cfg, GCFG)
+    assert sizes == (6, 20) and len(both.rgb) == 26 and len(fit.rgb) == 3  # checkpoints score the real part only
+    assert both.manifest["worlds"][-2:] == ["Depth-01", "Depth-02"] and set(both.world[6:].tolist()) == {1, 2}
+    assert both.valid is not None and not both.valid[6:, :8].any() and both.valid[6:, 8:].all()
+    part = train(cfg, progress=False)
+    resumed = train(replace(cfg, max_steps=5), progress=False)
+    straight = train(replace(cfg, run_dir=str(tmp_path / "mix2"), max_steps=5), progress=False)
+    a, b = _weights(resumed.last), _weights(straight.last)
+    assert part.step == 3 and all(torch.equal(a[k], b[k]) for k in a)
+    tc = load_checkpoint(resumed.last)["train_config"]
+    assert (tc["mix_sim"], tc["mix_limit"], tc["train_split"]) == (0.5, 4000, "train")
+    with pytest.raises(ValueError, match="mix_sim mixes simulated pairs into real ones"):
+        TrainConfig(mix_sim=0.5)
 
 
 @pytest.mark.skipif(not (REAL / "realsense-office").is_dir(), reason="the real RGB-D development set is not here")

@@ -1,6 +1,6 @@
 """The registry of source kinds, and opening a source from its text (``[KIND:]PATH[,KEY=VALUE]...``).
 
-A new kind (NYU's ``.mat``, ...) is a :class:`~models.depth.real.source.SourceKind` in its own module,
+A new kind is a :class:`~models.depth.real.source.SourceKind` in its own module,
 added to :data:`KINDS`; its reader yields :class:`~models.depth.real.source.RealPair` like the others.
 """
 
@@ -11,12 +11,13 @@ from pathlib import Path
 
 from models.depth.errors import DepthDatasetError, DepthInputError
 from models.depth.real.bag import BAG
+from models.depth.real.nyu import NYU
 from models.depth.real.pairs import PAIRS
 from models.depth.real.source import RealSource, SourceKind, parse_options
 from models.depth.real.spec import SourceSpec, parse_source
 from models.depth.real.tum import TUM
 
-KINDS: dict[str, SourceKind] = {k.name: k for k in (TUM, PAIRS, BAG)}
+KINDS: dict[str, SourceKind] = {k.name: k for k in (TUM, PAIRS, BAG, NYU)}
 
 
 def detect_kind(root: Path, kinds: dict[str, SourceKind] | None = None) -> SourceKind:
