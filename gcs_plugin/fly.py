@@ -39,6 +39,7 @@ from gcs_plugin.flight_end import make_safe, record_until_disarm
 from gcs_plugin.flight_listeners import LiveFeed, fan_out
 from gcs_plugin.flight_log import FlightLog
 from gcs_plugin.frame_checks import check_frame
+from gcs_plugin.height_watch import HeightWatch
 from gcs_plugin.launch_steps import arm_with_retries, check_parameters, takeoff_done, wait_for_mode
 from gcs_plugin.link import LinkConfig, TelemetrySnapshot, VehicleLink
 from gcs_plugin.live_publisher import LivePublisher
@@ -144,6 +145,8 @@ class FlightSummary:
     """... per minute of recording (connect to disarm)."""
     record: str | None = None
     """The recording profile (``--record``)."""
+    height_sources: dict[str, int] = field(default_factory=dict)
+    """Decisions whose altitude hold followed each height source (``rangefinder``, ``estimator``)."""
 
     def as_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -317,6 +320,7 @@ async def _fly_from_arming(link: VehicleLink, config: FlyConfig, hk: FlightHooks
     decisions: DecisionLoop | None = None
     supervisor: SupervisorThread | None = None
     gate: CommandGate | None = None
+    heights: HeightWatch | None = None
     vehicle_told = threading.Event()  # the supervisor's land / RTL was accepted: leave it alone
     returning = threading.Event()  # ... and it was an RTL (a longer wait for the disarm)
     positions: list[tuple[float, float, float]] = []
@@ -345,7 +349,9 @@ async def _fly_from_arming(link: VehicleLink, config: FlyConfig, hk: FlightHooks
         gate = CommandGate(link.send_velocity, max_frame_age_s=config.supervisor.stale_frame_s)
         perception = Perception(source, config.camera, depth_fn, frame_map=config.camera_fit,
                                 on_result=None if flight_log is None else flight_log.perceived).start()
-        decisions = DecisionLoop(perception, controller, gate, lambda: link.snapshot.altitude_m, config.commands,
+        heights = HeightWatch(lambda now: link.snapshot.hold_height(now),
+                              None if flight_log is None else lambda text, now: flight_log.event("state", text, now))
+        decisions = DecisionLoop(perception, controller, gate, heights, config.commands,
                                  on_decision=fan_out(None if flight_log is None else flight_log.decision,
                                                       hk.on_decision))
         stop_event = hk.stop
@@ -451,6 +457,9 @@ async def _fly_from_arming(link: VehicleLink, config: FlyConfig, hk: FlightHooks
                                      rtl_timeout_s=config.rtl_timeout_s, already_landing=vehicle_told.is_set(),
                                      returning=returning.is_set() and vehicle_told.is_set())
         feed.end(pilot=pilot, disarmed=not link.snapshot.armed)
+        if heights is not None:
+            summary.height_sources = dict(heights.sources)
+            summary.warnings.extend(heights.summary_warnings())
         if decisions is not None:
             summary.steps = decisions.decisions
             lat = np.asarray(decisions.latencies) * 1e3

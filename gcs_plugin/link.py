@@ -40,6 +40,7 @@ from mavsdk.plugins.offboard import Offboard, VelocityBodyYawspeed
 
 from flight.actions import VelocityCommand
 from flight.authority import MODE_GRACE_S, Authority, ModeAuthority
+from flight.height import HoldHeight, RangeReading, hold_height, is_downward
 from gcs_plugin.errors import LinkError, PilotTookOverError
 
 log = logging.getLogger(__name__)
@@ -92,12 +93,19 @@ class TelemetrySnapshot:
     ground_z_m: float | None = None
     """The estimator's z (NED, down) of the take-off point: the median over the last second on the ground
     before arming. None before the first arming."""
+    rangefinder: RangeReading | None = None
+    """The newest downward rangefinder reading (None: the vehicle reports none)."""
 
     @property
     def altitude_m(self) -> float:
         """Height above the take-off point (m, up); above the estimator's origin before the first arming."""
         ground = 0.0 if self.ground_z_m is None else self.ground_z_m
         return ground - self.position_ned[2]
+
+    def hold_height(self, now: float | None = None) -> HoldHeight:
+        """The height the altitude hold follows (:mod:`flight.height`): the rangefinder's where fresh."""
+        return hold_height(self.altitude_m, self.rangefinder, self.roll_deg, self.pitch_deg,
+                           time.monotonic() if now is None else now)
 
 
 @dataclass(frozen=True)
@@ -298,6 +306,11 @@ class VehicleLink:
             log.info("vehicle: %s", msg)
             _notify(self.text_listeners, "status text", msg, failed=failed)
 
+        def distance(item: Any) -> None:
+            if is_downward(item.orientation.roll_deg, item.orientation.pitch_deg):
+                self._update(rangefinder=RangeReading(float(item.current_distance_m), float(item.minimum_distance_m),
+                                                      float(item.maximum_distance_m), time.monotonic()))
+
         subs: list[tuple[Callable[[], AsyncIterator[Any]], Callable[[Any], None]]] = [
             (t.subscribe_position_velocity_ned, pv),
             (t.subscribe_attitude_euler,
@@ -309,6 +322,7 @@ class VehicleLink:
             (t.subscribe_battery, battery),
             (t.subscribe_health, health),
             (t.subscribe_status_text, text),
+            (t.subscribe_distance_sensor, distance),
         ]
         loop = asyncio.get_running_loop()
         self._tasks = [loop.create_task(each(stream, apply)) for stream, apply in subs]

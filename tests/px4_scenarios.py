@@ -192,6 +192,8 @@ def _track(marks: dict[str, Any]) -> Callable[[FlightRun], None]:
 
         def listener(snap: Any) -> None:
             marks["track"].append((time.monotonic(), snap.position_ned))
+            if snap.rangefinder is not None:  # SIH's rangefinder reads the true height
+                marks.setdefault("ranges", []).append((time.monotonic(), snap.rangefinder.distance_m))
 
         run.link.telemetry_listeners.append(listener)
         marks["run"] = run
@@ -265,11 +267,15 @@ def scenario_straight_then_pilot(tap: WireTap) -> dict[str, Any]:
             pts = [p for t, p in marks["track"] if t_air + k <= t <= t_air + k + 1]
             per_s.append(round(math.hypot(pts[-1][0] - pts[0][0], pts[-1][1] - pts[0][1]), 3) if len(pts) > 1
                          else None)
+        # from 6 s: PX4 may end its take-off on a drifted estimate with the vehicle still on the floor (seen
+        # 2026-12-21), and the hold then climbs 1.2 m at 0.5 m/s in offboard
+        ranges = [d for t, d in marks.get("ranges", []) if t_air + 6.0 <= t <= t_air + 10.0]
         taken = marks.get("t_taken")
         # MAVSDK stops its setpoint stream at the first HEARTBEAT that shows the pilot's mode (<= 1 s)
         late = tap.commands_after(taken + 1.2) if taken is not None else []
         return {"summary": s.as_dict(), "flown_m": flown, "commanded_m": commanded, "metres_per_second": per_s,
                 "leg_px4_clock": leg, "modes_at_switch": marks["modes"],
+                "leg_rangefinder_m": [min(ranges), max(ranges)] if ranges else None,
                 "taken_after_first_switch_s": None if taken is None else taken - marks["t_first_switch"],
                 "commands_after_takeover": [list(r) for r in late[:10]], "n_after": len(late)}
 

@@ -7,7 +7,8 @@ from connect, is wrong on the real firmware; this model makes it wrong here too.
 The offset is added to the true position in every local-frame message (LOCAL_POSITION_NED,
 HOME_POSITION's local part) and to the AMSL altitudes. Horizontal jumps end when the estimator has
 settled (so a top-down map of a flight still lies on its world); the z offset and its ground drift
-stay, frozen from arming to landing.
+stay, frozen from arming to landing, unless ``flight_drift_m_s`` lets the height drift in flight as SIH's
+did (2026-12-21: the estimate rose 0.9 m above the truth within 5 s of straight flight at 1 m/s).
 """
 
 from __future__ import annotations
@@ -36,13 +37,18 @@ class EstimatorConfig:
     """Size of those jumps (m)."""
     jump_every_s: float = 0.5
     """How often they come."""
+    flight_drift_m_s: float = 0.0
+    """Rate at which the estimated height rises above the true one while airborne (m/s; bounded by
+    ``max_drift_m``). PX4 SIH's, measured 2026-12-21: about 0.2 m/s over 4 s of straight flight."""
 
     def __post_init__(self) -> None:
-        for name in ("origin_z_m", "ground_drift_m_s", "max_drift_m", "settle_s", "jump_m", "jump_every_s"):
+        for name in ("origin_z_m", "ground_drift_m_s", "max_drift_m", "settle_s", "jump_m", "jump_every_s",
+                     "flight_drift_m_s"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v)):
                 raise ConfigError(f"EstimatorConfig.{name} must be a finite number, got {v!r}")
-        if self.jump_every_s <= 0 or self.ground_drift_m_s < 0 or self.max_drift_m < 0 or self.settle_s < 0:
+        if (self.jump_every_s <= 0 or self.ground_drift_m_s < 0 or self.max_drift_m < 0 or self.settle_s < 0
+                or self.flight_drift_m_s < 0):
             raise ConfigError("EstimatorConfig: rates, bounds and times must be >= 0 (jump_every_s > 0)")
 
     @classmethod
@@ -63,6 +69,7 @@ class EstimatorOffset:
         """At boot (and reboot): the origin offset, no drift, jumps until settled."""
         self._boot = boot_time_s
         self._drift = 0.0
+        self._flight_drift = 0.0
         self._jump = (0.0, 0.0)
         self._next_jump = boot_time_s
 
@@ -72,6 +79,8 @@ class EstimatorOffset:
             self._drift += cfg.ground_drift_m_s * math.sqrt(dt) * float(self._rng.standard_normal()) + \
                 0.1 * cfg.ground_drift_m_s * dt  # a walk with an upward trend, as measured
             self._drift = max(-cfg.max_drift_m, min(cfg.max_drift_m, self._drift))
+        if armed and not on_ground and cfg.flight_drift_m_s > 0:
+            self._flight_drift = min(cfg.max_drift_m, self._flight_drift + cfg.flight_drift_m_s * dt)
         if now - self._boot < cfg.settle_s:
             if now >= self._next_jump:
                 self._next_jump = now + cfg.jump_every_s
@@ -82,5 +91,6 @@ class EstimatorOffset:
 
     @property
     def offset_enu(self) -> tuple[float, float, float]:
-        """Estimated minus true position (x east, y north, z up): the floor reads z = -(origin + drift)."""
-        return (self._jump[0], self._jump[1], -(self.config.origin_z_m + self._drift))
+        """Estimated minus true position (x east, y north, z up): the floor reads z = -(origin + drift); in
+        flight the estimate reads the flight drift higher."""
+        return (self._jump[0], self._jump[1], -(self.config.origin_z_m + self._drift) + self._flight_drift)

@@ -25,6 +25,7 @@ API_LINK_RATES_HZ: tuple[tuple[str, float], ...] = (
     ("GPS_RAW_INT", 5.0),
     ("VFR_HUD", 4.0),
     ("HOME_POSITION", 0.5),
+    ("DISTANCE_SENSOR", 10.0),
 )
 """Default streams of the offboard-API link (PX4 'onboard'-like), Hz of wall time."""
 
@@ -59,5 +60,6 @@ STREAM_IDS: dict[str, int] = {
     "GPS_RAW_INT": M.MAVLINK_MSG_ID_GPS_RAW_INT,
     "VFR_HUD": M.MAVLINK_MSG_ID_VFR_HUD,
     "HOME_POSITION": M.MAVLINK_MSG_ID_HOME_POSITION,
+    "DISTANCE_SENSOR": M.MAVLINK_MSG_ID_DISTANCE_SENSOR,
 }
 """Stream name (as in :class:`sim.sitl.config.SitlConfig`'s rate tables) -> MAVLink message id."""

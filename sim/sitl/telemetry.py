@@ -16,6 +16,7 @@ GLOBAL_POSITION_INT      50      5       origin lat/lon + local offset, heading
 GPS_RAW_INT              5       1       3D fix, 14 satellites
 VFR_HUD                  4       4       speeds, heading, throttle, climb
 HOME_POSITION            0.5     0.5     the floor point where the vehicle last armed
+DISTANCE_SENSOR          10      0       a downward rangefinder, true height, as PX4 SIH's
 =======================  ======  ======  ================================================
 
 ``REQUEST_MESSAGE`` answers AUTOPILOT_VERSION (PARAM_ENCODE_BYTEWISE, COMMAND_INT, MAVLINK2, ...),
@@ -27,7 +28,8 @@ world x, z down = -height), its origin the world origin on the floor, moved by t
 (:mod:`sim.sitl.estimator`); GLOBAL_POSITION_INT adds the offsets to ``origin_lat_deg/origin_lon_deg``
 (flat Earth) and ``origin_alt_m``.  Heights are those of the gym environment: the centre of gravity above
 the floor (about 0.12 m when landed, 1.2 m at the avoidance altitude), so ``relative_alt`` reads 0.12 m on
-the ground, not 0.
+the ground, not 0. DISTANCE_SENSOR is the truth the estimator's height is not: mounted under the vehicle
+(0 cm on the ground, as PX4 SIH's reads; range 0-100 m, orientation ``PITCH_270``), along the body's down axis.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from flight.frames import quaternion_from_euler
 from sim.battery import Battery
+from sim.dynamics import GROUND_CG_HEIGHT_M
 from sim.simworld import SimulatedWorld
 from sim.sitl.config import SitlConfig
 from sim.sitl.estimator import EstimatorOffset
@@ -319,6 +322,11 @@ class Telemetry:
                 0.0,
                 t_us,
             )
+        if msg_id == M.MAVLINK_MSG_ID_DISTANCE_SENSOR:
+            tilt = max(0.1, math.cos(s.roll) * math.cos(s.pitch))
+            slant_cm = 100.0 * max(0.0, s.position[2] - GROUND_CG_HEIGHT_M) / tilt
+            return mav.distance_sensor_encode(t_ms, 0, 10000, _clip_int(slant_cm, 0, 10000),
+                                              M.MAV_DISTANCE_SENSOR_LASER, 0, M.MAV_SENSOR_ROTATION_PITCH_270, 0)
         if msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             uid = 0x5349544C00000000 | self.config.system_id  # "SITL"
             return mav.autopilot_version_encode(

@@ -22,6 +22,8 @@ from gcs_plugin import topics
 from gcs_plugin.fly import FlightHooks, FlightRun, FlightSummary, FlyConfig, run_flight
 from gcs_plugin.link import LinkConfig
 from sim.scene import Box, Region, World
+from sim.sitl.estimator import EstimatorConfig
+from sim.sitl.streams import API_LINK_RATES_HZ
 from sim.sitl.vehicle import SitlConfig, SitlVehicle
 from sim.stream.service import CameraStreamConfig, CameraStreamer
 
@@ -183,3 +185,46 @@ def test_geofence_returns_to_launch_and_waits_for_the_disarm() -> None:
     assert summary.landed and not vehicle.armed
     back = ((end[0] - home[0]) ** 2 + (end[1] - home[1]) ** 2) ** 0.5
     assert back < 1.5, f"landed {back:.1f} m from home"
+
+
+def _drifting_sitl(port: int, video_port: int, rangefinder: bool) -> SitlConfig:
+    """An estimator whose height rises 0.25 m/s above the truth in flight (PX4 SIH's, measured in docs/px4.md);
+    with or without the downward rangefinder PX4 streams."""
+    rates = API_LINK_RATES_HZ if rangefinder else tuple(r for r in API_LINK_RATES_HZ if r[0] != "DISTANCE_SENSOR")
+    return SitlConfig(world=open_hall(), api_port=port, api_local_port=0, gcs_port=None, api_rates_hz=rates,
+                      estimator=EstimatorConfig(flight_drift_m_s=0.25))
+
+
+@pytest.mark.parametrize("rangefinder", [True, False])
+def test_a_drifting_height_estimate_is_held_by_the_rangefinder(rangefinder: bool) -> None:
+    """With the rangefinder the true height stays at the avoidance altitude while the estimate drifts away;
+    without one the hold follows the estimate down, as it did on PX4 SIH, and the summary says so."""
+    port, vport = free_udp_ports(2)
+    with SitlVehicle(_drifting_sitl(port, vport, rangefinder)) as vehicle:
+        cam = CameraStreamConfig(rtp_port=None, jpeg_url=None, depth_url=f"depth+udp://127.0.0.1:{vport}",
+                                 width=160, height=120, fps=20)
+        streamer = CameraStreamer(vehicle, cam).start()
+        heights: list[tuple[float, float]] = []
+        t_air: list[float] = []
+
+        def on_airborne(run: FlightRun) -> None:
+            t_air.append(time.monotonic())
+            run.link.telemetry_listeners.append(
+                lambda _s: heights.append((time.monotonic(), vehicle.state.position[2])))
+
+        try:
+            summary = asyncio.run(run_flight(fly_config(port, vport, duration_s=6.0),
+                                             FlightHooks(on_airborne=on_airborne)))
+        finally:
+            streamer.stop()
+    assert summary.end_reason == "duration" and summary.landed, summary
+    late = [h for t, h in heights if t_air[0] + 3.0 <= t <= t_air[0] + 6.0]  # 0.75-1.5 m of drift by then
+    true_low = min(late) - 0.12  # above the floor contact, as the rangefinder reads
+    if rangefinder:
+        assert summary.height_sources.get("rangefinder", 0) >= 0.9 * summary.steps, summary.height_sources
+        assert 0.9 <= true_low <= 1.5, (true_low, max(late))
+        assert any("estimate is drifting" in w for w in summary.warnings), summary.warnings
+    else:
+        assert summary.height_sources == {"estimator": summary.steps}, summary.height_sources
+        assert true_low < 0.75, (true_low, max(late))  # the estimate's drift, flown for real
+        assert any("no downward rangefinder" in w for w in summary.warnings), summary.warnings
