@@ -19,6 +19,7 @@ import math
 import os
 import signal
 import socket
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -275,7 +276,7 @@ def scenario_straight_then_pilot(tap: WireTap) -> dict[str, Any]:
         late = tap.commands_after(taken + 1.2) if taken is not None else []
         return {"summary": s.as_dict(), "flown_m": flown, "commanded_m": commanded, "metres_per_second": per_s,
                 "leg_px4_clock": leg, "modes_at_switch": marks["modes"],
-                "leg_rangefinder_m": [min(ranges), max(ranges)] if ranges else None,
+                "leg_rangefinder_m": [min(ranges), statistics.median(ranges), max(ranges)] if ranges else None,
                 "taken_after_first_switch_s": None if taken is None else taken - marks["t_first_switch"],
                 "commands_after_takeover": [list(r) for r in late[:10]], "n_after": len(late)}
 

@@ -71,8 +71,8 @@ def test_straight_reaches_offboard_flies_then_the_pilot_wins(px4_runs: dict[str,
     assert not any("left offboard" in t for t in s["transitions"]), s["transitions"]
     # SIH's estimated height drifts in flight (0.9 m in 5 s): the hold must follow its rangefinder (the truth)
     assert s["height_sources"].get("rangefinder", 0) >= 0.9 * s["steps"], s["height_sources"]
-    low, high = run["leg_rangefinder_m"]
-    assert low >= 0.8 and high <= 1.6, run["leg_rangefinder_m"]
+    low, median, high = run["leg_rangefinder_m"]  # the hold's target is 1.2 m; SIH's climb overshoots
+    assert low >= 0.6 and 0.9 <= median <= 1.5 and high <= 1.9, run["leg_rangefinder_m"]
     leg = run["leg_px4_clock"]  # on PX4's own clock: a starved SIH simulates slower than real time
     assert leg["px4_s"] > 3.0 and leg["speed_px4_m_s"] >= 0.6, leg  # SIH's velocity loop is slow to reach speed
     assert s["end_reason"] == "pilot took over" and s["landed"], s
