@@ -80,6 +80,14 @@ class DepthSplit(NamedTuple):
     valid: npt.NDArray[np.bool_] | None = None
     """(N, S, S) True where the pair's camera saw the pixel (randomised splits), or None: every pixel."""
 
+    def subset(self, index: slice | npt.NDArray[np.intp]) -> DepthSplit:
+        """The pairs at ``index`` (a slice or an index array), every per-pair array cut alike (surfaces and
+        masks too) and the manifest's ``count`` with them."""
+        rgb = self.rgb[index]
+        return DepthSplit(rgb, self.depth_mm[index], self.world[index], {**self.manifest, "count": len(rgb)},
+                          None if self.surface is None else self.surface[index],
+                          None if self.valid is None else self.valid[index])
+
 
 # ---- depth encoding ---------------------------------------------------------------------------
 

@@ -299,14 +299,9 @@ def _training_data(cfg: TrainConfig, gcfg: GeneratorConfig) -> tuple[DepthSplit,
         return train_set, (len(train_set.rgb),), val, cfg.val_split
     train_set, fit = real_parts(cfg.real, cfg.real_split, gcfg.input_size)
     if cfg.train_limit is not None and cfg.train_limit < len(train_set.rgb):
-        train_set = train_set._replace(rgb=train_set.rgb[: cfg.train_limit],
-                                       depth_mm=train_set.depth_mm[: cfg.train_limit],
-                                       world=train_set.world[: cfg.train_limit],
-                                       valid=None if train_set.valid is None else train_set.valid[: cfg.train_limit])
+        train_set = train_set.subset(slice(0, cfg.train_limit))
     if cfg.val_limit < len(fit.rgb):
-        keep = spread_indices(len(fit.rgb), cfg.val_limit)
-        fit = fit._replace(rgb=fit.rgb[keep], depth_mm=fit.depth_mm[keep], world=fit.world[keep],
-                           valid=None if fit.valid is None else fit.valid[keep])
+        fit = fit.subset(spread_indices(len(fit.rgb), cfg.val_limit))
     name = f"real-train ({cfg.real_split}, fit)"
     if not cfg.mix_sim:
         return train_set, (len(train_set.rgb),), fit, name

@@ -58,7 +58,4 @@ def real_parts(texts: Sequence[str], split_text: str, size: int,
     split = parse_split(split_text)
     parts = split_sources(open_sources(texts), split, "train")
     train = sources_split(parts, size, cam, f"real-train ({split.text})", mirror=True)
-    fit = DepthSplit(train.rgb[::2], train.depth_mm[::2], train.world[::2],
-                     {**train.manifest, "count": len(train.rgb) // 2}, None,
-                     None if train.valid is None else train.valid[::2])
-    return train, fit
+    return train, train.subset(slice(None, None, 2))
