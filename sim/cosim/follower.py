@@ -2,7 +2,8 @@
 
 PX4's ground-station link sends LOCAL_POSITION_NED at about 1 Hz and no ATTITUDE_QUATERNION by default,
 so the follower asks for both with SET_MESSAGE_INTERVAL (and asks again while they come slower than
-half the rate asked). It sends no HEARTBEAT: it is not a ground station, and a heartbeat from it would
+half the rate asked), and for DISTANCE_SENSOR: a downward rangefinder's reading is the height the estimate's
+may not be (:mod:`flight.height`). It sends no HEARTBEAT: it is not a ground station, and a heartbeat from it would
 keep PX4's data-link-loss failsafe from ever noticing a dead ground station.
 """
 
@@ -19,12 +20,15 @@ from typing import Any
 from pymavlink import mavutil
 
 from flight.frames import Quaternion, euler_from_quaternion
+from flight.height import RangeReading
 from sim.errors import SimError
 
 log = logging.getLogger(__name__)
 
 LOCAL_POSITION_NED = 32
 ATTITUDE_QUATERNION = 31
+DISTANCE_SENSOR = 132
+MAV_SENSOR_ROTATION_PITCH_270 = 25
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
 MAV_CMD_NAV_LAND = 21
 MAV_CMD_DO_SET_MODE = 176
@@ -58,6 +62,8 @@ class AutopilotPose:
     time_boot_ms: int
     position_time: float
     attitude_time: float
+    rangefinder: RangeReading | None = None
+    """The newest downward rangefinder reading, if the autopilot sends one."""
 
 
 class PoseFollower:
@@ -75,6 +81,7 @@ class PoseFollower:
         self._boot_ms = 0
         self._att: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self._att_time = 0.0
+        self._range: RangeReading | None = None
         self.target: tuple[int, int] | None = None
         """(system, component) of the autopilot, once heard."""
         self.armed = False
@@ -120,7 +127,7 @@ class PoseFollower:
         with self._lock:
             if self._ned is None:
                 return None
-            return AutopilotPose(self._ned, *self._att, self._boot_ms, self._ned_time, self._att_time)
+            return AutopilotPose(self._ned, *self._att, self._boot_ms, self._ned_time, self._att_time, self._range)
 
     def position_rate_hz(self, window_s: float = 2.0) -> float:
         now = time.monotonic()
@@ -137,7 +144,7 @@ class PoseFollower:
 
     def _request_streams(self) -> None:
         interval_us = 1e6 / self.rate_hz
-        for msg_id in (LOCAL_POSITION_NED, ATTITUDE_QUATERNION):
+        for msg_id in (LOCAL_POSITION_NED, ATTITUDE_QUATERNION, DISTANCE_SENSOR):
             self.command(MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
         self._last_request = time.monotonic()
 
@@ -172,6 +179,10 @@ class PoseFollower:
                     self._boot_ms = int(msg.time_boot_ms)
                 self.position_times.append(now)
                 self._notify()
+            elif kind == "DISTANCE_SENSOR" and int(msg.orientation) == MAV_SENSOR_ROTATION_PITCH_270:
+                with self._lock:  # centimetres on the wire
+                    self._range = RangeReading(msg.current_distance / 100.0, msg.min_distance / 100.0,
+                                               msg.max_distance / 100.0, now)
             elif kind == "ATTITUDE_QUATERNION":
                 roll, pitch, yaw = euler_from_quaternion(
                     Quaternion(float(msg.q1), float(msg.q2), float(msg.q3), float(msg.q4)))

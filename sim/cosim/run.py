@@ -4,7 +4,8 @@ The camera goes out through the SITL's own camera service (:class:`sim.stream.se
 with the same transports and defaults as ``uav-oa sitl``; what the plugin receives cannot tell the two
 apart. Collisions are judged on every pose (>= 50 Hz): an obstacle or wall within the drone's radius
 while airborne, the floor hit while descending fast, or the ceiling; ``on_collision`` then lands
-(NAV_LAND) or holds (DO_SET_MODE AUTO.LOITER) the autopilot, or does nothing.
+(NAV_LAND) or holds (DO_SET_MODE AUTO.LOITER) the autopilot, or does nothing. The camera's height is the
+autopilot's downward rangefinder's where it sends one (PX4 SIH does), its estimate's otherwise.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import math
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import IO, Any
 
@@ -23,6 +24,7 @@ import numpy as np
 import numpy.typing as npt
 
 from flight.camera import CameraModel
+from flight.height import RANGE_MAX_AGE_S, range_height
 from flight.reward import DRONE_RADIUS_M
 from sim.cosim.alignment import FrameAlignment, WorldPose, arming_origin
 from sim.cosim.follower import MAV_CMD_DO_SET_MODE, MAV_CMD_NAV_LAND, AutopilotPose, CosimError, PoseFollower
@@ -112,6 +114,10 @@ class Cosim:
         self.latencies_ms: list[float] = []
         self.true_path_m = 0.0
         self.pose_count = 0
+        self.range_poses = 0
+        """Poses placed at the rangefinder's height rather than the estimate's."""
+        self._range_used: float | None = None
+        self._height_offset: tuple[float, float] | None = None
         self.track: deque[tuple[float, int, tuple[float, float, float]]] = deque(maxlen=60_000)
         """(arrival ``time.monotonic()``, the autopilot's ``time_boot_ms``, local NED) of every pose: the
         autopilot's own clock runs slower than the wall's when its simulation is starved of CPU."""
@@ -168,7 +174,7 @@ class Cosim:
             self.alignment = self._align(pose)
             self.event("state", message="frame aligned at arming", origin_ned=list(self.alignment.origin_ned),
                        yaw_ned=self.alignment.yaw_ned)
-        wp = self.alignment.to_world(pose.ned, pose.roll, pose.pitch, pose.yaw_ned)
+        wp = self._true_height(self.alignment.to_world(pose.ned, pose.roll, pose.pitch, pose.yaw_ned), pose, now)
         with self._lock:
             self._world_pose, self._pose_time = wp, now
         if self._path_anchor is None or not armed:
@@ -179,6 +185,23 @@ class Cosim:
                 self.true_path_m += step
                 self._path_anchor = (wp.x, wp.y)
         self._check_collision(wp, now, armed)
+
+    def _true_height(self, wp: WorldPose, pose: AutopilotPose, now: float) -> WorldPose:
+        """The pose at the rangefinder's height where the autopilot sends one: PX4's estimated height drifts in
+        flight (0.9 m in 5 s on SIH, docs/px4.md) and the camera must be where the vehicle is. Each new
+        reading fixes the offset between the two heights (flat floor: the reading is the height above the spot
+        the vehicle stood on); the 50 Hz estimate carries it between the 10 Hz readings, for at most
+        RANGE_MAX_AGE_S."""
+        reading = pose.rangefinder
+        if reading is not None and reading.time != self._range_used:
+            self._range_used = reading.time
+            ranged = range_height(reading, math.degrees(pose.roll), math.degrees(pose.pitch), now)
+            if ranged is not None:
+                self._height_offset = (self.rest_z + ranged - wp.z, reading.time)
+        if self._height_offset is None or now - self._height_offset[1] > RANGE_MAX_AGE_S:
+            return wp
+        self.range_poses += 1
+        return replace(wp, z=wp.z + self._height_offset[0])
 
     def _align(self, at_arming: AutopilotPose) -> FrameAlignment:
         """Fixed from the poses of the last 2 s on the ground (:func:`arming_origin`)."""
@@ -251,6 +274,7 @@ class Cosim:
             "pose_to_frame_ms_p50": round(float(np.percentile(lat, 50)), 2) if lat.size else None,
             "pose_to_frame_ms_p99": round(float(np.percentile(lat, 99)), 2) if lat.size else None,
             "true_path_m": round(self.true_path_m, 3),
+            "rangefinder_poses": self.range_poses,
             "aligned": self.alignment is not None,
         }
 

@@ -24,6 +24,7 @@ from sim.cosim.alignment import FrameAlignment, arming_origin
 from sim.cosim.follower import CosimError, pymavlink_url
 from sim.cosim.run import Cosim, CosimConfig, parse_spawn
 from sim.scene import Box, Region, World
+from sim.sitl.estimator import EstimatorConfig
 from sim.sitl.vehicle import SitlConfig, SitlVehicle
 from sim.stream.service import CameraStreamConfig
 
@@ -58,9 +59,10 @@ def test_bad_options_are_one_clear_error() -> None:
         CosimConfig(on_collision="explode")
 
 
-def _gcs_sitl(world: World, api: int, gcs: int) -> SitlVehicle:
+def _gcs_sitl(world: World, api: int, gcs: int, flight_drift_m_s: float = 0.0) -> SitlVehicle:
     return SitlVehicle(SitlConfig(world=world, api_port=api, api_local_port=0, gcs_port=gcs, gcs_local_port=0,
-                                  start_pose=(0.0, 0.0, 0.0))).start()
+                                  start_pose=(0.0, 0.0, 0.0),
+                                  estimator=EstimatorConfig(flight_drift_m_s=flight_drift_m_s))).start()
 
 
 def _cosim(world: World, gcs: int, vport: int, tmp: Path, on_collision: str) -> Cosim:
@@ -74,10 +76,14 @@ def _cosim(world: World, gcs: int, vport: int, tmp: Path, on_collision: str) -> 
 TRUTH_WINDOW_S = 0.3
 
 
-def test_the_plugin_flies_on_the_cosimulated_camera_and_the_pose_follows_the_truth(tmp_path: Path) -> None:
+@pytest.mark.parametrize("drift", [0.0, 0.25])
+def test_the_plugin_flies_on_the_cosimulated_camera_and_the_pose_follows_the_truth(tmp_path: Path,
+                                                                                   drift: float) -> None:
+    """With ``drift`` the estimated height rises that fast above the truth in flight, as PX4 SIH's did: the
+    co-simulation's camera stays at the true height through the rangefinder (the plugin's hold does too)."""
     world = open_hall()
     api, gcs, vport = free_udp_ports(3)
-    vehicle = _gcs_sitl(world, api, gcs)
+    vehicle = _gcs_sitl(world, api, gcs, drift)
     errors: list[float] = []  # against the nearest truth of the last TRUTH_WINDOW_S
     instant: list[float] = []  # against the truth at the same moment: a constant along-track offset shows here
     stop = threading.Event()
@@ -121,6 +127,7 @@ def test_the_plugin_flies_on_the_cosimulated_camera_and_the_pose_follows_the_tru
           f"{np.percentile(now, 50) * 100:.1f} cm, p99 {np.percentile(now, 99) * 100:.1f} cm; "
           f"nearest in {TRUTH_WINDOW_S} s p99 {np.percentile(err, 99) * 100:.1f} cm; {json.dumps(result)}")
     assert err.size > 50 and np.percentile(err, 99) < 0.10 and np.percentile(now, 50) < 0.03
+    assert result["rangefinder_poses"] > 0.5 * result["frames"], result  # the GCS link sends it when asked
 
 
 def test_a_collision_in_the_cosimulated_world_lands_the_autopilot(tmp_path: Path) -> None:

@@ -79,6 +79,7 @@ def test_straight_reaches_offboard_flies_then_the_pilot_wins(px4_runs: dict[str,
     assert run["taken_after_first_switch_s"] is not None, run["modes_at_switch"]
     assert run["n_after"] == 0, f"the plugin kept commanding: {run['commands_after_takeover']}"
     assert run["cosim"]["aligned"] and run["cosim"]["pose_rate_hz"] >= 30.0, run["cosim"]
+    assert run["cosim"]["rangefinder_poses"] > 100, run["cosim"]  # the camera at SIH's true height
 
 
 def test_the_darqn_flies_the_cosimulated_camera_then_video_loss_hovers_and_lands(
