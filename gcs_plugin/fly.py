@@ -2,9 +2,10 @@
 
 connect -> wait until healthy and armable (progress every 5 s) -> check the PX4 parameters a flight
 needs -> set the take-off altitude -> arm (retried every ``arm_retry_s`` until ``ready_timeout_s``)
--> take off to the avoidance altitude -> stream zero setpoints (> 0.5 s) -> start offboard ->
-avoid -> on any stop: zero velocity, stop offboard (Hold), land, wait for disarm. ``finally``
-makes the vehicle safe on every exception, and the supervisor thread can land it on its own.
+-> take off to the avoidance altitude -> stream zero setpoints (> 0.5 s) -> start offboard -> climb the
+rest where PX4 ended its take-off short (judged by the rangefinder, :mod:`flight.height`) -> avoid -> on any
+stop: zero velocity, stop offboard (Hold), land, wait for disarm. ``finally`` makes the vehicle safe on every
+exception, and the supervisor thread can land it on its own.
 
 The steps live apart: :mod:`gcs_plugin.launch_steps` (parameters, arming, take-off, mode waits),
 :mod:`gcs_plugin.flight_end` (the landing or the pilot's), :mod:`gcs_plugin.flight_listeners` (phases, status,
@@ -40,7 +41,14 @@ from gcs_plugin.flight_listeners import LiveFeed, fan_out
 from gcs_plugin.flight_log import FlightLog
 from gcs_plugin.frame_checks import check_frame
 from gcs_plugin.height_watch import HeightWatch
-from gcs_plugin.launch_steps import arm_with_retries, check_parameters, takeoff_done, wait_for_mode
+from gcs_plugin.launch_steps import (
+    arm_with_retries,
+    check_parameters,
+    climb_in_offboard,
+    reached_altitude,
+    takeoff_done,
+    wait_for_mode,
+)
 from gcs_plugin.link import LinkConfig, TelemetrySnapshot, VehicleLink
 from gcs_plugin.live_publisher import LivePublisher
 from gcs_plugin.live_server import LiveConfig
@@ -339,12 +347,12 @@ async def _fly_from_arming(link: VehicleLink, config: FlyConfig, hk: FlightHooks
         status(f"armed; taking off (take-off point at estimator z {link.snapshot.ground_z_m})")
         await link.takeoff()
         target = config.commands.altitude_m
-        taken_off = await link.wait_until(lambda s: s.altitude_m >= 0.9 * target or takeoff_done(link, s),
+        taken_off = await link.wait_until(lambda s: reached_altitude(s, target) or takeoff_done(link, s),
                                           config.takeoff_timeout_s,
                                           f"take-off to {target:g} m above the take-off point", progress=status)
-        if taken_off.altitude_m < 0.9 * target:  # PX4 judged its take-off by its own altitude (baro, AMSL)
-            status(f"PX4 ended its take-off at {taken_off.altitude_m:.2f} m above the take-off point by local z "
-                   f"(asked {target:g} m); the altitude hold climbs the rest in offboard")
+        if not reached_altitude(taken_off, target):  # PX4 judged its take-off by its own altitude (baro, AMSL)
+            status(f"PX4 ended its take-off at {taken_off.hold_height().height_m:.2f} m above the take-off point "
+                   f"(asked {target:g} m); the plugin climbs the rest in offboard before avoiding")
         home = link.snapshot.position_ned
         gate = CommandGate(link.send_velocity, max_frame_age_s=config.supervisor.stale_frame_s)
         perception = Perception(source, config.camera, depth_fn, frame_map=config.camera_fit,
@@ -413,6 +421,7 @@ async def _fly_from_arming(link: VehicleLink, config: FlyConfig, hk: FlightHooks
         authority = await wait_for_mode(link)
         if authority is Authority.REFUSED:
             raise PluginError(f"PX4 did not switch to OFFBOARD: {link.authority.reason}")
+        await climb_in_offboard(link, config.commands, config.takeoff_timeout_s, hk.stop, status)
         flight_start = time.monotonic()  # avoidance time counts once telemetry shows OFFBOARD
         if flight_log is not None:
             flight_log.measuring_energy = True  # Wh/m over the avoided path

@@ -8,12 +8,18 @@ machine reads as the order of these steps, and what each one waits for is told i
 from __future__ import annotations
 
 import asyncio
+import threading
 import time
 from collections.abc import Callable
 
+from flight.actions import VelocityCommand
 from flight.authority import Authority
-from gcs_plugin.errors import LinkError
+from flight.commands import CommandConfig, altitude_hold_down_speed
+from gcs_plugin.errors import LinkError, PluginError
 from gcs_plugin.link import TelemetrySnapshot, VehicleLink
+
+CLIMB_REACHED = 0.9
+"""The take-off and the climb in offboard end at this share of the avoidance altitude."""
 
 REQUIRED_PARAMS: dict[str, tuple[str, Callable[[float], bool]]] = {
     "COM_RCL_EXCEPT": ("bit 2 (offboard) set, so offboard flies without RC", lambda v: int(v) & 4 != 0),
@@ -62,6 +68,37 @@ def takeoff_done(link: VehicleLink, snap: TelemetrySnapshot) -> bool:
     cmd = link.authority.command
     return (cmd is not None and cmd.what == "takeoff" and link.authority.state is Authority.HELD
             and snap.flight_mode == "HOLD" and snap.landed_state == "IN_AIR")
+
+
+def reached_altitude(snap: TelemetrySnapshot, target_m: float) -> bool:
+    """The hold's height (the rangefinder's where the vehicle has one, :mod:`flight.height`) is at
+    :data:`CLIMB_REACHED` of ``target_m``."""
+    return snap.hold_height().height_m >= CLIMB_REACHED * target_m
+
+
+async def climb_in_offboard(link: VehicleLink, commands: CommandConfig, timeout_s: float, stop: threading.Event,
+                            status: Callable[[str], None]) -> None:
+    """Straight up in offboard until :func:`reached_altitude`, before avoiding: PX4 ends its own take-off by its
+    estimated height, and on SIH it did so with the vehicle still on the floor (2026-12-21: rangefinder 0.01 m,
+    estimate 0.52 m). Returns at once where the vehicle is already there, when the pilot takes it or the
+    operator stops (the flight's end takes over); a :class:`PluginError` after ``timeout_s``."""
+    target = commands.altitude_m
+    held = link.snapshot.hold_height()
+    if held.height_m >= CLIMB_REACHED * target:
+        return
+    status(f"climbing in offboard to {target:g} m before avoiding: the {held.source.value} reads "
+           f"{held.height_m:.2f} m (PX4 ended its take-off by its estimate, {held.estimate_m:.2f} m)")
+    deadline = time.monotonic() + timeout_s
+    while not (link.pilot_has_it or stop.is_set()):
+        held = link.snapshot.hold_height()
+        if held.height_m >= CLIMB_REACHED * target:
+            status(f"at {held.height_m:.2f} m by the {held.source.value}")
+            return
+        if time.monotonic() > deadline:
+            raise PluginError(f"the climb in offboard did not reach {CLIMB_REACHED * target:.2f} m within "
+                              f"{timeout_s:g} s (the {held.source.value} reads {held.height_m:.2f} m)")
+        link.send_velocity(VelocityCommand(0.0, 0.0, altitude_hold_down_speed(held.height_m, commands), 0.0))
+        await asyncio.sleep(0.1)
 
 
 async def wait_for_mode(link: VehicleLink) -> Authority:

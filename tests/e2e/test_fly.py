@@ -209,6 +209,7 @@ def test_a_drifting_height_estimate_is_held_by_the_rangefinder(rangefinder: bool
 
         def on_airborne(run: FlightRun) -> None:
             t_air.append(time.monotonic())
+            heights.append((t_air[0], vehicle.state.position[2]))
             run.link.telemetry_listeners.append(
                 lambda _s: heights.append((time.monotonic(), vehicle.state.position[2])))
 
@@ -220,7 +221,9 @@ def test_a_drifting_height_estimate_is_held_by_the_rangefinder(rangefinder: bool
     assert summary.end_reason == "duration" and summary.landed, summary
     late = [h for t, h in heights if t_air[0] + 3.0 <= t <= t_air[0] + 6.0]  # 0.75-1.5 m of drift by then
     true_low = min(late) - 0.12  # above the floor contact, as the rangefinder reads
-    if rangefinder:
+    at_air = heights[0][1] - 0.12  # above the floor contact when avoiding began
+    if rangefinder:  # the take-off judged by the rangefinder: the estimate reached 1.08 m first
+        assert at_air >= 0.9 * 1.2 - 0.05, at_air
         assert summary.height_sources.get("rangefinder", 0) >= 0.9 * summary.steps, summary.height_sources
         assert 0.9 <= true_low <= 1.5, (true_low, max(late))
         assert any("estimate is drifting" in w for w in summary.warnings), summary.warnings
