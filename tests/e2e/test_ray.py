@@ -27,6 +27,8 @@ try:
 except ImportError as err:
     NO_RAY = f"ray is not installed (the ray extra: pip install torch==2.13.0 \".[ray]\"): {err}"
 
+if NO_RAY is not None and os.environ.get("CI") == "true":  # .ci/run installs Ray: there a skip would hide a gap
+    pytest.fail(f"the Ray tests must run in CI: {NO_RAY}", pytrace=False)
 pytestmark = pytest.mark.skipif(NO_RAY is not None, reason=NO_RAY or "")
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import os
 import shlex
 import shutil
 import subprocess
@@ -30,6 +31,8 @@ def _namespace() -> list[str]:
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, Any]]:
     if importlib.util.find_spec("ray") is None:
+        if os.environ.get("CI") == "true":  # .ci/run installs Ray: there a skip would hide a gap
+            pytest.fail('the Ray tests must run in CI: Ray is not installed (pip install ".[ray]")')
         pytest.skip('Ray is not installed (pip install ".[ray]")')
     out = tmp_path_factory.mktemp("ray-training") / "runs.json"
     command = [sys.executable, str(HERE / "ray_training_scenarios.py"), str(out)]
