@@ -5,12 +5,15 @@ each Image topic of an open bag.
 
 Kinds (:data:`KINDS`) are found by message type, then by name (our topics of :mod:`bags.topics` first,
 then MAVROS names such as ``/mavros/local_position/pose``, ``/mavros/altitude``, ``/mavros/battery``,
-``/mavros/setpoint_velocity/cmd_vel``); ``--topic KIND=NAME`` overrides (:func:`assign_kinds`). This
-module imports nothing heavy: a command line builds its ``--help`` from :data:`KINDS`.
+``/mavros/setpoint_velocity/cmd_vel``, ``/mavros/rangefinder/rangefinder``; a ``sensor_msgs/Range`` topic
+named for another direction, such as ``/sonar_front``, is not the downward rangefinder); ``--topic KIND=NAME``
+overrides (:func:`assign_kinds`). This module imports nothing heavy: a command line builds its ``--help``
+from :data:`KINDS`.
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING
 
@@ -22,7 +25,7 @@ if TYPE_CHECKING:
 
 KINDS = (
     "camera", "depth", "command", "velocity", "odometry", "pose", "altitude", "battery",
-    "action", "q_values", "attention", "events", "state",
+    "action", "q_values", "attention", "events", "state", "rangefinder",
 )
 """What a topic can be used as (``--topic KIND=NAME``)."""
 
@@ -40,14 +43,17 @@ KIND_TYPES: dict[str, tuple[str, ...]] = {
     "attention": ("std_msgs/Float32MultiArray", "std_msgs/Float64MultiArray"),
     "events": ("diagnostic_msgs/DiagnosticArray",),
     "state": ("mavros_msgs/State",),
+    "rangefinder": ("sensor_msgs/Range",),
 }
 """Message types (ROS 1 spelling) each kind accepts."""
 
 OUR_TOPICS = {
     "camera": topics.CAMERA, "depth": topics.DEPTH, "command": topics.CMD_VEL, "odometry": topics.ODOMETRY,
     "battery": topics.BATTERY, "action": topics.ACTION, "q_values": topics.Q_VALUES, "attention": topics.ATTENTION,
-    "events": topics.EVENTS,
+    "events": topics.EVENTS, "rangefinder": topics.RANGEFINDER,
 }
+NOT_DOWNWARD = frozenset({"front", "forward", "rear", "back", "left", "right", "up", "upward", "top", "side"})
+"""Name parts of a ``Range`` topic that faces elsewhere than down."""
 DEPTH_ENCODINGS = frozenset({"32FC1", "16UC1", "mono16", "TYPE_32FC1", "TYPE_16UC1"})
 
 
@@ -99,6 +105,11 @@ def _score(kind: str, name: str, msgtype: str, encoding: str | None) -> int | No
         return 5 if "rel_alt" in lname or "altitude" in lname else None
     if kind == "battery":
         return 10 + ("battery" in lname)
+    if kind == "rangefinder":
+        parts = set(re.split(r"[/_\-.]+", lname))
+        if parts & NOT_DOWNWARD:
+            return None
+        return 10 + ("rangefinder" in lname) + ("down" in lname) + ("distance" in lname)
     return None  # action, q_values, attention, events: our topics only (or --topic)
 
 

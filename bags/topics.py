@@ -19,7 +19,13 @@ first (other bags are searched by message type). Conventions (REP 103/105):
 * ``supervisor_state`` is the safety supervisor's decision as a ``String`` (``fly``, ``hover``, ``land``,
   ``rtl``: :class:`flight.safety.Decision`), at each change and once a second while it runs;
 * ``latency_ms`` is each decision's frame -> command latency (frame received -> command handed to the
-  gate) in milliseconds, a ``Float32`` (the unit is in the name: a plot shows it as it is).
+  gate) in milliseconds, a ``Float32`` (the unit is in the name: a plot shows it as it is);
+* ``rangefinder`` is the vehicle's downward rangefinder as the autopilot reports it (MAVLink
+  ``DISTANCE_SENSOR``, orientation ``PITCH_270``), each reading once, as ``sensor_msgs/Range``: ``range`` the
+  slant distance along the body's down axis (metres, not corrected for tilt), ``min_range`` / ``max_range``
+  the sensor's own, ``radiation_type`` INFRARED, ``field_of_view`` 0 (MAVSDK does not report it); its
+  ``header.stamp`` is the reading's receive time. The altitude hold follows it (:mod:`flight.height`), so
+  the bag shows what the hold saw beside PX4's estimate in ``odom``.
 """
 
 from __future__ import annotations
@@ -45,9 +51,10 @@ ATTENTION = Topic("/uav_oa/attention", "std_msgs/msg/Float32MultiArray")
 EVENTS = Topic("/uav_oa/events", "diagnostic_msgs/msg/DiagnosticArray")
 SUPERVISOR_STATE = Topic("/uav_oa/supervisor_state", "std_msgs/msg/String")
 LATENCY = Topic("/uav_oa/latency_ms", "std_msgs/msg/Float32")
+RANGEFINDER = Topic("/uav_oa/rangefinder", "sensor_msgs/msg/Range")
 
 ALL_TOPICS: tuple[Topic, ...] = (CAMERA, DEPTH, CMD_VEL, ODOMETRY, BATTERY, ACTION, Q_VALUES, ATTENTION, EVENTS,
-                                 SUPERVISOR_STATE, LATENCY)
+                                 SUPERVISOR_STATE, LATENCY, RANGEFINDER)
 """Every topic the recorder writes."""
 
 ODOM_FRAME = "odom"

@@ -25,6 +25,7 @@ import numpy as np
 import numpy.typing as npt
 
 from flight.actions import VelocityCommand
+from flight.height import RangeReading
 from gcs_plugin.flight_values import battery_values, camera_jpeg, odometry_values
 from gcs_plugin.link import TelemetrySnapshot
 from gcs_plugin.pipeline import DecisionRecord, Perceived
@@ -78,7 +79,8 @@ class FlightLog:
 
     What goes in (topics: :mod:`gcs_plugin.topics`): camera frames as they arrive (colour sources only:
     a true-depth flight has no camera image, so its bag has no camera topic), the depth and command of
-    every decision, every zero setpoint the supervisor sends (hover, land), odometry and battery, events.
+    every decision, every zero setpoint the supervisor sends (hover, land), odometry and battery, each downward
+    rangefinder reading once, events.
     ``cmd_vel`` holds only setpoints that really went to the vehicle. ``profile`` (a
     :data:`RECORD_PROFILES` name) thins the images.
 
@@ -116,6 +118,7 @@ class FlightLog:
         self._opened_at: float | None = None
         self._last_power: tuple[float, float] | None = None
         self._last_battery: float | None = None
+        self._last_range: RangeReading | None = None
         self._armed: bool | None = None
         self._last_depth: float | None = None
         self._last_camera_frame: Frame | None = None
@@ -259,6 +262,20 @@ class FlightLog:
         if with_battery and snap.battery_voltage_v is not None:
             self._last_battery = now
         self.telemetry(snap, now, with_battery=with_battery, integrate_energy=self.measuring_energy)
+        reading = snap.rangefinder
+        if reading is not None and reading != self._last_range:  # telemetry updates far more often than it reads
+            self._last_range = reading
+            self.rangefinder(reading)
+
+    def rangefinder(self, reading: RangeReading) -> None:
+        """One downward rangefinder reading, at its receive time."""
+        if self.live is not None:
+            self._safe("live rangefinder", self.live.rangefinder, reading)
+        rec = self.recorder
+        if rec is not None:
+            t = rec.stamp_from_monotonic(reading.time)
+            self._safe("rangefinder", rec.record_rangefinder, reading.distance_m, reading.min_m, reading.max_m, t,
+                       log_time_ns=t)
 
     def telemetry(self, snap: TelemetrySnapshot, now_monotonic: float, with_battery: bool,
                   integrate_energy: bool = True) -> None:

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from flight.actions import VelocityCommand
+from flight.height import RangeReading
 from gcs_plugin import topics
 from gcs_plugin.flight_values import battery_values, camera_jpeg, odometry_values
 from gcs_plugin.link import TelemetrySnapshot
@@ -111,6 +112,12 @@ class LivePublisher:
         battery = battery_values(snap) if with_battery else None
         if battery is not None:
             self.server.offer(topics.BATTERY, t, lambda: msgs.battery(*battery, t))
+
+    def rangefinder(self, reading: RangeReading) -> None:
+        """A downward rangefinder reading, at its receive time."""
+        t = self.stamp_from_monotonic(reading.time)
+        self.server.offer(topics.RANGEFINDER, t, lambda: self._messages.rangefinder(
+            reading.distance_m, reading.min_m, reading.max_m, t))
 
     def event(self, kind: str, message: str, now_monotonic: float, values: Mapping[str, object]) -> None:
         """An event (state change, failsafe, collision, warning, stop)."""

@@ -350,6 +350,15 @@ class BagRecorder:
         msg = self._messages.battery(voltage_v, discharge_current_a, remaining, self._stamp(stamp_ns, log))
         self._put(topics.BATTERY, log, msg, 120)
 
+    def record_rangefinder(
+        self, distance_m: float, min_m: float, max_m: float, stamp_ns: int | None = None, *,
+        log_time_ns: int | None = None,
+    ) -> None:
+        """A downward rangefinder reading (metres, the sensor's range limits), stamped with its receive time."""
+        log = self._log_time(log_time_ns)
+        self._put(topics.RANGEFINDER, log, self._messages.rangefinder(distance_m, min_m, max_m,
+                                                                      self._stamp(stamp_ns, log)), 48)
+
     def record_action(self, action: Action | int, *, log_time_ns: int | None = None) -> None:
         """The chosen :class:`flight.Action` (its index; ``UInt8`` has no header: the log time is its time)."""
         log = self._log_time(log_time_ns)

@@ -30,6 +30,8 @@ ROS_DISTRO_TYPES = Stores.ROS2_HUMBLE
 
 _LEVELS = {"state": 0, "stop": 0, "warning": 1, "failsafe": 2, "collision": 2}
 """Default ``DiagnosticStatus.level`` of each event kind (OK 0, WARN 1, ERROR 2)."""
+_RANGE_INFRARED = 1
+"""``sensor_msgs/Range.INFRARED``: laser and infrared rangefinders (the kind PX4 vehicles fly with)."""
 _STATUS_UNKNOWN, _STATUS_DISCHARGING, _STATUS_NOT_CHARGING = 0, 2, 3
 """``sensor_msgs/BatteryState.POWER_SUPPLY_STATUS_*`` values."""
 
@@ -164,6 +166,14 @@ class FlightMessages:
             power_supply_health=0, power_supply_technology=0, present=True,  # UNKNOWN, UNKNOWN
             cell_voltage=np.zeros(0, dtype=np.float32), cell_temperature=np.zeros(0, dtype=np.float32),
             location="", serial_number="",
+        )
+
+    def rangefinder(self, distance_m: float, min_m: float, max_m: float, stamp_ns: int) -> Any:
+        """:data:`~gcs_plugin.topics.RANGEFINDER`: one downward reading as ``sensor_msgs/Range`` in ``base_link``
+        (the slant distance as the sensor measured it; the field of view is unknown, 0)."""
+        return self._types[topics.RANGEFINDER.msgtype](
+            header=self.header(stamp_ns, topics.BODY_FRAME), radiation_type=_RANGE_INFRARED, field_of_view=0.0,
+            min_range=float(min_m), max_range=float(max_m), range=float(distance_m),
         )
 
     def action(self, action: Action | int) -> Any:

@@ -368,7 +368,7 @@ def _ulog_check(ulg: Path, cosim: Cosim, bag: Path) -> dict[str, Any]:
     from gcs_plugin.analysis.reader import read_bag
     from gcs_plugin.analysis.series import load_flight
 
-    log = ULog(str(ulg), ["vehicle_local_position", "vehicle_status"])
+    log = ULog(str(ulg), ["vehicle_local_position", "vehicle_status", "distance_sensor"])
     lp = log.get_dataset("vehicle_local_position").data
     st = log.get_dataset("vehicle_status").data
     t_us = lp["timestamp"].astype(np.float64)
@@ -387,7 +387,17 @@ def _ulog_check(ulg: Path, cosim: Cosim, bag: Path) -> dict[str, Any]:
         err.append(math.sqrt(ex * ex + ey * ey + ez * ez))
     e = np.asarray(err)
     m = compute(read_bag([bag], load_flight)).to_dict()
-    return {"ulog": ulg.name, "ulog_rate_hz": float(inside.sum() / max((a1 - a0) * 1e-6, 1e-9)),
+    ds = log.get_dataset("distance_sensor").data  # SIH's rangefinder: the true height above the floor
+    ds_in = (ds["timestamp"] >= a0) & (ds["timestamp"] <= a1)
+    ds_t, ds_m = ds["timestamp"][ds_in].astype(np.float64), ds["current_distance"][ds_in].astype(np.float64)
+    ground = float(np.interp(a0, t_us, lp["z"]))  # the estimate's z at the arming, as the plugin takes it
+    drift = np.abs(ground - np.interp(ds_t, t_us, lp["z"]) - ds_m)  # PX4's estimate above the take-off point
+    return {"ulog_rangefinder_median_m": float(np.median(ds_m)) if ds_m.size else None,
+            "ulog_height_disagreement_max_m": float(drift.max()) if drift.size else None,
+            "analyze_rangefinder_readings": m["rangefinder_readings"],
+            "analyze_rangefinder_median_m": m["rangefinder_median_m"],
+            "analyze_height_disagreement_max_m": m["height_disagreement_max_m"],
+            "ulog": ulg.name, "ulog_rate_hz": float(inside.sum() / max((a1 - a0) * 1e-6, 1e-9)),
             "ulog_path_m": ulog_path, "analyze_path_m": m["path_length_m"], "flight_window_s": m["flight_window_s"],
             "pose_error_m_p50": float(np.percentile(e, 50)) if e.size else None,
             "pose_error_m_p99": float(np.percentile(e, 99)) if e.size else None, "pose_samples": int(e.size)}

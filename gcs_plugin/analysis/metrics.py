@@ -8,6 +8,10 @@ uses). Everything is ``None`` where the bag cannot tell (no odometry, no battery
   before take-off and its drift after landing do not count (``flight_window_s``; what was left out is
   ``flight_window``); the whole bag where it records no arming;
 * altitude: above the take-off point where the bag records it (``uav-oa fly``), else the odometry's z;
+* rangefinder: its readings in the flight window (slant range, not corrected for tilt: at the 10-20 degrees
+  of an avoiding quadrotor that reads 2-6 % long); the height disagreement is |altitude - rangefinder| at
+  each reading (the altitude interpolated, never extrapolated): how far PX4's estimate drifted from what the
+  altitude hold followed (``uav-oa fly`` holds the rangefinder's height, :mod:`flight.height`);
 * duration: first to last log time of the bag;
 * camera fps: frames / span of the camera topic; a *gap* is an interval longer than
   ``gap_factor`` x the median interval (and at least ``min_gap_s``);
@@ -106,6 +110,13 @@ class BagMetrics:
     """First arming to last disarm, in seconds from the bag's start; None where the bag records no arming."""
     flight_window: dict[str, Any] | None = None
     """The armed intervals, where the window came from, and what was left out (seconds, odometry messages)."""
+    rangefinder_readings: int | None = None
+    """Downward rangefinder readings in the flight window (None: the bag has no rangefinder topic)."""
+    rangefinder_min_m: float | None = None
+    rangefinder_median_m: float | None = None
+    height_disagreement_p95_m: float | None = None
+    """95th percentile of |altitude - rangefinder| over the readings (None without both)."""
+    height_disagreement_max_m: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (tuples as lists)."""
@@ -230,6 +241,7 @@ def in_flight_window(data: FlightData) -> tuple[FlightData, dict[str, Any] | Non
     keep_v = _inside(data.velocity_t, intervals)
     keep_a = _inside(data.altitude_t, intervals)
     keep_b = _inside(data.battery_t, intervals)
+    keep_r = _inside(data.rangefinder_t, intervals)
     cut = replace(
         data,
         position_t=data.position_t[keep_p], position=data.position[keep_p],
@@ -239,6 +251,7 @@ def in_flight_window(data: FlightData) -> tuple[FlightData, dict[str, Any] | Non
         altitude_t=data.altitude_t[keep_a], altitude=data.altitude[keep_a],
         battery_t=data.battery_t[keep_b], voltage=data.voltage[keep_b], current=data.current[keep_b],
         percentage=data.percentage[keep_b],
+        rangefinder_t=data.rangefinder_t[keep_r], rangefinder_m=data.rangefinder_m[keep_r],
     )
     armed_s = sum(b - a for a, b in intervals) * 1e-9
     span = None if data.start_ns is None or data.end_ns is None else (data.end_ns - data.start_ns) * 1e-9
@@ -250,6 +263,27 @@ def in_flight_window(data: FlightData) -> tuple[FlightData, dict[str, Any] | Non
         "left_out_odometry": int((~keep_p).sum()),
     }
     return cut, info
+
+
+def takeoff_z(data: FlightData) -> float:
+    """The altitude series' value at the take-off point (0 where the bag does not record it): altitudes are
+    reported above the take-off point, not the estimator's origin."""
+    if data.ground_z_m is not None and data.kinds.get("odometry") == topics.ODOMETRY.name:
+        return data.ground_z_m
+    return 0.0
+
+
+def height_disagreement(altitude_t: I64, altitude_m: F64, range_t: I64, range_m: F64) -> F64:
+    """|altitude - rangefinder| at each reading inside the altitude series' span (pure)."""
+    ok = np.isfinite(altitude_m)
+    at, am = altitude_t[ok], altitude_m[ok]
+    if at.size < 2 or range_t.size == 0:
+        return np.zeros(0, dtype=np.float64)
+    order = np.argsort(at, kind="stable")
+    at, am = at[order], am[order]
+    inside = (range_t >= at[0]) & (range_t <= at[-1])
+    est = np.interp(range_t[inside].astype(np.float64), at.astype(np.float64), am)
+    return np.abs(est - range_m[inside])
 
 
 def _path_in(data: FlightData, intervals: list[tuple[int, int]] | None, dims: int) -> float:
@@ -304,8 +338,10 @@ def compute(data: FlightData, config: MetricsConfig | None = None) -> BagMetrics
         )
     lat = latencies_ms(data)
     alt = data.altitude[np.isfinite(data.altitude)]
-    if data.ground_z_m is not None and data.kinds.get("odometry") == topics.ODOMETRY.name:
-        alt = alt - data.ground_z_m  # above the take-off point, not the estimator's origin
+    ground = takeoff_z(data)
+    alt = alt - ground
+    rng = data.rangefinder_m
+    disagree = height_disagreement(data.altitude_t, data.altitude - ground, data.rangefinder_t, rng)
     return BagMetrics(
         duration_s=duration,
         messages=int(sum(data.topic_counts.values())),
@@ -340,4 +376,9 @@ def compute(data: FlightData, config: MetricsConfig | None = None) -> BagMetrics
         path_length_3d_m=length_3d,
         flight_window_s=None if window is None else (window["intervals_s"][0][0], window["intervals_s"][-1][1]),
         flight_window=window,
+        rangefinder_readings=int(rng.size) if "rangefinder" in has else None,
+        rangefinder_min_m=float(rng.min()) if rng.size else None,
+        rangefinder_median_m=float(np.median(rng)) if rng.size else None,
+        height_disagreement_p95_m=float(np.percentile(disagree, 95)) if disagree.size else None,
+        height_disagreement_max_m=float(disagree.max()) if disagree.size else None,
     )

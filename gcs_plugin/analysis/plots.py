@@ -24,7 +24,7 @@ from bags.images import decode_image, stamp_ns
 from bags.reader import Bag
 from flight.actions import Action
 from gcs_plugin.analysis.errors import AnalysisError
-from gcs_plugin.analysis.metrics import speeds
+from gcs_plugin.analysis.metrics import speeds, takeoff_z
 from gcs_plugin.analysis.replay import DepthFn
 from gcs_plugin.analysis.series import F32, U8, FlightData, decode_depth, iter_frames
 
@@ -72,14 +72,18 @@ def trajectory(data: FlightData, path: Path) -> Path | None:
 
 
 def altitude_speed(data: FlightData, path: Path) -> Path | None:
-    """Altitude and speed over time."""
+    """Height (PX4's estimate above the take-off point, and the downward rangefinder) and speed over time."""
     st, spd = speeds(data)
     if data.altitude_t.size == 0 and st.size == 0:
         return None
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
     if data.altitude_t.size:
-        a1.plot(data.rel(data.altitude_t), data.altitude, color="tab:purple")
-    a1.set_ylabel("altitude (m)")
+        a1.plot(data.rel(data.altitude_t), data.altitude - takeoff_z(data), color="tab:purple", label="estimate")
+    if data.rangefinder_t.size:
+        a1.plot(data.rel(data.rangefinder_t), data.rangefinder_m, ".", color="tab:green", markersize=2,
+                label="rangefinder")
+        a1.legend(loc="upper right", fontsize=8)
+    a1.set_ylabel("height (m)")
     if st.size:
         a2.plot(data.rel(st), spd, color="tab:orange")
     a2.set_ylabel("speed (m/s)")

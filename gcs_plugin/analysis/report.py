@@ -8,8 +8,9 @@ salvaged, else ``{read, expected, lost, source_of_expected}``; ``expected``/``lo
 is unknown), then every field of
 :class:`~gcs_plugin.analysis.metrics.BagMetrics` (``path_length_m``, ``wobble_count``, ``energy_wh``,
 ``energy_wh_per_m``, ``camera_fps``, ``camera_gaps``, ``command_rate_hz``, ``speed_*``, ``altitude_*``,
-``yaw_rate_histogram``, ``action_histogram``, ``min_clearance_m``, ``collisions``, ``failsafes``,
-``latency_ms_*``, ...), ``replay`` (``null`` unless ``--replay``) and ``plots`` (PNG paths written).
+``rangefinder_*``, ``height_disagreement_*``, ``yaw_rate_histogram``, ``action_histogram``,
+``min_clearance_m``, ``collisions``, ``failsafes``, ``latency_ms_*``, ...), ``replay`` (``null`` unless
+``--replay``) and ``plots`` (PNG paths written).
 """
 
 from __future__ import annotations
@@ -103,6 +104,10 @@ def markdown(result: dict[str, Any]) -> str:
         f"| speed mean / max | {_fmt(r['speed_mean_m_s'], ' m/s')} / {_fmt(r['speed_max_m_s'], ' m/s')} |",
         f"| altitude min / mean / max | {_fmt(r['altitude_min_m'], ' m')} / {_fmt(r['altitude_mean_m'], ' m')} / "
         f"{_fmt(r['altitude_max_m'], ' m')} |",
+        f"| rangefinder readings, min / median | {_fmt(r.get('rangefinder_readings'))}, "
+        f"{_fmt(r.get('rangefinder_min_m'), ' m')} / {_fmt(r.get('rangefinder_median_m'), ' m')} |",
+        f"| altitude - rangefinder, p95 / max of the difference | {_fmt(r.get('height_disagreement_p95_m'), ' m')} / "
+        f"{_fmt(r.get('height_disagreement_max_m'), ' m')} |",
         f"| energy | {_fmt(r['energy_wh'], ' Wh', 4)} |",
         f"| energy per metre | {_fmt(r['energy_wh_per_m'], ' Wh/m', 4)} |",
         f"| wobbles | {_fmt(r['wobble_count'])} |",

@@ -83,6 +83,10 @@ class FlightData:
     """Yaw rate (rad/s) at ``velocity_t`` (NaN where unknown)."""
     altitude_t: I64 = field(default_factory=_empty_i)
     altitude: F64 = field(default_factory=_empty_f)
+    rangefinder_t: I64 = field(default_factory=_empty_i)
+    rangefinder_m: F64 = field(default_factory=_empty_f)
+    """Downward rangefinder readings (slant metres); a reading at or below the sensor's minimum is that
+    minimum (the vehicle on the floor), one at or beyond its maximum, or not finite, is left out."""
     battery_t: I64 = field(default_factory=_empty_i)
     voltage: F64 = field(default_factory=_empty_f)
     current: F64 = field(default_factory=_empty_f)
@@ -132,6 +136,14 @@ def decode_depth(msg: Any) -> F32:
     depth = np.ascontiguousarray(rows).view(dtype).reshape(h, w).astype(np.float32) * np.float32(scale)
     depth[~(depth > 0)] = np.inf
     return depth
+
+
+def range_reading(distance_m: float, min_m: float, max_m: float) -> float | None:
+    """A ``sensor_msgs/Range`` reading as the altitude hold reads it (:func:`flight.height.range_height`, before
+    the tilt): at most its minimum reads as the minimum, at or beyond its maximum (or not finite) as nothing."""
+    if not math.isfinite(distance_m) or (math.isfinite(max_m) and max_m > 0 and distance_m >= max_m):
+        return None
+    return max(distance_m, min_m if math.isfinite(min_m) else 0.0, 0.0)
 
 
 def action_from_twist(wz: float, threshold: float = TURN_THRESHOLD_RAD_S) -> Action:
@@ -194,6 +206,14 @@ def load_flight(bag: Bag, overrides: dict[str, str] | None = None) -> FlightData
         data.altitude_t, data.altitude = np.asarray(t, np.int64), np.asarray(alt, np.float64)
     if data.altitude_t.size == 0 and data.position_t.size:
         data.altitude_t, data.altitude = data.position_t.copy(), data.position[:, 2].copy()
+    if "rangefinder" in kinds:
+        t, dist = [], []
+        for ts, msg in bag.messages(kinds["rangefinder"]):
+            reading = range_reading(float(msg.range), float(msg.min_range), float(msg.max_range))
+            if reading is not None:
+                t.append(ts)
+                dist.append(reading)
+        data.rangefinder_t, data.rangefinder_m = np.asarray(t, np.int64), np.asarray(dist, np.float64)
     if "battery" in kinds:
         t, v, c, p = [], [], [], []
         for ts, msg in bag.messages(kinds["battery"]):

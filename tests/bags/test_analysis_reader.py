@@ -51,6 +51,16 @@ def test_kinds_by_type_and_name() -> None:
     }  # /diagnostics is not ours: events only by --topic
 
 
+def test_a_range_topic_is_the_rangefinder_unless_its_name_faces_elsewhere() -> None:
+    down = {"/mavros/rangefinder/rangefinder": "sensor_msgs/Range", "/sonar_front": "sensor_msgs/Range"}
+    assert assign_kinds(down, {})["rangefinder"] == "/mavros/rangefinder/rangefinder"
+    for other in ("/sonar_front", "/range/left", "/tof_up", "/lidar-rear"):
+        assert "rangefinder" not in assign_kinds({other: "sensor_msgs/msg/Range"}, {}), other
+    assert assign_kinds({"/lidar_lite": "sensor_msgs/msg/Range"}, {})["rangefinder"] == "/lidar_lite"
+    assert assign_kinds({"/sonar_front": "sensor_msgs/Range"}, {}, overrides={"rangefinder": "/sonar_front"}) == {
+        "rangefinder": "/sonar_front"}
+
+
 def test_our_topics_win_over_lookalikes_and_ties_go_to_more_messages() -> None:
     types = {t.name: t.msgtype for t in topics.ALL_TOPICS} | {"/odom": "nav_msgs/msg/Odometry",
                                                                "/cam_a": "sensor_msgs/msg/CompressedImage",

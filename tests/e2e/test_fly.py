@@ -19,6 +19,10 @@ from flight.actions import VelocityCommand
 from flight.phases import Phase
 from flight.safety import SupervisorConfig
 from gcs_plugin import topics
+from gcs_plugin.analysis.metrics import compute
+from gcs_plugin.analysis.reader import read_bag
+from gcs_plugin.analysis.report import summary as summary_of
+from gcs_plugin.analysis.series import load_flight
 from gcs_plugin.fly import FlightHooks, FlightRun, FlightSummary, FlyConfig, run_flight
 from gcs_plugin.link import LinkConfig
 from sim.scene import Box, Region, World
@@ -196,9 +200,11 @@ def _drifting_sitl(port: int, video_port: int, rangefinder: bool) -> SitlConfig:
 
 
 @pytest.mark.parametrize("rangefinder", [True, False])
-def test_a_drifting_height_estimate_is_held_by_the_rangefinder(rangefinder: bool) -> None:
+def test_a_drifting_height_estimate_is_held_by_the_rangefinder(rangefinder: bool, tmp_path: Path) -> None:
     """With the rangefinder the true height stays at the avoidance altitude while the estimate drifts away;
-    without one the hold follows the estimate down, as it did on PX4 SIH, and the summary says so."""
+    without one the hold follows the estimate down, as it did on PX4 SIH, and the summary says so. The bag
+    records the rangefinder, and its analysis tells the drift from it."""
+    bag = tmp_path / "flight"
     port, vport = free_udp_ports(2)
     with SitlVehicle(_drifting_sitl(port, vport, rangefinder)) as vehicle:
         cam = CameraStreamConfig(rtp_port=None, jpeg_url=None, depth_url=f"depth+udp://127.0.0.1:{vport}",
@@ -214,7 +220,7 @@ def test_a_drifting_height_estimate_is_held_by_the_rangefinder(rangefinder: bool
                 lambda _s: heights.append((time.monotonic(), vehicle.state.position[2])))
 
         try:
-            summary = asyncio.run(run_flight(fly_config(port, vport, duration_s=6.0),
+            summary = asyncio.run(run_flight(fly_config(port, vport, duration_s=6.0, bag=bag),
                                              FlightHooks(on_airborne=on_airborne)))
         finally:
             streamer.stop()
@@ -231,3 +237,13 @@ def test_a_drifting_height_estimate_is_held_by_the_rangefinder(rangefinder: bool
         assert summary.height_sources == {"estimator": summary.steps}, summary.height_sources
         assert true_low < 0.75, (true_low, max(late))  # the estimate's drift, flown for real
         assert any("no downward rangefinder" in w for w in summary.warnings), summary.warnings
+    data = read_bag([bag], load_flight)
+    r = summary_of(data, compute(data))
+    if rangefinder:  # 10 Hz through take-off, 6 s of avoiding and the landing; the estimate 0.75-1.5 m off by the end
+        assert r["topics"]["rangefinder"] == topics.RANGEFINDER.name
+        assert r["rangefinder_readings"] >= 60, r["rangefinder_readings"]
+        assert 0.9 <= r["rangefinder_median_m"] <= 1.5, r["rangefinder_median_m"]
+        assert r["height_disagreement_max_m"] >= 0.75, r["height_disagreement_max_m"]
+    else:
+        assert "rangefinder" not in r["topics"] and r["rangefinder_readings"] is None
+        assert r["height_disagreement_max_m"] is None

@@ -138,6 +138,7 @@ def test_a_live_flight_streams_every_topic_and_a_stalled_client_costs_no_decisio
     assert rates.get(topics.ODOMETRY.name, 0.0) >= 5.0, rates
     assert 0.5 <= rates.get(topics.BATTERY.name, 0.0) <= 1.6, rates
     assert 0.7 <= rates.get(topics.SUPERVISOR_STATE.name, 0.0) <= 3.0, rates
+    assert 5.0 <= rates.get(topics.RANGEFINDER.name, 0.0) <= 12.0, rates  # the SITL's 10 Hz DISTANCE_SENSOR
     assert seen.counts().get(topics.EVENTS.name, 0) >= 3
 
     # every message decodes with rosbags from the advertised text, and says what the flight did
@@ -156,6 +157,8 @@ def test_a_live_flight_streams_every_topic_and_a_stalled_client_costs_no_decisio
     odo = decoded[topics.ODOMETRY.name][-1]
     assert (odo.header.frame_id, odo.child_frame_id) == (topics.ODOM_FRAME, topics.BODY_FRAME)
     assert 0.0 < decoded[topics.BATTERY.name][-1].percentage <= 1.0
+    ranges = [float(m.range) for m in decoded[topics.RANGEFINDER.name]]  # on the floor, then the hold's height
+    assert min(ranges) <= 0.05 and 0.9 <= max(ranges) <= 1.5, (min(ranges), max(ranges))
     # the live decisions are the bag's: the same Q-values at the same log times (each clock is read once, so
     # the two stamps of one decision differ by microseconds)
     bag_times = np.array([ts for ts, _ in msgs[topics.Q_VALUES.name]])

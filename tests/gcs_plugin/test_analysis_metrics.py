@@ -15,6 +15,7 @@ from gcs_plugin.analysis.metrics import compute, energy_wh
 from gcs_plugin.analysis.reader import read_bag
 from gcs_plugin.analysis.report import summary
 from gcs_plugin.analysis.series import FlightData, load_flight
+from gcs_plugin.recorder import BagRecorder
 
 
 def analyse(path: Path) -> tuple[FlightData, dict[str, object]]:
@@ -130,3 +131,27 @@ def test_our_recorded_flight(tmp_path: Path) -> None:
     t = [i / 30 for i in range(0, 180, 30)]
     expected = sum((volts[k] + volts[k + 1]) / 2 * 12.0 * (t[k + 1] - t[k]) for k in range(len(t) - 1)) / 3600
     assert r["energy_wh"] == pytest.approx(expected, rel=1e-6)
+
+
+def test_the_rangefinder_against_a_drifting_estimate(tmp_path: Path) -> None:
+    """Odometry whose height rises 0.2 m/s while the rangefinder reads the true 1.2 m: the readings in range
+    count, one at the sensor's maximum does not, one under its minimum reads as the minimum, and the height
+    disagreement is the drift at each reading (the estimate interpolated between odometry samples)."""
+    bag, t0 = tmp_path / "drift", 1_750_000_000_000_000_000
+    with BagRecorder(bag) as rec:
+        for k in range(51):  # 5 s of odometry at 10 Hz
+            t = t0 + k * 100_000_000
+            rec.record_odometry((0.0, 0.0, 1.2 + 0.02 * k), (0.0, 0.0, 0.0), 0.0, stamp_ns=t, log_time_ns=t)
+        for k in range(1, 50, 2):  # readings half-way between odometry samples
+            t = t0 + k * 50_000_000
+            rec.record_rangefinder(1.2, 0.1, 10.0, t, log_time_ns=t)
+        rec.record_rangefinder(10.0, 0.1, 10.0, t0 + 4_975_000_000, log_time_ns=t0 + 4_975_000_000)  # no return
+        rec.record_rangefinder(0.0, 0.1, 10.0, t0 + 4_980_000_000, log_time_ns=t0 + 4_980_000_000)  # on the floor
+    _, r = analyse(bag)
+    assert r["topics"]["rangefinder"] == "/uav_oa/rangefinder"
+    assert r["rangefinder_readings"] == 26
+    assert r["rangefinder_min_m"] == pytest.approx(0.1) and r["rangefinder_median_m"] == pytest.approx(1.2)
+    drift = np.abs(1.2 + 0.1 * np.arange(1, 50, 2) * 0.1 - 1.2)  # 0.2 m/s at t = 0.05, 0.15, ... 4.85 s
+    drift = np.append(drift, 1.2 + 0.2 * 4.98 - 0.1)
+    assert r["height_disagreement_max_m"] == pytest.approx(drift.max(), abs=1e-6)
+    assert r["height_disagreement_p95_m"] == pytest.approx(np.percentile(drift, 95), abs=1e-6)

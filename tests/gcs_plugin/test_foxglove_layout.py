@@ -28,7 +28,7 @@ NUMERIC = {"bool", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64
            "byte", "char"}
 STATE_VALUES = NUMERIC | {"string"}
 PANELS_WE_NEED = {topics.CAMERA, topics.DEPTH, topics.Q_VALUES, topics.ATTENTION, topics.ACTION, topics.CMD_VEL,
-                  topics.ODOMETRY, topics.SUPERVISOR_STATE, topics.BATTERY, topics.LATENCY}
+                  topics.ODOMETRY, topics.SUPERVISOR_STATE, topics.BATTERY, topics.LATENCY, topics.RANGEFINDER}
 
 
 def resolve(path: str) -> tuple[str, str]:

@@ -154,6 +154,7 @@ def _one_of_each(m: FlightMessages) -> dict[str, object]:
         topics.EVENTS.name: m.event("failsafe", "stale frame", {"age_s": 0.4}, None, 5),
         topics.SUPERVISOR_STATE.name: m.supervisor_state("hover"),
         topics.LATENCY.name: m.latency(21.5),
+        topics.RANGEFINDER.name: m.rangefinder(1.25, 0.1, 10.0, 5),
     }
 
 

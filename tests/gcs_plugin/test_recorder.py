@@ -45,6 +45,7 @@ def record_everything(rec: BagRecorder) -> None:
     rec.record_event("failsafe", "stale frame: hover", {"age_s": 0.42}, stamp_ns=T0, log_time_ns=T0 + 5)
     rec.record_supervisor_state("hover", log_time_ns=T0 + 6)
     rec.record_latency(12.5, log_time_ns=T0 + 12_000_000)
+    rec.record_rangefinder(1.18, 0.1, 10.0, T0 + 7, log_time_ns=T0 + 7)
 
 
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
@@ -52,7 +53,7 @@ def test_every_topic_round_trips(tmp_path: Path, storage: str) -> None:
     bag = tmp_path / "flight"
     with BagRecorder(bag, RecorderConfig(storage=storage)) as rec:  # type: ignore[arg-type]
         record_everything(rec)
-    assert rec.stats.written == 11 and rec.stats.dropped == {}
+    assert rec.stats.written == 12 and rec.stats.dropped == {}
     assert not list(bag.glob(".open_*"))
     assert (bag / f"flight_0.{'mcap' if storage == 'mcap' else 'db3'}").is_file()
     with AnyReader([bag]) as reader:
@@ -96,6 +97,9 @@ def test_every_topic_round_trips(tmp_path: Path, storage: str) -> None:
     assert (ts, state.data) == (T0 + 6, "hover")
     (_, latency), = msgs[topics.LATENCY.name]
     assert latency.data == pytest.approx(12.5)
+    (ts, rng), = msgs[topics.RANGEFINDER.name]
+    assert (ts, stamp(rng), rng.header.frame_id) == (T0 + 7, T0 + 7, topics.BODY_FRAME)
+    assert (rng.range, rng.min_range, rng.max_range, rng.radiation_type) == pytest.approx((1.18, 0.1, 10.0, 1))
 
 
 def test_conversions_are_inverse_and_signed_as_documented() -> None:
