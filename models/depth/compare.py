@@ -26,8 +26,10 @@ import torch
 
 from models.depth.checkpoint import generator_from_checkpoint, load_checkpoint
 from models.depth.dataset import DepthSplit, depth_mm_to_m, load_split
+from models.depth.estimator import DepthEstimator
 from models.depth.metrics import DELTA_BASE, clip_prediction, valid_mask
 from models.depth.networks import UNetGenerator, denormalize_depth, normalize_rgb
+from models.depth.real.evaluate import RealEvalConfig, evaluate_sources, select_sources
 from models.shipped import DEPTH_NAME, shipped_weights
 
 F64 = npt.NDArray[np.float64]
@@ -123,15 +125,16 @@ def compare_simulated(candidate: Path, against: Path, split: DepthSplit) -> dict
 def compare_real(candidate: Path, against: Path, sources: Sequence[str], split: str | None,
                  part: str) -> dict[str, Any]:
     """Part 1: each generator's real-image scores on the same pairs (frames a checkpoint trained on refused)."""
-    from models.depth.estimator import DepthEstimator
-    from models.depth.real.evaluate import RealEvalConfig, evaluate_sources, select_sources
-
     out: dict[str, Any] = {}
     for tag, path in (("against", against), ("candidate", candidate)):
         cfg = RealEvalConfig(sources=tuple(sources), checkpoint=str(path), split=split, part=part)
         result, _ = evaluate_sources(select_sources(cfg), DepthEstimator.load(str(path)), samples_per_source=0,
                                      progress=False)
         out[tag] = result
+    if out["against"]["pairs"] != out["candidate"]["pairs"]:  # e.g. a split read from one checkpoint only
+        raise ValueError(f"depth compare --real: the two generators were scored on different pairs "
+                         f"({out['against']['pairs']} against {out['candidate']['pairs']}); give --real-split and "
+                         f"--part so both score the same frames")
     a, c = out["against"]["all"]["median_scaled"]["delta1"], out["candidate"]["all"]["median_scaled"]["delta1"]
     return {**out, "pairs": out["candidate"]["pairs"], "rises": bool(c > a)}
 
