@@ -190,6 +190,8 @@ class Telemetry:
         ox, oy, oz = self._estimator.offset_enu
         x, y, z = s.position[0] + ox, s.position[1] + oy, s.position[2] + oz  # the estimator's, not the truth
         ve, vn, vu = s.velocity
+        vu += self._estimator.flight_drift_rate_m_s  # the estimated climb rate carries the drift's
+        home_oz = oz - self._estimator.flight_drift_m  # the commander's home is in its own (drifted) heights
         yaw_ned = math.atan2(math.sin(math.pi / 2.0 - s.yaw), math.cos(math.pi / 2.0 - s.yaw))
         heading_deg = math.degrees(yaw_ned) % 360.0
         p, q, r = s.body_rates
@@ -268,7 +270,7 @@ class Telemetry:
                 lat,
                 lon,
                 _clip_int((self.config.origin_alt_m + z) * 1000.0, -(2**31), 2**31 - 1),
-                _clip_int((s.position[2] - c.home[2]) * 1000.0, -(2**31), 2**31 - 1),
+                _clip_int((z - (c.home[2] + home_oz)) * 1000.0, -(2**31), 2**31 - 1),
                 _clip_int(vn * 100.0, -32768, 32767),
                 _clip_int(ve * 100.0, -32768, 32767),
                 _clip_int(-vu * 100.0, -32768, 32767),
@@ -307,7 +309,7 @@ class Telemetry:
             )
         if msg_id == M.MAVLINK_MSG_ID_HOME_POSITION:
             hx, hy, hz, _hyaw = c.home
-            hx, hy, hz = hx + ox, hy + oy, hz + oz
+            hx, hy, hz = hx + ox, hy + oy, hz + home_oz
             lat, lon = self._geodetic(hx, hy)
             return mav.home_position_encode(
                 lat,

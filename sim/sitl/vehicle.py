@@ -57,7 +57,7 @@ from sim.scene import Region, World
 from sim.simworld import SimulatedWorld
 from sim.sitl.clock import SimClock
 from sim.sitl.config import SitlConfig
-from sim.sitl.estimator import EstimatorOffset
+from sim.sitl.estimator import EstimatorOffset, flown_command
 from sim.sitl.inbound import Inbound
 from sim.sitl.links import Link
 from sim.sitl.params import ParamStore
@@ -416,7 +416,11 @@ class SitlVehicle:
             self._clock.slip_to(self._sim_t)
 
     def _observation(self, s: VehicleState) -> Observation:
-        return Observation(s.position, s.velocity, s.yaw, s.on_ground)
+        """What the commander flies on: the height and climb rate as the estimator has them, as PX4 does."""
+        x, y, z = s.position
+        ve, vn, vu = s.velocity
+        z_seen, vu_seen = self._estimator.observed_height(z, vu)
+        return Observation((x, y, z_seen), (ve, vn, vu_seen), s.yaw, s.on_ground)
 
     def _tick(self) -> None:
         world = self._world
@@ -428,7 +432,8 @@ class SitlVehicle:
             control = self._commander.update(self._sim_t, self._observation(world.state))
             if control.motors_armed != world.dynamics.armed:
                 world.dynamics.set_armed(control.motors_armed)
-            state = world.advance(control.command, dt, self._rng)
+            flown = flown_command(control.command, self._estimator.flight_drift_rate_m_s)
+            state = world.advance(flown, dt, self._rng)
         except Exception:
             self.stats["tick_errors"] += 1
             log.exception("physics step failed; the vehicle is put back on the floor")

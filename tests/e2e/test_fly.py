@@ -196,7 +196,7 @@ def _drifting_sitl(port: int, video_port: int, rangefinder: bool) -> SitlConfig:
     with or without the downward rangefinder PX4 streams."""
     rates = API_LINK_RATES_HZ if rangefinder else tuple(r for r in API_LINK_RATES_HZ if r[0] != "DISTANCE_SENSOR")
     return SitlConfig(world=open_hall(), api_port=port, api_local_port=0, gcs_port=None, api_rates_hz=rates,
-                      estimator=EstimatorConfig(flight_drift_m_s=0.25))
+                      estimator=EstimatorConfig(flight_drift_m_s=0.25, flight_drift_direction="up"))
 
 
 @pytest.mark.parametrize("rangefinder", [True, False])
@@ -242,7 +242,10 @@ def test_a_drifting_height_estimate_is_held_by_the_rangefinder(rangefinder: bool
     if rangefinder:  # 10 Hz through take-off, 6 s of avoiding and the landing; the estimate 0.75-1.5 m off by the end
         assert r["topics"]["rangefinder"] == topics.RANGEFINDER.name
         assert r["rangefinder_readings"] >= 60, r["rangefinder_readings"]
-        assert 0.9 <= r["rangefinder_median_m"] <= 1.5, r["rangefinder_median_m"]
+        at_hold = int(((data.rangefinder_m >= 0.9) & (data.rangefinder_m <= 1.5)).sum())  # 6 s of avoiding
+        # the SITL's take-off, flown on the drifting estimate as PX4's is, ended short; the plugin climbed the rest
+        assert any("PX4 ended its take-off" in e.message for e in data.events), [e.message for e in data.events]
+        assert at_hold >= 30, (at_hold, r["rangefinder_median_m"])
         assert r["height_disagreement_max_m"] >= 0.75, r["height_disagreement_max_m"]
     else:
         assert "rangefinder" not in r["topics"] and r["rangefinder_readings"] is None

@@ -198,7 +198,7 @@ def test_analyze_measures_from_arming_to_disarm(tmp_path: Path) -> None:
     from gcs_plugin.analysis.reader import read_bag
     from gcs_plugin.analysis.series import load_flight
 
-    est = EstimatorConfig(settle_s=5.0, jump_m=5.0)
+    est = EstimatorConfig(settle_s=5.0, jump_m=5.0, flight_drift_m_s=0.0)  # the origin alone: no drift in flight
     port, vport = free_udp_ports(2)
     vehicle, stream = _strict_sitl(port, vport, estimator=est, commander=CommanderConfig(arming_delay_s=5.0))
     true_path = [0.0]
@@ -233,7 +233,8 @@ def test_a_ground_station_gets_ftp_naks_at_once_and_its_amsl_takeoff_as_px4_take
     back. Its ``takeoff 1.5`` is NAV_TAKEOFF at 1.5 m AMSL, below the vehicle: PX4 climbs MIS_TAKEOFF_ALT."""
     api, gport = free_udp_ports(2)
     vehicle = SitlVehicle(SitlConfig(world=open_hall(), api_port=api, api_local_port=0, gcs_port=gport,
-                                     gcs_local_port=0, commander=CommanderConfig(arming_delay_s=0.0))).start()
+                                     gcs_local_port=0, commander=CommanderConfig(arming_delay_s=0.0),
+                                     estimator=EstimatorConfig(flight_drift_m_s=0.0))).start()  # the true climb
     gcs = GroundStation(gport)
     parser = mavlink2.MAVLink(None)
     parser.robust_parsing = True

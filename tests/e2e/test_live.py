@@ -157,8 +157,9 @@ def test_a_live_flight_streams_every_topic_and_a_stalled_client_costs_no_decisio
     odo = decoded[topics.ODOMETRY.name][-1]
     assert (odo.header.frame_id, odo.child_frame_id) == (topics.ODOM_FRAME, topics.BODY_FRAME)
     assert 0.0 < decoded[topics.BATTERY.name][-1].percentage <= 1.0
-    ranges = [float(m.range) for m in decoded[topics.RANGEFINDER.name]]  # on the floor, then the hold's height
-    assert min(ranges) <= 0.05 and 0.9 <= max(ranges) <= 1.5, (min(ranges), max(ranges))
+    ranges = np.array([float(m.range) for m in decoded[topics.RANGEFINDER.name]])  # the floor, then the hold
+    at_hold = int(((ranges >= 0.9) & (ranges <= 1.5)).sum())  # PX4-like, the take-off may end high or short
+    assert ranges.min() <= 0.05 and at_hold >= 30, (ranges.min(), ranges.max(), at_hold)
     # the live decisions are the bag's: the same Q-values at the same log times (each clock is read once, so
     # the two stamps of one decision differ by microseconds)
     bag_times = np.array([ts for ts, _ in msgs[topics.Q_VALUES.name]])
