@@ -43,6 +43,11 @@ from sim.stream.service import CameraStreamConfig  # noqa: E402
 
 PX4_ENV = "UAV_OA_PX4_SITL"
 
+COSIM_POSE_TIMEOUT_S = 120.0
+"""SIH sends no attitude until its EKF has tilt-aligned, 32-35 s of PX4's own time after boot (ULogs of
+2026-12-21); on a starved host SIH ran at half speed (29 s of PX4 time in 60 s), so the first pose may take
+twice that."""
+
 
 def find_px4() -> Path:
     """The stock PX4 SITL build: ``$UAV_OA_PX4_SITL``, else ``../shared/px4-sitl`` beside the repository (or
@@ -167,7 +172,7 @@ def fly_config(**kw: Any) -> FlyConfig:
 
 def with_cosim(kind: str, on_collision: str, fn: Callable[[Cosim], dict[str, Any]]) -> dict[str, Any]:
     cfg = CosimConfig(world=WORLD, autopilot="udpin://0.0.0.0:14550", spawn=SPAWN, on_collision=on_collision,
-                      camera=camera(kind), pose_timeout_s=60.0)
+                      camera=camera(kind), pose_timeout_s=COSIM_POSE_TIMEOUT_S)
     cosim = Cosim(cfg).start()
     try:
         _wait_first_frame(cosim, 60.0)
@@ -453,7 +458,7 @@ def scenario_darqn60(tap: WireTap, start: tuple[float, float, float] = SPAWN) ->
         return {"summary": s.as_dict(), "start": start, "load_1min": os.getloadavg()[0]}
 
     cfg = CosimConfig(world=WORLD, autopilot="udpin://0.0.0.0:14550", spawn=start, on_collision="land",
-                      camera=camera("jpeg"), pose_timeout_s=60.0)
+                      camera=camera("jpeg"), pose_timeout_s=COSIM_POSE_TIMEOUT_S)
     cosim = Cosim(cfg).start()
     try:
         _wait_first_frame(cosim, 60.0)
