@@ -61,6 +61,14 @@ def is_downward(roll_deg: float, pitch_deg: float) -> bool:
     return abs(math.remainder(pitch_deg + 90.0, 360.0)) < 1.0 and abs(math.remainder(roll_deg, 360.0)) < 1.0
 
 
+def range_distance(distance_m: float, min_m: float, max_m: float) -> float | None:
+    """The distance a reading stands for, along the beam: at or below the sensor's minimum that minimum, at or
+    beyond its maximum (or not finite) nothing (pure; also how ``uav-oa analyze`` reads a recorded one)."""
+    if not math.isfinite(distance_m) or (math.isfinite(max_m) and distance_m >= max_m):
+        return None
+    return max(distance_m, min_m if math.isfinite(min_m) else 0.0, 0.0)
+
+
 def range_height(reading: RangeReading | None, roll_deg: float, pitch_deg: float, now: float,
                  max_age_s: float = RANGE_MAX_AGE_S) -> float | None:
     """The vertical height from a downward rangefinder, or None where the reading is missing, stale or at the
@@ -70,10 +78,9 @@ def range_height(reading: RangeReading | None, roll_deg: float, pitch_deg: float
     axis: tilted, it measures a slant, so the height is ``d cos(roll) cos(pitch)`` (flat floor)."""
     if reading is None or not (now - reading.time <= max_age_s):
         return None
-    d = reading.distance_m
-    if not math.isfinite(d) or (math.isfinite(reading.max_m) and d >= reading.max_m):
+    d = range_distance(reading.distance_m, reading.min_m, reading.max_m)
+    if d is None:
         return None
-    d = max(d, reading.min_m if math.isfinite(reading.min_m) else 0.0, 0.0)
     tilt = 1.0
     if math.isfinite(roll_deg) and math.isfinite(pitch_deg):
         tilt = math.cos(math.radians(roll_deg)) * math.cos(math.radians(pitch_deg))

@@ -24,6 +24,7 @@ from bags.kinds import find_kinds
 from bags.reader import Bag
 from flight.actions import Action
 from flight.frames import Quaternion, rotate, yaw_from_quaternion
+from flight.height import range_distance
 
 F64 = npt.NDArray[np.float64]
 I64 = npt.NDArray[np.int64]
@@ -139,11 +140,9 @@ def decode_depth(msg: Any) -> F32:
 
 
 def range_reading(distance_m: float, min_m: float, max_m: float) -> float | None:
-    """A ``sensor_msgs/Range`` reading as the altitude hold reads it (:func:`flight.height.range_height`, before
-    the tilt): at most its minimum reads as the minimum, at or beyond its maximum (or not finite) as nothing."""
-    if not math.isfinite(distance_m) or (math.isfinite(max_m) and max_m > 0 and distance_m >= max_m):
-        return None
-    return max(distance_m, min_m if math.isfinite(min_m) else 0.0, 0.0)
+    """A ``sensor_msgs/Range`` reading as the altitude hold reads it (:func:`flight.height.range_distance`, before
+    the tilt); a ``max_range`` of 0 or less says no maximum."""
+    return range_distance(distance_m, min_m, max_m if max_m > 0 else math.inf)
 
 
 def action_from_twist(wz: float, threshold: float = TURN_THRESHOLD_RAD_S) -> Action:
