@@ -212,17 +212,6 @@ def events_of(msgs: dict[str, list[tuple[int, Any]]]) -> list[tuple[int, str, st
     return out
 
 
-def altitudes(msgs: dict[str, list[tuple[int, Any]]]) -> list[tuple[int, float]]:
-    """Heights above the take-off point (the bag's recorded reference; the odometry's own z is PX4's frame)."""
-    ground = 0.0
-    for _ts, m in msgs.get(topics.EVENTS.name, []):
-        for status in m.status:
-            values = {kv.key: kv.value for kv in status.values}
-            if "ground_z_m" in values:
-                ground = -float(values["ground_z_m"])
-    return [(ts, float(m.pose.pose.position.z) - ground) for ts, m in msgs.get(topics.ODOMETRY.name, [])]
-
-
 def is_zero(twist_stamped: Any) -> bool:
     t = twist_stamped.twist
     return all(v == 0.0 for v in (t.linear.x, t.linear.y, t.linear.z, t.angular.z))

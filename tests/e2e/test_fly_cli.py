@@ -23,7 +23,6 @@ import pytest
 from cli_harness import (
     FLY_UP_S,
     Cli,
-    altitudes,
     bag_topics,
     events_of,
     fly,
@@ -101,8 +100,9 @@ def test_sigint_mid_flight_holds_lands_disarms_and_leaves_a_readable_bag(tmp_pat
     late = [((ts - t_stop) / 1e9, m.twist) for ts, m in commands if ts > t_stop + 100_000_000 and not is_zero(m)]
     assert not late, f"commands sent after the stop: {late}"
     assert is_zero(commands[-1][1])
-    # lands: odometry follows the vehicle from the avoidance altitude down to the floor
-    alt = altitudes(msgs)
+    # lands: the recorded rangefinder follows the vehicle from the avoidance altitude down to the floor (the
+    # odometry is PX4's estimate, which drifts in flight and keeps its error after landing, as SIH's does)
+    alt = [(ts, float(m.range)) for ts, m in msgs.get(topics.RANGEFINDER.name, [])]
     flying = [z for ts, z in alt if ts < t_stop]
     landed = [z for ts, z in alt if ts > t_stop]
     assert flying and max(flying) > 1.0, max(flying, default=None)
