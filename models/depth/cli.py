@@ -80,6 +80,10 @@ def main_train(args: argparse.Namespace) -> int:
         raise ValueError("--freeze applies to --finetune only (other training trains every layer)")
     if args.mix_sim and not args.real:
         raise ValueError("--mix-sim mixes simulated pairs into real ones: it needs --finetune --real SOURCE...")
+    if args.real_augment and not args.real:
+        raise ValueError("--real-augment copies real pairs: it needs --finetune --real SOURCE...")
+    if args.real_augment < 0:
+        raise ValueError(f"--real-augment must be >= 0, got {args.real_augment}")
     run_dir = args.run_dir or Path("runs/depth-ft" if finetune else "runs/depth")
     if args.fresh and (run_dir / "last.pt").exists():
         raise DepthCheckpointError(
@@ -95,7 +99,7 @@ def main_train(args: argparse.Namespace) -> int:
         val_limit=args.val_limit, init_from=str(args.init_from) if args.init_from else None,
         lr_decay_start=args.lr_decay_start, near_weight=args.near_weight, near_depth_m=args.near_depth_m,
         real=tuple(args.real or ()), real_split=args.split, freeze=args.freeze or "encoder",
-        mix_sim=args.mix_sim, mix_limit=args.mix_limit,
+        mix_sim=args.mix_sim, mix_limit=args.mix_limit, real_augment=args.real_augment,
     )  # fmt: skip
     gcfg = GeneratorConfig(input_size=args.input_size, base_filters=args.filters, scaling=args.scaling)
     dcfg = DiscriminatorConfig(base_filters=args.disc_filters)
@@ -249,6 +253,10 @@ def add_train_parser(sub: _Sub) -> argparse.ArgumentParser:
                         "network keeps the simulated worlds while it learns the real ones (default 0: real only)")
     p.add_argument("--mix-limit", type=int, default=4000,
                    help="--mix-sim: simulated pairs held in memory, spread over the split (default %(default)s)")
+    p.add_argument("--real-augment", type=int, default=0, metavar="N",
+                   help="--real: N augmented copies of each training pair beside it and its mirror image: seen "
+                        "nearer or farther (focal length and depth scaled alike), moved in the frame, in other "
+                        "light (default 0)")
     p.add_argument("--init-from", type=Path, default=None,
                    help="start a new run from this checkpoint's weights (a run's .pt or a shipped depth_g.pt)")
     p.add_argument("--lr-decay-start", type=float, default=None,

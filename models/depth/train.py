@@ -155,6 +155,10 @@ class TrainConfig:
     decoder keeps the simulated worlds while it learns the real ones (0: real pairs only)."""
     mix_limit: int = 4000
     """With ``mix_sim``: simulated pairs kept in memory, spread evenly over the split (every world in it)."""
+    real_augment: int = 0
+    """With ``real``: augmented copies of each real training pair, drawn once from ``seed`` (seen nearer or
+    farther by the canonical-camera transform, moved in the frame, in other light:
+    :mod:`models.depth.real.augment`), beside the pair and its mirror image (0: none)."""
 
     def __post_init__(self) -> None:
         if self.batch_size < 1 or self.log_every < 1 or self.threads < 1:
@@ -177,6 +181,9 @@ class TrainConfig:
                              f"{self.mix_limit}")
         if self.mix_sim and not self.real:
             raise ValueError("TrainConfig: mix_sim mixes simulated pairs into real ones: give real sources")
+        if self.real_augment < 0 or (self.real_augment and not self.real):
+            raise ValueError(f"TrainConfig: real_augment copies real pairs: >= 0, and only with real sources, got "
+                             f"{self.real_augment}")
 
 
 def learning_rate(base_lr: float, elapsed_s: float, budget_s: float, decay_start: float | None) -> float:
@@ -297,7 +304,7 @@ def _training_data(cfg: TrainConfig, gcfg: GeneratorConfig) -> tuple[DepthSplit,
         _check_train_worlds(train_set, cfg.train_split)
         val = load_split(data / cfg.val_split, limit=cfg.val_limit, spread=True)
         return train_set, (len(train_set.rgb),), val, cfg.val_split
-    train_set, fit = real_parts(cfg.real, cfg.real_split, gcfg.input_size)
+    train_set, fit = real_parts(cfg.real, cfg.real_split, gcfg.input_size, augment=cfg.real_augment, seed=cfg.seed)
     if cfg.train_limit is not None and cfg.train_limit < len(train_set.rgb):
         train_set = train_set.subset(slice(0, cfg.train_limit))
     if cfg.val_limit < len(fit.rgb):
@@ -530,6 +537,10 @@ def _train_command(tcfg: dict[str, Any]) -> str:
             parts.append(f"--freeze {tcfg['freeze']}")
     if tcfg.get("real"):
         parts.append("--real " + " ".join(tcfg["real"]) + f" --split {tcfg.get('real_split')}")
+        if int(tcfg.get("real_augment") or 0):
+            parts.append(f"--real-augment {int(tcfg['real_augment'])}")
+        if float(tcfg.get("mix_sim") or 0.0):
+            parts.append(f"--mix-sim {float(tcfg['mix_sim']):g} --mix-limit {int(tcfg.get('mix_limit') or 0)}")
     if tcfg.get("init_from"):
         parts.append(f"--init-from {tcfg['init_from']}")
     if tcfg.get("lr_decay_start") is not None:

@@ -1,0 +1,89 @@
+"""Augmented copies of real RGB-D pairs for fine-tuning: a few dozen frames of one room seen at more
+distances, from more positions in the frame and in more light than they were recorded.
+
+*Distance* is changed by the canonical-camera transform (Metric3D, Yin et al. 2023: depth labels scale with
+the ratio of focal lengths): the image is claimed at focal lengths ``f / s`` and its depth at ``d / s``. In
+the network's camera (:mod:`~models.depth.real.mapping`) every object then spans ``s`` times its recorded
+angle at ``1 / s`` times its recorded distance, which is how an object of that real size looks from there,
+so the cue the network reads distance from (how large things look) stays true to metres. Nothing is
+resampled here: the mapping into the network's camera is the one resampling, as for an unaugmented pair.
+
+*Position*: the principal point moves by up to ``shift`` of the image's width and height, which moves the
+image within the network's frame (the frame around it is filled as always).
+
+*Light*: the paper's photometric ops (:func:`models.depth.augment.photometric`: brightness, contrast,
+saturation, sharpness, in random order), on the colour image only.
+
+Pure functions of a pair and a numpy ``Generator``, so a run's copies follow from its seed alone.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from models.depth.augment import AugmentConfig, AugmentParams, photometric
+from models.depth.real.source import RealPair
+
+
+@dataclass(frozen=True)
+class RealAugmentConfig:
+    """Ranges of the real-pair augmentation."""
+
+    zoom: tuple[float, float] = (0.8, 1.25)
+    """``s``, log-uniform: the image shown ``s`` times larger at ``1 / s`` times the depth."""
+    shift: float = 0.08
+    """Largest move of the principal point, as a fraction of the image's width (x) and height (y)."""
+    photometric: AugmentConfig = field(default_factory=AugmentConfig)
+    """Brightness, contrast, saturation and sharpness ranges (its flip and jitter are not used here)."""
+
+    def __post_init__(self) -> None:
+        lo, hi = self.zoom
+        if not 0.0 < lo <= hi or not 0.0 <= self.shift < 0.5:
+            raise ValueError(f"RealAugmentConfig: zoom must be 0 < lo <= hi and shift in [0, 0.5), got "
+                             f"{self.zoom}, {self.shift}")
+
+
+@dataclass(frozen=True)
+class RealAugmentDraw:
+    """One draw: the zoom, the principal point's move (pixels) and the colour ops."""
+
+    zoom: float
+    dx_px: float
+    dy_px: float
+    colour: AugmentParams
+
+
+def draw(rng: np.random.Generator, width: int, height: int, cfg: RealAugmentConfig) -> RealAugmentDraw:
+    """One random draw for an image of ``width`` x ``height`` pixels."""
+    lo, hi = cfg.zoom
+    zoom = float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
+    dx, dy = (float(v) for v in rng.uniform(-cfg.shift, cfg.shift, 2))
+    p = cfg.photometric
+    colour = AugmentParams(
+        flip=False, scale=1.0, crop_x=0.0, crop_y=0.0,
+        brightness=float(rng.uniform(*p.brightness)), contrast=float(rng.uniform(*p.contrast)),
+        saturation=float(rng.uniform(*p.saturation)), sharpness=float(rng.uniform(*p.sharpness)),
+        order=tuple(int(i) for i in rng.permutation(4)),
+    )  # fmt: skip
+    return RealAugmentDraw(zoom, dx * width, dy * height, colour)
+
+
+def apply(pair: RealPair, d: RealAugmentDraw) -> RealPair:
+    """``pair`` under draw ``d``: intrinsics ``f / s`` and the principal point moved, depth ``/ s`` (masked
+    pixels stay masked), colours changed."""
+    k = pair.intrinsics
+    intr = replace(k, fx=k.fx / d.zoom, fy=k.fy / d.zoom, cx=k.cx + d.dx_px, cy=k.cy + d.dy_px,
+                   origin=f"{k.origin} (augmented)")
+    depth = np.asarray(pair.depth_m / np.float32(d.zoom), np.float32)
+    return RealPair(f"{pair.name} (augmented)", photometric(pair.rgb, d.colour), depth, pair.valid, intr)
+
+
+def augmented(pair: RealPair, copies: int, rng: np.random.Generator,
+              cfg: RealAugmentConfig | None = None) -> list[RealPair]:
+    """``copies`` augmented versions of ``pair``, drawn in order from ``rng``."""
+    c = cfg or RealAugmentConfig()
+    h, w = pair.depth_m.shape
+    return [apply(pair, draw(rng, w, h, c)) for _ in range(copies)]

@@ -1,0 +1,123 @@
+"""Augmented real pairs (`uav-oa train depth --finetune --real ... --real-augment N`): seen nearer or farther by
+the canonical-camera transform, so how large a thing looks in the network's camera still tells its metres;
+drawn from the run's seed alone; the checkpoints still score the pairs as recorded."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from real_rgbd import INTR, write_tum
+
+from flight.camera import CameraModel
+from models.depth.augment import IDENTITY
+from models.depth.cli import main
+from models.depth.real.augment import RealAugmentConfig, RealAugmentDraw, apply, augmented, draw
+from models.depth.real.camera import Intrinsics
+from models.depth.real.mapping import network_pair
+from models.depth.real.source import RealPair
+from models.depth.real.training_pairs import real_parts
+from models.depth.train import TrainConfig, _train_command
+
+W, H, F = 320, 240, 300.0
+
+
+def _square_pair(side_px: int, depth_m: float) -> RealPair:
+    """A white square of ``side_px`` on grey at the image's centre, a wall at ``depth_m`` everywhere."""
+    rgb = np.full((H, W, 3), 60, np.uint8)
+    y0, x0 = (H - side_px) // 2, (W - side_px) // 2
+    rgb[y0:y0 + side_px, x0:x0 + side_px] = 255
+    depth = np.full((H, W), depth_m, np.float32)
+    return RealPair("square", rgb, depth, np.ones((H, W), bool), Intrinsics(F, F, (W - 1) / 2, (H - 1) / 2))
+
+
+def _width_in_network(pair: RealPair) -> tuple[float, float]:
+    """The square's width in the network's 128 px input and the depth on it."""
+    net = network_pair(pair, CameraModel(), 128)
+    row = net.rgb[64, :, 0].astype(float)
+    return float((row > 157).sum()), float(np.nanmedian(net.depth_m[60:68, 60:68]))
+
+
+@pytest.mark.parametrize("zoom", [0.8, 1.25])
+def test_a_zoomed_pair_keeps_size_times_distance(zoom: float) -> None:
+    """The square's real size is width x depth / focal: the augmented pair shows the same size."""
+    pair = _square_pair(60, 3.0)
+    d = RealAugmentDraw(zoom, 0.0, 0.0, IDENTITY)
+    w0, z0 = _width_in_network(pair)
+    w1, z1 = _width_in_network(apply(pair, d))
+    assert z1 == pytest.approx(z0 / zoom, rel=1e-5)
+    assert w1 == pytest.approx(w0 * zoom, abs=1.5)  # looks zoom x larger ...
+    assert w1 * z1 == pytest.approx(w0 * z0, rel=0.08)  # ... at 1 / zoom of the depth: the same real size
+
+
+def test_apply_moves_the_principal_point_keeps_the_mask_and_changes_only_colour() -> None:
+    pair = _square_pair(40, 2.0)
+    valid = pair.valid.copy()
+    valid[:5] = False
+    pair = RealPair(pair.name, pair.rgb, np.where(valid, pair.depth_m, np.nan).astype(np.float32), valid,
+                    pair.intrinsics)
+    rng = np.random.default_rng(3)
+    d = draw(rng, W, H, RealAugmentConfig())
+    out = apply(pair, d)
+    k, k2 = pair.intrinsics, out.intrinsics
+    assert k2.fx == pytest.approx(k.fx / d.zoom) and k2.fy == pytest.approx(k.fy / d.zoom)
+    assert abs(k2.cx - k.cx) <= 0.08 * W and abs(k2.cy - k.cy) <= 0.08 * H
+    assert np.array_equal(out.valid, valid) and np.isnan(out.depth_m[~valid]).all()
+    assert out.rgb.shape == pair.rgb.shape and not np.array_equal(out.rgb, pair.rgb)
+    assert pair.depth_m[10, 10] == 2.0  # the input is not touched
+
+
+def test_draws_stay_in_their_ranges() -> None:
+    cfg = RealAugmentConfig(zoom=(0.8, 1.25), shift=0.05)
+    rng = np.random.default_rng(0)
+    draws = [draw(rng, W, H, cfg) for _ in range(400)]
+    zooms = np.array([d.zoom for d in draws])
+    assert zooms.min() >= 0.8 and zooms.max() <= 1.25 and (zooms < 1).any() and (zooms > 1).any()
+    assert np.mean(np.log(zooms)) == pytest.approx(0.0, abs=0.02)  # log-uniform about 1
+    assert max(abs(d.dx_px) for d in draws) <= 0.05 * W and max(abs(d.dy_px) for d in draws) <= 0.05 * H
+    with pytest.raises(ValueError, match="zoom must be"):
+        RealAugmentConfig(zoom=(1.2, 1.1))
+
+
+def test_augmented_copies_follow_from_the_rng_alone() -> None:
+    pair = _square_pair(40, 2.0)
+    a = augmented(pair, 3, np.random.default_rng([0, 0, 1]))
+    b = augmented(pair, 3, np.random.default_rng([0, 0, 1]))
+    c = augmented(pair, 3, np.random.default_rng([1, 0, 1]))
+    assert len(a) == 3
+    assert all(np.array_equal(x.rgb, y.rgb) and x.intrinsics == y.intrinsics for x, y in zip(a, b, strict=True))
+    assert any(x.intrinsics != y.intrinsics for x, y in zip(a, c, strict=True))
+
+
+def test_real_parts_add_the_copies_and_score_the_pairs_as_recorded(tmp_path: Path) -> None:
+    office = f"tum:{write_tum(tmp_path / 'office', n=4)},{INTR}"
+    plain, plain_fit = real_parts([office], "time:0.5", 32)
+    aug, fit = real_parts([office], "time:0.5", 32, augment=2, seed=7)
+    again, _ = real_parts([office], "time:0.5", 32, augment=2, seed=7)
+    other, _ = real_parts([office], "time:0.5", 32, augment=2, seed=8)
+    assert len(plain.rgb) == 4 and len(aug.rgb) == 2 * 2 * (1 + 2)  # 2 pairs, each with 2 copies, all mirrored
+    assert np.array_equal(fit.rgb, plain_fit.rgb) and np.array_equal(fit.depth_mm, plain_fit.depth_mm)
+    assert np.array_equal(aug.rgb, again.rgb) and not np.array_equal(aug.rgb, other.rgb)
+    assert np.array_equal(aug.rgb[3], aug.rgb[2][:, ::-1])  # a copy and its mirror image
+    # pair 0 is 1 m everywhere: its copies are at 1 / zoom, within the zoom range
+    centre = aug.depth_mm[2:6:2, 16, 16] / 1000.0
+    assert ((centre >= 1 / 1.25 - 1e-3) & (centre <= 1 / 0.8 + 1e-3)).all() and not np.allclose(centre, 1.0)
+    assert (aug.depth_mm[~aug.valid] == 0).all()
+
+
+def test_real_augment_needs_real_pairs(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="real_augment copies real pairs"):
+        TrainConfig(real_augment=4)
+    assert main(["train", "depth", "--real-augment", "4", "--run-dir", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--real-augment copies real pairs" in err[0]
+
+
+def test_the_recorded_command_repeats_the_augmentation_and_the_mix() -> None:
+    tc = {"data_dir": "d", "run_dir": "r", "budget_s": 600, "seed": 3, "threads": 1, "batch_size": 8,
+          "finetune_from": "g.pt", "real": ["tum:o"], "real_split": "order:0.5", "real_augment": 16,
+          "mix_sim": 0.5, "mix_limit": 4000}
+    cmd = _train_command(tc)
+    assert "--real tum:o --split order:0.5 --real-augment 16 --mix-sim 0.5 --mix-limit 4000" in cmd
+    assert "--real-augment" not in _train_command({**tc, "real_augment": 0, "mix_sim": 0.0})
