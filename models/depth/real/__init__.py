@@ -8,5 +8,5 @@ metres with a validity mask, intrinsics), which :func:`~models.depth.real.mappin
 the network's square input as the simulated export stores it. :mod:`~models.depth.real.split` splits a
 recording by time, by order or by recording (never by random frame), and
 :mod:`~models.depth.real.training_pairs` turns a split's training part into what ``train depth --finetune
---real`` trains on.
+--real`` trains on, with :mod:`~models.depth.real.augment`'s copies of each pair (``--real-augment``).
 """
