@@ -17,6 +17,7 @@ import asyncio
 import json
 import math
 import os
+import re
 import signal
 import socket
 import statistics
@@ -481,6 +482,23 @@ TEST_SCENARIOS = ("straight_then_pilot", "darqn_then_video_loss", "sigint")
 NOT_ARMABLE = "health and armable"
 """A stock SIH sometimes stays "Preflight Fail: horizontal velocity unstable" after a few landings: the
 scenario then runs again on a freshly booted PX4."""
+NEVER_LIFTED = re.compile(r"timed out after [\d.]+ s waiting for take-off|the climb in offboard did not reach")
+"""A stock SIH sometimes boots with an unhealthy estimator ("Preflight Fail: vertical velocity unstable" before
+the first arming, "Yaw estimate error" after each landing; CI check of 0132dc2, 2026-12-21): it arms and
+reports "Takeoff detected" while the vehicle stays on the floor (rangefinder 0.00 m for 40 s), and every
+scenario after it on that boot fails alike. The plugin's part is right there (it gives up, lands and disarms);
+the scenario then runs again, once, on a freshly booted PX4, and the first try is kept in ``retried``."""
+
+
+def boot_fault(result: dict[str, Any]) -> str | None:
+    """Why ``result`` says the PX4 boot is unusable (not armable, or the vehicle never left the floor: the
+    plugin's error, or the ``uav-oa fly`` child's last error line), else None."""
+    if NOT_ARMABLE in json.dumps(result, default=str):
+        return "PX4 not armable"
+    said = f"{result.get('error', '')}\n{result.get('stderr_tail', '')}"
+    if NEVER_LIFTED.search(said):
+        return "the vehicle never left the floor"
+    return None
 
 
 def main() -> int:
@@ -517,8 +535,11 @@ def main() -> int:
                         result = SCENARIOS[name](tap)
                     except Exception as err:
                         result = {"error": f"{type(err).__name__}: {err}", "traceback": traceback.format_exc()}
-                    if attempt == 0 and NOT_ARMABLE in json.dumps(result, default=str):
-                        print(f"px4 scenario {name}: PX4 not armable, rebooting it", file=sys.stderr, flush=True)
+                    fault = boot_fault(result) if attempt == 0 else None
+                    if fault is not None:
+                        print(f"px4 scenario {name}: {fault}, rebooting PX4", file=sys.stderr, flush=True)
+                        results.setdefault("retried", []).append(
+                            {"name": name, "why": fault, "error": result.get("error")})
                         stop_px4(px4)
                         work = Path(tempfile.mkdtemp(prefix="uav-oa-px4-"))
                         results["workdirs"].append(str(work))

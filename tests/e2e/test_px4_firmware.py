@@ -51,6 +51,8 @@ def px4_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, An
     runs = {r["name"]: r for r in results["runs"]}
     walls = ", ".join(f"{k} {v.get('wall_s')} s" for k, v in runs.items())
     print(f"\nPX4 scenarios: {results.get('wall_s')} s ({walls}); reboots {results.get('px4_reboots', 0)}")
+    for r in results.get("retried", []):
+        print(f"PX4 rebooted before {r['name']} ran again: {r['why']} ({r['error']})")
     return runs
 
 
