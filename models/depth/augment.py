@@ -70,11 +70,18 @@ IDENTITY = AugmentParams(False, 1.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0, (0, 1, 2, 3))
 
 def draw_params(rng: np.random.Generator, cfg: AugmentConfig) -> AugmentParams:
     """One random draw."""
+    flip = bool(rng.random() < cfg.flip_p)
+    scale = float(1.0 + rng.uniform(0.0, cfg.jitter_scale))
+    crop_x, crop_y = float(rng.random()), float(rng.random())
+    return draw_photometric(rng, cfg, flip=flip, scale=scale, crop_x=crop_x, crop_y=crop_y)
+
+
+def draw_photometric(rng: np.random.Generator, cfg: AugmentConfig, flip: bool = False, scale: float = 1.0,
+                     crop_x: float = 0.0, crop_y: float = 0.0) -> AugmentParams:
+    """The four colour factors and their order drawn from ``rng`` (in that order), beside the given geometry
+    (default: none), for augmentations that draw their own geometry."""
     return AugmentParams(
-        flip=bool(rng.random() < cfg.flip_p),
-        scale=float(1.0 + rng.uniform(0.0, cfg.jitter_scale)),
-        crop_x=float(rng.random()),
-        crop_y=float(rng.random()),
+        flip=flip, scale=scale, crop_x=crop_x, crop_y=crop_y,
         brightness=float(rng.uniform(*cfg.brightness)),
         contrast=float(rng.uniform(*cfg.contrast)),
         saturation=float(rng.uniform(*cfg.saturation)),

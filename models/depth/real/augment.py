@@ -24,7 +24,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from models.depth.augment import AugmentConfig, AugmentParams, photometric
+from models.depth.augment import AugmentConfig, AugmentParams, draw_photometric, photometric
 from models.depth.real.source import RealPair
 
 
@@ -61,14 +61,7 @@ def draw(rng: np.random.Generator, width: int, height: int, cfg: RealAugmentConf
     lo, hi = cfg.zoom
     zoom = float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
     dx, dy = (float(v) for v in rng.uniform(-cfg.shift, cfg.shift, 2))
-    p = cfg.photometric
-    colour = AugmentParams(
-        flip=False, scale=1.0, crop_x=0.0, crop_y=0.0,
-        brightness=float(rng.uniform(*p.brightness)), contrast=float(rng.uniform(*p.contrast)),
-        saturation=float(rng.uniform(*p.saturation)), sharpness=float(rng.uniform(*p.sharpness)),
-        order=tuple(int(i) for i in rng.permutation(4)),
-    )  # fmt: skip
-    return RealAugmentDraw(zoom, dx * width, dy * height, colour)
+    return RealAugmentDraw(zoom, dx * width, dy * height, draw_photometric(rng, cfg.photometric))
 
 
 def apply(pair: RealPair, d: RealAugmentDraw) -> RealPair:
