@@ -84,6 +84,11 @@ def main_train(args: argparse.Namespace) -> int:
         raise ValueError("--real-augment copies real pairs: it needs --finetune --real SOURCE...")
     if args.real_augment < 0:
         raise ValueError(f"--real-augment must be >= 0, got {args.real_augment}")
+    if (args.real_augment_zoom or args.real_augment_camera) and not args.real_augment:
+        raise ValueError("--real-augment-zoom and --real-augment-camera shape the copies: they need --real-augment N")
+    zoom = tuple(args.real_augment_zoom) if args.real_augment_zoom else TrainConfig.real_augment_zoom
+    if not 0.0 < zoom[0] <= zoom[1]:
+        raise ValueError(f"--real-augment-zoom takes LO HI with 0 < LO <= HI, got {zoom[0]:g} {zoom[1]:g}")
     run_dir = args.run_dir or Path("runs/depth-ft" if finetune else "runs/depth")
     if args.fresh and (run_dir / "last.pt").exists():
         raise DepthCheckpointError(
@@ -100,6 +105,7 @@ def main_train(args: argparse.Namespace) -> int:
         lr_decay_start=args.lr_decay_start, near_weight=args.near_weight, near_depth_m=args.near_depth_m,
         real=tuple(args.real or ()), real_split=args.split, freeze=args.freeze or "encoder",
         mix_sim=args.mix_sim, mix_limit=args.mix_limit, real_augment=args.real_augment,
+        real_augment_zoom=zoom, real_augment_camera=args.real_augment_camera,
     )  # fmt: skip
     gcfg = GeneratorConfig(input_size=args.input_size, base_filters=args.filters, scaling=args.scaling)
     dcfg = DiscriminatorConfig(base_filters=args.disc_filters)
@@ -257,6 +263,12 @@ def add_train_parser(sub: _Sub) -> argparse.ArgumentParser:
                    help="--real: N augmented copies of each training pair beside it and its mirror image: seen "
                         "nearer or farther (focal length and depth scaled alike), moved in the frame, in other "
                         "light (default 0)")
+    p.add_argument("--real-augment-zoom", type=float, nargs=2, default=None, metavar=("LO", "HI"),
+                   help="--real-augment: the copies are shown s times larger at 1/s times the depth, s log-uniform "
+                        "in [LO, HI] (default 0.8 1.25)")
+    p.add_argument("--real-augment-camera", action="store_true",
+                   help="--real-augment: each copy also through another camera (noise, blur, exposure, white "
+                        "balance, vignetting, JPEG), with the simulated randomiser's ranges")
     p.add_argument("--init-from", type=Path, default=None,
                    help="start a new run from this checkpoint's weights (a run's .pt or a shipped depth_g.pt)")
     p.add_argument("--lr-decay-start", type=float, default=None,

@@ -88,6 +88,8 @@ from models.depth.networks import (
     normalize_depth,
     normalize_rgb,
 )
+from models.depth.randomize import EffectRanges
+from models.depth.real.augment import RealAugmentConfig
 from models.depth.real.training_pairs import real_parts
 from models.depth.scoring import evaluate_generator, sample_grid
 from models.depth.training_log import training_losses
@@ -159,6 +161,12 @@ class TrainConfig:
     """With ``real``: augmented copies of each real training pair, drawn once from ``seed`` (seen nearer or
     farther by the canonical-camera transform, moved in the frame, in other light:
     :mod:`models.depth.real.augment`), beside the pair and its mirror image (0: none)."""
+    real_augment_zoom: tuple[float, float] = RealAugmentConfig.zoom
+    """With ``real_augment``: the range of the copies' zoom ``s`` (shown ``s`` times larger at ``1 / s`` times
+    the depth), log-uniform."""
+    real_augment_camera: bool = False
+    """With ``real_augment``: each copy also through another camera's effects (noise, blur, exposure, white
+    balance, vignetting, JPEG) from the simulated randomiser's ranges."""
 
     def __post_init__(self) -> None:
         if self.batch_size < 1 or self.log_every < 1 or self.threads < 1:
@@ -184,6 +192,15 @@ class TrainConfig:
         if self.real_augment < 0 or (self.real_augment and not self.real):
             raise ValueError(f"TrainConfig: real_augment copies real pairs: >= 0, and only with real sources, got "
                              f"{self.real_augment}")
+        if not self.real_augment and (self.real_augment_camera or self.real_augment_zoom != RealAugmentConfig.zoom):
+            raise ValueError("TrainConfig: real_augment_zoom and real_augment_camera shape the real_augment copies: "
+                             "give real_augment > 0")
+        self.augment_config()  # the zoom range is checked where it is used
+
+    def augment_config(self) -> RealAugmentConfig:
+        """The real-pair augmentation these fields ask for."""
+        return RealAugmentConfig(zoom=self.real_augment_zoom,
+                                 camera=EffectRanges() if self.real_augment_camera else None)
 
 
 def learning_rate(base_lr: float, elapsed_s: float, budget_s: float, decay_start: float | None) -> float:
@@ -304,7 +321,8 @@ def _training_data(cfg: TrainConfig, gcfg: GeneratorConfig) -> tuple[DepthSplit,
         _check_train_worlds(train_set, cfg.train_split)
         val = load_split(data / cfg.val_split, limit=cfg.val_limit, spread=True)
         return train_set, (len(train_set.rgb),), val, cfg.val_split
-    train_set, fit = real_parts(cfg.real, cfg.real_split, gcfg.input_size, augment=cfg.real_augment, seed=cfg.seed)
+    train_set, fit = real_parts(cfg.real, cfg.real_split, gcfg.input_size, augment=cfg.real_augment, seed=cfg.seed,
+                                augment_cfg=cfg.augment_config())
     if cfg.train_limit is not None and cfg.train_limit < len(train_set.rgb):
         train_set = train_set.subset(slice(0, cfg.train_limit))
     if cfg.val_limit < len(fit.rgb):
@@ -539,6 +557,11 @@ def _train_command(tcfg: dict[str, Any]) -> str:
         parts.append("--real " + " ".join(tcfg["real"]) + f" --split {tcfg.get('real_split')}")
         if int(tcfg.get("real_augment") or 0):
             parts.append(f"--real-augment {int(tcfg['real_augment'])}")
+            zoom = tuple(float(z) for z in tcfg.get("real_augment_zoom") or RealAugmentConfig.zoom)
+            if zoom != RealAugmentConfig.zoom:
+                parts.append(f"--real-augment-zoom {zoom[0]:g} {zoom[1]:g}")
+            if tcfg.get("real_augment_camera"):
+                parts.append("--real-augment-camera")
         if float(tcfg.get("mix_sim") or 0.0):
             parts.append(f"--mix-sim {float(tcfg['mix_sim']):g} --mix-limit {int(tcfg.get('mix_limit') or 0)}")
     if tcfg.get("init_from"):

@@ -12,7 +12,9 @@ from real_rgbd import INTR, write_tum
 
 from flight.camera import CameraModel
 from models.depth.augment import IDENTITY
+from models.depth.camera_effects import NO_EFFECTS
 from models.depth.cli import main
+from models.depth.randomize import EffectRanges
 from models.depth.real.augment import RealAugmentConfig, RealAugmentDraw, apply, augmented, draw
 from models.depth.real.camera import Intrinsics
 from models.depth.real.mapping import network_pair
@@ -121,3 +123,55 @@ def test_the_recorded_command_repeats_the_augmentation_and_the_mix() -> None:
     cmd = _train_command(tc)
     assert "--real tum:o --split order:0.5 --real-augment 16 --mix-sim 0.5 --mix-limit 4000" in cmd
     assert "--real-augment" not in _train_command({**tc, "real_augment": 0, "mix_sim": 0.0})
+
+
+def test_another_camera_is_drawn_after_the_rest_and_changes_only_the_image() -> None:
+    """Without ``camera`` a seed draws what it drew before; with it, the same zoom, move and colours and then
+    another camera's effects (never H.264, which needs a batch of frames)."""
+    plain = [draw(np.random.default_rng(s), W, H, RealAugmentConfig()) for s in range(20)]
+    cam = [draw(np.random.default_rng(s), W, H, RealAugmentConfig(camera=EffectRanges(h264_p=1.0)))
+           for s in range(20)]
+    assert all(p.effects == NO_EFFECTS for p in plain)
+    for p, c in zip(plain, cam, strict=True):
+        assert (c.zoom, c.dx_px, c.dy_px, c.colour) == (p.zoom, p.dx_px, p.dy_px, p.colour)
+        assert c.effects != NO_EFFECTS and c.effects.h264_qp == 0
+    pair = _square_pair(60, 3.0)
+    a, b = apply(pair, plain[0]), apply(pair, cam[0])
+    assert np.array_equal(a.depth_m, b.depth_m) and np.array_equal(a.valid, b.valid)
+    assert a.intrinsics == b.intrinsics
+    assert np.abs(a.rgb.astype(int) - b.rgb.astype(int)).mean() > 1.0
+
+
+def test_real_parts_take_the_zoom_range_and_the_camera(tmp_path: Path) -> None:
+    office = f"tum:{write_tum(tmp_path / 'office', n=4)},{INTR}"
+    base, _ = real_parts([office], "time:0.5", 32, augment=2, seed=7)
+    cam, _ = real_parts([office], "time:0.5", 32, augment=2, seed=7,
+                        augment_cfg=RealAugmentConfig(camera=EffectRanges()))
+    wide, _ = real_parts([office], "time:0.5", 32, augment=2, seed=7,
+                         augment_cfg=RealAugmentConfig(zoom=(2.0, 2.0)))
+    assert np.array_equal(base.depth_mm, cam.depth_mm) and not np.array_equal(base.rgb, cam.rgb)
+    assert np.array_equal(base.rgb[:2], cam.rgb[:2])  # the recorded pair and its mirror image are left alone
+    centre = wide.depth_mm[2:6:2, 16, 16] / 1000.0  # pair 0 is 1 m everywhere
+    assert np.allclose(centre, 0.5, atol=2e-3)
+
+
+def test_zoom_and_camera_need_copies_and_a_valid_range(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="give real_augment > 0"):
+        TrainConfig(real=("tum:o",), finetune_from="g.pt", real_augment_camera=True)
+    office = f"tum:{write_tum(tmp_path / 'office', n=4)},{INTR}"
+    base = ["train", "depth", "--finetune", "--real", office, "--run-dir", str(tmp_path / "x")]
+    for extra, says in ((["--real-augment-camera"], "they need --real-augment N"),
+                        (["--real-augment", "2", "--real-augment-zoom", "1.5", "1.2"], "0 < LO <= HI, got 1.5 1.2")):
+        assert main([*base, *extra]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and says in err[0], err
+    assert not (tmp_path / "x").exists()
+
+
+def test_the_recorded_command_repeats_the_zoom_and_the_camera() -> None:
+    tc = {"data_dir": "d", "run_dir": "r", "budget_s": 600, "seed": 3, "threads": 1, "batch_size": 8,
+          "finetune_from": "g.pt", "real": ["tum:o"], "real_split": "order:0.5", "real_augment": 16,
+          "real_augment_zoom": [0.6, 1.6], "real_augment_camera": True}
+    assert "--real-augment 16 --real-augment-zoom 0.6 1.6 --real-augment-camera" in _train_command(tc)
+    plain = _train_command({**tc, "real_augment_zoom": [0.8, 1.25], "real_augment_camera": False})
+    assert "--real-augment-zoom" not in plain and "--real-augment-camera" not in plain

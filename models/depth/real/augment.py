@@ -14,6 +14,13 @@ image within the network's frame (the frame around it is filled as always).
 *Light*: the paper's photometric ops (:func:`models.depth.augment.photometric`: brightness, contrast,
 saturation, sharpness, in random order), on the colour image only.
 
+*Another camera* (``camera``, off by default): the image taken back to linear light and through another
+camera's effects (:mod:`models.depth.camera_effects`: auto-exposure, shot and read noise, white balance,
+vignetting, motion and defocus blur, tone curve, saturation, JPEG), drawn from the simulated randomiser's
+ranges (:class:`models.depth.randomize.EffectRanges`, blur lengths in pixels of the recorded image) less its
+H.264 share, which works on batches of frames. Drawn from a generator spawned from the copies' own, so the
+copies are seen at the same zoom, place and light with or without it.
+
 Pure functions of a pair and a numpy ``Generator``, so a run's copies follow from its seed alone.
 """
 
@@ -25,6 +32,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from models.depth.augment import AugmentConfig, AugmentParams, draw_photometric, photometric
+from models.depth.camera_effects import NO_EFFECTS, EffectParams, apply_effects, srgb_to_linear
+from models.depth.randomize import EffectRanges, draw_effects
 from models.depth.real.source import RealPair
 
 
@@ -38,6 +47,8 @@ class RealAugmentConfig:
     """Largest move of the principal point, as a fraction of the image's width (x) and height (y)."""
     photometric: AugmentConfig = field(default_factory=AugmentConfig)
     """Brightness, contrast, saturation and sharpness ranges (its flip and jitter are not used here)."""
+    camera: EffectRanges | None = None
+    """Another camera's effects on each copy (None: none); its H.264 share is not used here."""
 
     def __post_init__(self) -> None:
         lo, hi = self.zoom
@@ -54,29 +65,40 @@ class RealAugmentDraw:
     dx_px: float
     dy_px: float
     colour: AugmentParams
+    effects: EffectParams = NO_EFFECTS
+    """Another camera's effects, applied before the colour ops (:data:`NO_EFFECTS`: none)."""
 
 
-def draw(rng: np.random.Generator, width: int, height: int, cfg: RealAugmentConfig) -> RealAugmentDraw:
-    """One random draw for an image of ``width`` x ``height`` pixels."""
+def draw(rng: np.random.Generator, width: int, height: int, cfg: RealAugmentConfig,
+         effects_rng: np.random.Generator | None = None) -> RealAugmentDraw:
+    """One random draw for an image of ``width`` x ``height`` pixels; the other camera's effects, if
+    ``cfg.camera``, from ``effects_rng`` (default ``rng``, after the rest)."""
     lo, hi = cfg.zoom
     zoom = float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
     dx, dy = (float(v) for v in rng.uniform(-cfg.shift, cfg.shift, 2))
-    return RealAugmentDraw(zoom, dx * width, dy * height, draw_photometric(rng, cfg.photometric))
+    colour = draw_photometric(rng, cfg.photometric)
+    effects = NO_EFFECTS
+    if cfg.camera is not None:
+        effects = replace(draw_effects(effects_rng or rng, cfg.camera), h264_qp=0)
+    return RealAugmentDraw(zoom, dx * width, dy * height, colour, effects)
 
 
 def apply(pair: RealPair, d: RealAugmentDraw) -> RealPair:
     """``pair`` under draw ``d``: intrinsics ``f / s`` and the principal point moved, depth ``/ s`` (masked
-    pixels stay masked), colours changed."""
+    pixels stay masked), the image through the other camera's effects, if any, then its colours changed."""
     k = pair.intrinsics
     intr = replace(k, fx=k.fx / d.zoom, fy=k.fy / d.zoom, cx=k.cx + d.dx_px, cy=k.cy + d.dy_px,
                    origin=f"{k.origin} (augmented)")
     depth = np.asarray(pair.depth_m / np.float32(d.zoom), np.float32)
-    return RealPair(f"{pair.name} (augmented)", photometric(pair.rgb, d.colour), depth, pair.valid, intr)
+    rgb = pair.rgb if d.effects == NO_EFFECTS else apply_effects(srgb_to_linear(pair.rgb), d.effects)
+    return RealPair(f"{pair.name} (augmented)", photometric(rgb, d.colour), depth, pair.valid, intr)
 
 
 def augmented(pair: RealPair, copies: int, rng: np.random.Generator,
               cfg: RealAugmentConfig | None = None) -> list[RealPair]:
-    """``copies`` augmented versions of ``pair``, drawn in order from ``rng``."""
+    """``copies`` augmented versions of ``pair``, drawn in order from ``rng`` (the other camera's effects from a
+    generator spawned from it, which leaves ``rng``'s stream as it is)."""
     c = cfg or RealAugmentConfig()
     h, w = pair.depth_m.shape
-    return [apply(pair, draw(rng, w, h, c)) for _ in range(copies)]
+    effects_rng = rng.spawn(1)[0] if c.camera is not None else None
+    return [apply(pair, draw(rng, w, h, c, effects_rng)) for _ in range(copies)]

@@ -21,7 +21,7 @@ import numpy as np
 from flight.camera import CameraModel
 from models.depth.dataset import DepthSplit, depth_m_to_mm
 from models.depth.errors import DepthDatasetError
-from models.depth.real.augment import augmented
+from models.depth.real.augment import RealAugmentConfig, augmented
 from models.depth.real.kinds import open_sources
 from models.depth.real.mapping import network_pair
 from models.depth.real.source import RealSource
@@ -29,9 +29,10 @@ from models.depth.real.split import parse_split, split_sources
 
 
 def sources_split(sources: Sequence[RealSource], size: int, camera: CameraModel, name: str,
-                  mirror: bool = False, augment: int = 0, seed: int = 0) -> DepthSplit:
+                  mirror: bool = False, augment: int = 0, seed: int = 0,
+                  augment_cfg: RealAugmentConfig | None = None) -> DepthSplit:
     """Every pair of ``sources`` at the network's ``size`` (``mirror``: each one mirrored as well; ``augment``:
-    that many augmented copies of each after it, drawn from ``seed``), as a
+    that many augmented copies of each after it, drawn from ``seed`` within ``augment_cfg``'s ranges), as a
     :class:`~models.depth.dataset.DepthSplit` with a validity mask; ``world`` indexes the sources."""
     if augment < 0:
         raise ValueError(f"augment must be >= 0, got {augment}")
@@ -39,7 +40,7 @@ def sources_split(sources: Sequence[RealSource], size: int, camera: CameraModel,
     for k, src in enumerate(sources):
         for i in range(len(src)):
             pair = src.read(i)
-            copies = augmented(pair, augment, np.random.default_rng([seed, k, i])) if augment else []
+            copies = augmented(pair, augment, np.random.default_rng([seed, k, i]), augment_cfg) if augment else []
             for p in (pair, *copies):
                 net = network_pair(p, camera, size)
                 mm = depth_m_to_mm(np.where(net.valid, net.depth_m, np.nan))  # masked -> 0, never far
@@ -60,7 +61,8 @@ def sources_split(sources: Sequence[RealSource], size: int, camera: CameraModel,
 
 
 def real_parts(texts: Sequence[str], split_text: str, size: int, camera: CameraModel | None = None,
-               augment: int = 0, seed: int = 0) -> tuple[DepthSplit, DepthSplit]:
+               augment: int = 0, seed: int = 0,
+               augment_cfg: RealAugmentConfig | None = None) -> tuple[DepthSplit, DepthSplit]:
     """The training part of ``split_text`` over the sources ``texts``: with the mirrored and ``augment``
     augmented copies (to train on) and as recorded (what the checkpoints score: the held-out part is left for
     ``depth evaluate``, so no checkpoint is chosen on it). Every layout and the split are checked before any
@@ -68,5 +70,6 @@ def real_parts(texts: Sequence[str], split_text: str, size: int, camera: CameraM
     cam = camera or CameraModel()
     split = parse_split(split_text)
     parts = split_sources(open_sources(texts), split, "train")
-    train = sources_split(parts, size, cam, f"real-train ({split.text})", mirror=True, augment=augment, seed=seed)
+    train = sources_split(parts, size, cam, f"real-train ({split.text})", mirror=True, augment=augment, seed=seed,
+                          augment_cfg=augment_cfg)
     return train, train.subset(slice(None, None, 2 * (1 + augment)))
