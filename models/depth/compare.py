@@ -6,6 +6,11 @@
    lower than the shipped one's by more than the standard error of the paired difference: the per-view
    differences of delta1, their standard deviation over the square root of the number of views.
 
+Beside part 2 it tests each world alone the same way (``worlds.paired``) and names the worlds whose views
+fall by more than their standard error: the pooled figure can rise while the hardest worlds fall (the
+2026-12-21 candidate passed part 2 at +0.007 with Env-6 and Env-4 lower, and failed part 3 in Env-6), so a
+world named there is where to look at the flights first.
+
 Part 3 (the predicted-depth DARQN flight table) is a flight evaluation, ``uav-oa eval --policy darqn
 --predicted-depth --depth-checkpoint CKPT``; this command names it and does not fly.
 """
@@ -115,11 +120,24 @@ def per_world(split: DepthSplit, scored: tuple[F64, F64]) -> dict[str, float]:
     return out
 
 
+def paired_per_world(split: DepthSplit, ref: tuple[F64, F64], cand: tuple[F64, F64]) -> dict[str, PairedDelta1]:
+    """The paired test on each world's views alone (worlds with fewer than two scored views left out)."""
+    out = {}
+    for k, name in enumerate(split.manifest.get("worlds", [])):
+        sel = split.world == k
+        if (ref[1][sel] > 0).sum() >= 2:
+            out[str(name)] = paired_delta1((ref[0][sel], ref[1][sel]), (cand[0][sel], cand[1][sel]))
+    return out
+
+
 def compare_simulated(candidate: Path, against: Path, split: DepthSplit) -> dict[str, Any]:
-    """Part 2 on a loaded split: both generators' delta1, per world, and the paired test."""
+    """Part 2 on a loaded split: both generators' delta1, per world, and the paired test, pooled and per world."""
     ref, cand = score_views(_generator(against), split), score_views(_generator(candidate), split)
-    return {**paired_delta1(ref, cand).as_dict(), "worlds": {"against": per_world(split, ref),
-                                                             "candidate": per_world(split, cand)}}
+    paired = paired_per_world(split, ref, cand)
+    return {**paired_delta1(ref, cand).as_dict(),
+            "worlds": {"against": per_world(split, ref), "candidate": per_world(split, cand),
+                       "paired": {w: t.as_dict() for w, t in paired.items()}},
+            "worlds_lower": [w for w, t in paired.items() if not t.within]}
 
 
 def compare_real(candidate: Path, against: Path, sources: Sequence[str], split: str | None,
@@ -164,6 +182,10 @@ def main(candidate: Path, against: Path | None, data: Path | None, split_name: s
         lines.append(f"2. {split_name} ({s['views']} views): delta1 {s['against']:.3f} -> {s['candidate']:.3f}, paired "
                      f"per-view difference {s['mean_view_diff']:+.4f} (standard error {s['se']:.4f}): "
                      f"{'within' if s['within'] else 'NOT within'} its standard error")
+        each = ", ".join(f"{w} {t['mean_view_diff']:+.3f} ({t['se']:.3f})" for w, t in s["worlds"]["paired"].items())
+        lower = ", ".join(s["worlds_lower"]) or "none"
+        lines.append(f"   per world (paired difference, standard error): {each}; lower by more than their standard "
+                     f"error: {lower}")
     lines.append(result["flight"])
     print("\n".join(lines), file=sys.stderr if as_json else sys.stdout)
     if as_json:

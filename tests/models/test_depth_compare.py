@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ from real_rgbd import INTR, write_pairs
 
 from models.depth.checkpoint import generator_checkpoint, generator_from_checkpoint, load_checkpoint, save_atomic
 from models.depth.cli import main
-from models.depth.compare import paired_delta1, score_views, view_hits
+from models.depth.compare import paired_delta1, paired_per_world, score_views, view_hits
 from models.depth.dataset import SplitWriter, load_split
 from models.depth.networks import GeneratorConfig, UNetGenerator
 
@@ -50,6 +51,20 @@ def _generator(path: Path, seed: int) -> Path:
                                             {"seed": seed}, half=True), path)
 
 
+def test_the_per_world_test_names_a_world_that_falls_behind_a_pooled_rise() -> None:
+    """Two worlds of four views: the candidate gains 0.3 a view in one and loses 0.1 in the other; pooled it
+    rises, and the falling world is named."""
+    split = SimpleNamespace(world=np.array([0, 0, 0, 0, 1, 1, 1, 1]), manifest={"worlds": ["Env-1", "Env-6"]})
+    pixels = np.full(8, 10.0)
+    ref = (np.array([5.0, 5, 5, 5, 6, 6, 6, 6]), pixels)
+    cand = (np.array([8.0, 8, 8, 8, 5, 5, 4.5, 5.5]), pixels)
+    pooled = paired_delta1(ref, cand)
+    each = paired_per_world(split, ref, cand)  # type: ignore[arg-type]
+    assert pooled.within and pooled.mean_view_diff > 0
+    assert each["Env-1"].within and not each["Env-6"].within
+    assert each["Env-6"].mean_view_diff == pytest.approx(-0.1)
+
+
 def test_compare_cli_scores_both_generators_on_the_same_views(tmp_path: Path,
                                                                capsys: pytest.CaptureFixture[str]) -> None:
     rng = np.random.default_rng(0)
@@ -71,9 +86,14 @@ def test_compare_cli_scores_both_generators_on_the_same_views(tmp_path: Path,
         assert sim[key] == pytest.approx(hits.sum() / pixels.sum())
     assert result["real"]["pairs"] == 2 and isinstance(result["real"]["rises"], bool)
     assert "2. test (6 views)" in out.err and "part 3: uav-oa eval --policy darqn" in out.err
+    for world, t in sim["worlds"]["paired"].items():  # each world alone, on its own three views
+        assert t["views"] == 3 and t["against"] == pytest.approx(sim["worlds"]["against"][world])
+        assert (world in sim["worlds_lower"]) == (not t["within"])
+    assert "per world (paired difference, standard error): Env-1 " in out.err
     assert main(["compare", str(b), "--against", str(b), "--data", str(tmp_path / "data"), "--json"]) == 0
     same = json.loads(capsys.readouterr().out)["simulated"]
     assert (same["mean_view_diff"], same["within"]) == (0.0, True)  # a generator against itself
+    assert same["worlds_lower"] == [] and set(same["worlds"]["paired"]) == {"Env-1", "Env-2"}
     assert main(["compare", str(b)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "nothing to compare on" in err[0]
