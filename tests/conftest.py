@@ -9,12 +9,19 @@ it (``processes``, ``cli_harness``, ``analysis_bags``, ...) import by name from 
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import socket
+import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
 E2E = Path(__file__).resolve().parent / "e2e"
+CPU_LOCK = Path(tempfile.gettempdir()) / "uav-oa-tests.cpu.lock"
+"""Held shared by every test module while it runs, exclusively by a module marked ``alone``."""
+CPU_GATE = Path(tempfile.gettempdir()) / "uav-oa-tests.gate.lock"
+"""Taken by a module marked ``alone`` while it waits, so that modules starting after it wait too."""
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
@@ -22,6 +29,26 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
         if E2E in Path(str(item.fspath)).resolve().parents:
             item.add_marker(pytest.mark.e2e)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def cpu_share(request: pytest.FixtureRequest) -> Iterator[None]:
+    """The suite runs on two pytest-xdist workers (``-n 2 --dist loadfile``: one module on one worker). A module
+    marked ``pytest.mark.alone`` runs with no other module beside it: its flights count decisions or land within
+    a deadline in real time, and on a 2-core machine a second worker's pip install or training steps halve its
+    rate (the stock PX4's DARQN made 11 decisions in its 8 s instead of 25 or more). Every other module holds the
+    lock shared, so the rest run two at a time. The gate gives a waiting ``alone`` module priority over modules
+    that start after it. Without xdist the locks are taken by one process and change nothing."""
+    alone = request.node.get_closest_marker("alone") is not None
+    with CPU_GATE.open("a") as gate, CPU_LOCK.open("a") as lock:
+        if alone:
+            fcntl.flock(gate, fcntl.LOCK_EX)
+            fcntl.flock(lock, fcntl.LOCK_EX)
+        else:
+            fcntl.flock(gate, fcntl.LOCK_SH)
+            fcntl.flock(lock, fcntl.LOCK_SH)
+            fcntl.flock(gate, fcntl.LOCK_UN)
+        yield  # closing the files releases both
 
 
 def free_udp_ports(count: int, pair: bool = False) -> tuple[int, ...]:

@@ -29,6 +29,7 @@ ROOT = Path(__file__).resolve().parents[2]
 INSTALL_TIMEOUT_S = 1500
 """A cold pip cache on a slow link; a warm one takes 1-4 minutes."""
 DEMO_TIMEOUT_S = 420
+pytestmark = pytest.mark.alone  # its demo lands and disarms within the plugin's deadlines (conftest.cpu_share)
 SKIP_IN_COPY = ("*.egg-info", "build", "dist", "runs", "results", "__pycache__", ".mypy_cache", ".ruff_cache",
                 ".pytest_cache", "uav-oa-*", ".git")
 """What a clone does not hold (build outputs, runs, caches): the install is made from the sources alone."""
