@@ -5,7 +5,8 @@ finished episodes, in episode order, are kept beside it in ``<policy>__<world>.p
 (:func:`write_partial`), so an evaluation stopped in the middle of a shard, on this machine or on a Ray
 cluster (:mod:`models.cluster.eval_tasks`), resumes after the last finished episode either way. A partial
 file is never a shard: :func:`models.evaluation.run.fly_shards` reads only the complete ``.json`` as done,
-and a partial file of other weights or other start poses is flown again from its first episode.
+and a partial file of other weights, other start poses or other code (:mod:`models.evaluation.source`) is flown
+again from its first episode.
 
 Everything here is pure but for the file reading and writing.
 """
@@ -79,7 +80,7 @@ def read_partial(shard: Path, policy: str, world: str, first_episode_seed: int, 
         return []
     kept = kept_records(data, policy, world, first_episode_seed, weights, episodes) if isinstance(data, dict) else None
     if kept is None:
-        print(f"eval: {path.name} was flown with other weights or start poses; flying its episodes again",
+        print(f"eval: {path.name} was flown with other weights, start poses or code; flying its episodes again",
               file=sys.stderr)
         return []
     return kept

@@ -25,6 +25,7 @@ from models.evaluation.episodes import (
     read_partial,
     write_partial,
 )
+from models.evaluation.source import partial_fingerprint, source_id
 from uav_oa.bench_ray import project
 
 
@@ -139,7 +140,20 @@ def test_projection_is_spread_work_or_the_longest_chain() -> None:
     assert project(1.0, 0.5, 1, total_steps=2, chain_steps=0, tasks=2) == 3.0
 
 
-def test_a_local_run_stopped_in_a_shard_resumes_to_the_same_bytes(tmp_path: Path) -> None:
+def _cut_after_one(whole: dict[str, bytes], cut: Path, code: str | None) -> None:
+    """The finished shards ``whole`` as partial files of their first episode, recorded as flown by ``code``
+    (None: this code)."""
+    cut.mkdir(parents=True)
+    for name, data in whole.items():
+        d = json.loads(data)
+        prints = partial_fingerprint(d["fingerprint"]) if code is None else {**d["fingerprint"], "code": code}
+        write_partial(cut / name, partial_dict(d["policy"], d["world"], d["seed"], d["first_episode_seed"], prints,
+                                               [{k: d[k][i] for k in RECORD_KEYS} for i in range(1)]))
+
+
+@pytest.mark.parametrize("code", [None, "0123456789abcdef"], ids=["this-code", "other-code"])
+def test_a_local_run_stopped_in_a_shard_resumes_to_the_same_bytes(tmp_path: Path, code: str | None,
+                                                                   capsys: pytest.CaptureFixture[str]) -> None:
     from models.evaluation.run import EvalConfig, run, shard_dir
 
     cfg = EvalConfig(policies=("straight", "random"), worlds=("Env-6",), episodes=3, max_episode_steps=25,
@@ -149,16 +163,32 @@ def test_a_local_run_stopped_in_a_shard_resumes_to_the_same_bytes(tmp_path: Path
     whole = {p.name: p.read_bytes() for p in folder.glob("*.json")}
     assert sorted(whole) == ["random__Env-6.json", "straight__Env-6.json"]  # no partial file is left
     cut = shard_dir(cfg, tmp_path / "cut")
-    cut.mkdir(parents=True)
-    for name, data in whole.items():
-        d = json.loads(data)
-        shard = cut / name
-        write_partial(shard, partial_dict(d["policy"], d["world"], d["seed"], d["first_episode_seed"],
-                                          d["fingerprint"], [{k: d[k][i] for k in RECORD_KEYS} for i in range(1)]))
+    _cut_after_one(whole, cut, code)
+    capsys.readouterr()
     run(cfg, tmp_path / "cut")
+    err = capsys.readouterr().err
+    if code is None:
+        assert err.count("resuming after 1") == 2, err
+    else:  # another code's episodes are flown again, with a line saying why
+        assert "resuming" not in err and err.count("start poses or code; flying its episodes again") == 2, err
     assert {p.name: p.read_bytes() for p in cut.glob("*.json")} == whole
     assert (tmp_path / "cut" / "control_eval_max25_n3.json").read_bytes() == (
         tmp_path / "whole" / "control_eval_max25_n3.json").read_bytes()
+
+
+def test_the_source_id_follows_every_python_file_of_the_flying_packages(tmp_path: Path) -> None:
+    for package in ("sim", "flight", "models", "gcs_plugin"):
+        (tmp_path / package / "sub").mkdir(parents=True)
+        (tmp_path / package / "sub" / "a.py").write_text("x = 1\n")
+    first = source_id.__wrapped__(tmp_path)
+    assert len(first) == 16 and first == source_id.__wrapped__(tmp_path)
+    (tmp_path / "gcs_plugin" / "sub" / "a.py").write_text("x = 2\n")  # not run by an evaluation episode
+    (tmp_path / "models" / "sub" / "notes.txt").write_text("not code")
+    assert source_id.__wrapped__(tmp_path) == first
+    (tmp_path / "flight" / "sub" / "a.py").write_text("x = 2\n")
+    assert source_id.__wrapped__(tmp_path) != first
+    assert partial_fingerprint({"weights": "w", "depth_weights": None}) == {
+        "weights": "w", "depth_weights": None, "code": source_id()}
 
 
 def test_without_ray_options_nothing_imports_ray() -> None:
