@@ -25,26 +25,29 @@ CPU_GATE = Path(tempfile.gettempdir()) / "uav-oa-tests.gate.lock"
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Everything under tests/e2e is ``e2e``, and one pytest-xdist group (``--dist loadgroup``): the flights run one
-    after another on one worker, as they would alone, while the other worker takes the rest module by module
-    (each module is its own group, so a module fixture is made once)."""
+    """Everything under tests/e2e is ``e2e``, and one pytest-xdist group (``--dist loadgroup``): those flights run
+    one after another on one worker, as they would alone. The other worker takes the rest module by module (each
+    module its own group, so a module fixture is made once), and with it the e2e modules marked ``own_network``
+    (their flights run in a private network namespace, so nothing of another flight reaches them) or ``alone``."""
     for item in items:
         path = Path(str(item.fspath)).resolve()
+        module = item.nodeid.split("::")[0]
         if E2E in path.parents:
             item.add_marker(pytest.mark.e2e)
-            item.add_marker(pytest.mark.xdist_group("e2e"))
+            apart = item.get_closest_marker("own_network") or item.get_closest_marker("alone")
+            item.add_marker(pytest.mark.xdist_group(module if apart else "e2e"))
         else:
-            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
+            item.add_marker(pytest.mark.xdist_group(module))
 
 
 @pytest.fixture(scope="module", autouse=True)
 def cpu_share(request: pytest.FixtureRequest) -> Iterator[None]:
     """The suite runs on two pytest-xdist workers (``-n 2 --dist loadgroup``, groups above). A module marked
     ``pytest.mark.alone`` runs with no other module beside it: its flights count decisions or land within a
-    deadline in real time, and on a 2-core machine a second worker's pip install or training steps halve its
-    rate (the stock PX4's DARQN made 11 decisions in its 8 s instead of 25 or more). Every other module holds the
-    lock shared, so the rest run two at a time. The gate gives a waiting ``alone`` module priority over modules
-    that start after it. Without xdist the locks are taken by one process and change nothing."""
+    deadline in real time, and a pip install beside them halves their rate on a 2-core machine (beside the
+    torch-free install's, the stock PX4's DARQN made 11 decisions in its 8 s instead of 25 or more). Every
+    other module holds the lock shared, so the rest run two at a time. The gate gives a waiting ``alone``
+    module priority over modules that start after it. Without xdist one process takes the locks: no effect."""
     alone = request.node.get_closest_marker("alone") is not None
     with CPU_GATE.open("a") as gate, CPU_LOCK.open("a") as lock:
         if alone:

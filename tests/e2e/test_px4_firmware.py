@@ -23,7 +23,7 @@ sys.path.insert(0, str(HERE))
 from px4_scenarios import PX4_ENV, TEST_SCENARIOS, find_px4  # noqa: E402
 
 PX4_DIR = find_px4()
-pytestmark = pytest.mark.alone  # its DARQN counts decisions in real time (tests/conftest.py cpu_share)
+pytestmark = pytest.mark.own_network  # beside the other flights; see tests/conftest.py
 
 
 def _unavailable() -> str | None:
