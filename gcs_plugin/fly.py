@@ -69,6 +69,14 @@ POSITION_JUMP_M_S = 10.0
 respawn, an EKF reset), left out of the flown distance."""
 
 
+def path_sample(snap: TelemetrySnapshot) -> tuple[float, tuple[float, float, float]]:
+    """One sample of the flown path: the newest position and *its* reception time, not the time it was read. Why:
+    when the telemetry stalls (a loaded ground station), positions arrive late and then at once; stamped when
+    read, a second of flight would fall between two reads 0.1 s apart and be left out as a jump (faster than
+    :data:`POSITION_JUMP_M_S`), shortening the distance and raising the Wh/m."""
+    return (snap.position_time if snap.position_time is not None else time.monotonic()), snap.position_ned
+
+
 @dataclass(frozen=True)
 class FlyConfig:
     """One flight."""
@@ -433,8 +441,9 @@ async def _fly_from_arming(link: VehicleLink, config: FlyConfig, hk: FlightHooks
             hk.on_airborne(run)
         while (time.monotonic() - flight_start < config.duration_s and not supervisor.latched.is_set()
                and not link.pilot_has_it):
-            positions.append(link.snapshot.position_ned)
-            times.append(time.monotonic())
+            t_position, position = path_sample(link.snapshot)
+            positions.append(position)
+            times.append(t_position)
             if flight_log is not None:  # at each change (on_transition) and once a second
                 flight_log.supervisor_state(supervisor.decision.value, time.monotonic())
             feed.push()
