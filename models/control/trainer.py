@@ -46,8 +46,9 @@ as the limit) go to the log and to the learning curve.
 
 Logged metrics (``run_dir/log.jsonl``, one JSON object per line, ``kind`` says which): ``config``;
 ``episode`` (env_step, episode, world, steps, return, collision, epsilon, stall, updates, loss, q_mean,
-wall_s); ``eval`` (env_step, per-world mean/std/episodes/steps, mean_steps); ``promote`` (from, to,
-reason); ``checkpoint``; ``resume`` and ``init`` (with the config ``changes``).
+wall_s and cpu_s: this process's wall and CPU seconds so far, summed over processes by
+:func:`models.control.training_log.training_cost`); ``eval`` (env_step, per-world mean/std/episodes/steps,
+mean_steps); ``promote`` (from, to, reason); ``checkpoint``; ``resume`` and ``init`` (with the config ``changes``).
 ``run_dir/learning_curve.png``: steps until collision vs env steps.
 
 Stages: ``train(config, new_run_dir, init_from=old_run)`` continues another run's newest checkpoint in a
@@ -357,7 +358,7 @@ def _train(config: TrainConfig, run_dir: Path, init_from: Path | None = None) ->
     eval_envs: dict[str, Any] = {}
     cur = progress.curriculum
     final_ckpt = found[-1] if found else run_dir
-    t_start = time.perf_counter()
+    t_start, cpu_start = time.perf_counter(), time.process_time()
     try:
         with progress_bar(config.total_env_steps, progress.env_step, config.algo, config.progress) as bar:
             learning = _Learning(config, learner, replay, progress, rng, log, bar, eval_envs, learning_from)
@@ -375,6 +376,7 @@ def _train(config: TrainConfig, run_dir: Path, init_from: Path | None = None) ->
                     "loss": float(torch.stack(learning.losses).mean()) if learning.losses else None,
                     "q_mean": float(torch.stack(learning.qs).mean()) if learning.qs else None,
                     "wall_s": round(time.perf_counter() - t_start, 3),
+                    "cpu_s": round(time.process_time() - cpu_start, 3),
                 })
                 progress.episode += 1
                 promoted = record_episode(config, cur, steps, progress.env_step)

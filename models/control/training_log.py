@@ -48,6 +48,31 @@ def read_log(path: Path) -> list[dict[str, Any]]:
     return rows
 
 
+STARTS = ("config", "init", "resume")
+"""Row kinds a training process writes when it starts: a new run, a new stage, a resume."""
+
+
+def training_cost(rows: Sequence[dict[str, Any]]) -> dict[str, float | None]:
+    """The hours a run's episodes took, from its log rows (pure): each process (a start, a stage, a resume) counts
+    to its last kept ``episode`` row, so work lost at a stop and flown again counts once. ``cpu_h``: the processes'
+    own CPU time (``cpu_s``, ``time.process_time``, all its threads), None where a process logged none (logs
+    before 2026-12-21); ``wall_h``: the wall clock, which also counts time paused or shared with other work. A
+    later stage's log starts with the earlier stage's rows, so its cost is both stages'."""
+    wall = cpu = 0.0
+    cpu_known = True
+    last: dict[str, Any] | None = None
+    for r in [*rows, {"kind": "config"}]:  # a start closes the process before it, and the end closes the last
+        if r.get("kind") in STARTS:
+            if last is not None:
+                wall += float(last["wall_s"])
+                cpu_known = cpu_known and last.get("cpu_s") is not None
+                cpu += float(last.get("cpu_s") or 0.0)
+            last = None
+        elif r.get("kind") == "episode" and "wall_s" in r:
+            last = r
+    return {"wall_h": wall / 3600.0, "cpu_h": cpu / 3600.0 if cpu_known else None}
+
+
 def plot_learning_curves(runs: Path | Sequence[Path], out: Path, smooth: int = 20) -> Path:
     """Steps until collision vs env steps for every run (a folder with ``log.jsonl``) under ``runs``.
 

@@ -34,6 +34,7 @@ from models.control.trainer import (
     train,
     window_q,
 )
+from models.control.training_log import training_cost
 
 torch.set_num_threads(1)
 
@@ -211,7 +212,7 @@ def smoke_config(algo: str, **changes: Any) -> TrainConfig:
 
 
 def strip_wall(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    return [{k: v for k, v in r.items() if k != "wall_s"} for r in rows if r["kind"] not in ("resume",)]
+    return [{k: v for k, v in r.items() if k not in ("wall_s", "cpu_s")} for r in rows if r["kind"] not in ("resume",)]
 
 
 @pytest.fixture(scope="module")
@@ -305,6 +306,22 @@ def test_resume_is_bit_identical(darqn_run: Path, tmp_path: Path) -> None:
     rows_b = strip_wall(read_log(resumed / "log.jsonl"))
     assert rows_a == rows_b
     assert any(r["kind"] == "resume" for r in read_log(resumed / "log.jsonl"))
+    # the cost counts both processes: the first up to the checkpoint it resumed from, then the resumed one
+    whole, two = training_cost(read_log(darqn_run / "log.jsonl")), training_cost(read_log(resumed / "log.jsonl"))
+    assert whole["cpu_h"] is not None and whole["cpu_h"] > 0 and whole["wall_h"] > 0
+    assert two["cpu_h"] is not None and two["cpu_h"] > 0
+
+
+def test_training_cost_sums_each_process_to_its_last_kept_episode() -> None:
+    def episode(wall: float, cpu: float | None) -> dict[str, Any]:
+        return {"kind": "episode", "wall_s": wall, **({} if cpu is None else {"cpu_s": cpu})}
+
+    rows = [{"kind": "config"}, episode(100, 90), episode(3600, 3000), {"kind": "checkpoint"},
+            {"kind": "resume"}, episode(10, 9), episode(1800, 1700), {"kind": "init"}, episode(3600, 3500)]
+    assert training_cost(rows) == {"wall_h": pytest.approx(2.5), "cpu_h": pytest.approx(8200 / 3600)}
+    older = [{"kind": "config"}, episode(3600, None), {"kind": "resume"}, episode(1800, 1700)]
+    assert training_cost(older) == {"wall_h": pytest.approx(1.5), "cpu_h": None}  # a process logged no CPU time
+    assert training_cost([{"kind": "config"}]) == {"wall_h": 0.0, "cpu_h": 0.0}
 
 
 def test_same_seed_same_run(darqn_run: Path, tmp_path: Path) -> None:
