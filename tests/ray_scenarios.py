@@ -41,12 +41,11 @@ def _same(a: Path, b: Path) -> list[str]:
 def _truncate(shard_file: Path, keep: int) -> None:
     """Make a finished shard a half-flown one: its first ``keep`` episodes in its partial file, no shard."""
     from models.evaluation.episodes import RECORD_KEYS, partial_dict, write_partial
-    from models.evaluation.source import partial_fingerprint
 
     d = json.loads(shard_file.read_text())
     records = [{k: d[k][i] for k in RECORD_KEYS} for i in range(keep)]
     write_partial(shard_file, partial_dict(d["policy"], d["world"], d["seed"], d["first_episode_seed"],
-                                           partial_fingerprint(d["fingerprint"]), records))
+                                           d["fingerprint"], records))
     shard_file.unlink()
 
 

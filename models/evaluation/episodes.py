@@ -8,7 +8,8 @@ file is never a shard: :func:`models.evaluation.run.fly_shards` reads only the c
 and a partial file of other weights, other start poses or other code (:mod:`models.evaluation.source`) is flown
 again from its first episode.
 
-Everything here is pure but for the file reading and writing.
+Everything here is pure but for the file reading and writing (and :func:`models.evaluation.source.source_id`,
+which hashes this code's files once per process).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from models.evaluation.results import Fingerprint
+from models.evaluation.source import partial_fingerprint
 from sim.episodes import EpisodeResult
 
 EpisodeRecord = dict[str, Any]
@@ -42,19 +44,22 @@ def partial_path(shard: Path) -> Path:
 
 
 def partial_dict(policy: str, world: str, seed: int, first_episode_seed: int, weights: Fingerprint,
-                 records: Sequence[EpisodeRecord]) -> dict[str, Any]:
-    """The partial file's JSON object (pure)."""
+                 records: Sequence[EpisodeRecord], code: str | None = None) -> dict[str, Any]:
+    """The partial file's JSON object: ``weights`` (the shard's fingerprint) recorded with the code that flew the
+    ``records`` (None: this code; see :mod:`models.evaluation.source`)."""
     return {"policy": policy, "world": world, "seed": seed, "first_episode_seed": first_episode_seed,
-            "fingerprint": weights, "episodes": [dict(r) for r in records]}
+            "fingerprint": partial_fingerprint(weights, code), "episodes": [dict(r) for r in records]}
 
 
 def kept_records(data: Mapping[str, Any], policy: str, world: str, first_episode_seed: int,
-                 weights: Fingerprint, episodes: int) -> list[EpisodeRecord] | None:
+                 weights: Fingerprint, episodes: int, code: str | None = None) -> list[EpisodeRecord] | None:
     """The finished episodes a partial file's ``data`` may keep: its records, at most ``episodes`` of them, when it
-    is of this policy, world, start poses and weights; None when it is of something else (pure)."""
+    is of this policy, world, start poses, weights and code (None: this code); None when it is of something
+    else."""
     if (data.get("policy"), data.get("world")) != (policy, world):
         return None
-    if data.get("first_episode_seed") != first_episode_seed or data.get("fingerprint") != weights:
+    if (data.get("first_episode_seed") != first_episode_seed
+            or data.get("fingerprint") != partial_fingerprint(weights, code)):
         return None
     records = data.get("episodes")
     if not isinstance(records, list):
@@ -69,7 +74,8 @@ def kept_records(data: Mapping[str, Any], policy: str, world: str, first_episode
 
 def read_partial(shard: Path, policy: str, world: str, first_episode_seed: int, weights: Fingerprint,
                  episodes: int) -> list[EpisodeRecord]:
-    """The finished episodes of ``shard``'s partial file ([] when there is none or it cannot be kept)."""
+    """The finished episodes of ``shard``'s partial file ([] when there is none or it cannot be kept: of other
+    weights, start poses or code)."""
     path = partial_path(shard)
     if not path.is_file():
         return []

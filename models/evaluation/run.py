@@ -67,7 +67,6 @@ from models.evaluation.results import (
     StepsShard,
     circled_episodes,
 )
-from models.evaluation.source import partial_fingerprint
 from models.evaluation.table_views import bar_chart, csv_text, energy_paths_png, markdown
 from models.onnx_runtime import DEFAULT_BACKEND
 from models.shipped import DEPTH_NAME, shipped_weights
@@ -265,7 +264,7 @@ def steps_shard(policy: str, world: str, cfg: EvalConfig, weights: Fingerprint, 
             records.append(flyer.fly(i))
             if path is not None:
                 write_partial(path, partial_dict(policy, world, cfg.seed, evaluation_episode_seed(cfg.seed, 0),
-                                                 partial_fingerprint(weights), records))
+                                                 weights, records))
     finally:
         flyer.close()
     return shard_of(policy, world, cfg, weights, records)
@@ -289,7 +288,7 @@ class ShardTodo:
             return
         self.records.extend(records)
         write_partial(self.path, partial_dict(self.policy, self.world, cfg.seed, evaluation_episode_seed(cfg.seed, 0),
-                                              partial_fingerprint(self.weights), self.records))
+                                              self.weights, self.records))
 
     def finish(self, cfg: EvalConfig) -> StepsShard:
         if len(self.records) != cfg.episodes:
@@ -407,7 +406,7 @@ def fly_shards(cfg: EvalConfig, folder: Path, label: str = "",
             if done is not None:
                 found[(policy, world)] = done
                 continue
-            kept = read_partial(path, policy, world, first, partial_fingerprint(expected), cfg.episodes)
+            kept = read_partial(path, policy, world, first, expected, cfg.episodes)
             resumed = f", resuming after {len(kept)}" if kept else ""
             if runner is not None:
                 todo.append(ShardTodo(policy, world, path, expected, kept))

@@ -30,6 +30,7 @@ def source_id(root: Path = INSTALLED) -> str:
     return digest.hexdigest()[:16]
 
 
-def partial_fingerprint(weights: Fingerprint) -> Fingerprint:
-    """What a partial file must match to be resumed: the shard's weights and this code."""
-    return {**weights, "code": source_id()}
+def partial_fingerprint(weights: Fingerprint, code: str | None = None) -> Fingerprint:
+    """What a partial file records and must match to be resumed: the shard's weights and the code that flew it
+    (``code``; None: this code, :func:`source_id`)."""
+    return {**weights, "code": source_id() if code is None else code}

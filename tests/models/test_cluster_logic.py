@@ -52,7 +52,7 @@ def test_in_order_refuses_an_episode_twice() -> None:
         order.add(2, _rec(2))
 
 
-def test_a_partial_file_is_kept_only_for_its_policy_world_seeds_and_weights(tmp_path: Path) -> None:
+def test_a_partial_file_is_kept_only_for_its_policy_world_seeds_weights_and_code(tmp_path: Path) -> None:
     shard = tmp_path / "dqn__Env-1.json"
     weights = {"weights": "abc", "depth_weights": None}
     write_partial(shard, partial_dict("dqn", "Env-1", 0, 0, weights, [_rec(3), _rec(5)]))
@@ -63,6 +63,8 @@ def test_a_partial_file_is_kept_only_for_its_policy_world_seeds_and_weights(tmp_
     assert read_partial(shard, "dqn", "Env-1", 0, {"weights": "new", "depth_weights": None}, 10) == []
     assert read_partial(shard, "dqn", "Env-1", 1_000_000, weights, 10) == []
     assert read_partial(shard, "d3qn", "Env-1", 0, weights, 10) == []
+    write_partial(shard, partial_dict("dqn", "Env-1", 0, 0, weights, [_rec(3)], code="0" * 16))
+    assert read_partial(shard, "dqn", "Env-1", 0, weights, 10) == []  # flown by other code
     partial_path(shard).write_text("{not json")
     assert read_partial(shard, "dqn", "Env-1", 0, weights, 10) == []
 
@@ -146,9 +148,9 @@ def _cut_after_one(whole: dict[str, bytes], cut: Path, code: str | None) -> None
     cut.mkdir(parents=True)
     for name, data in whole.items():
         d = json.loads(data)
-        prints = partial_fingerprint(d["fingerprint"]) if code is None else {**d["fingerprint"], "code": code}
-        write_partial(cut / name, partial_dict(d["policy"], d["world"], d["seed"], d["first_episode_seed"], prints,
-                                               [{k: d[k][i] for k in RECORD_KEYS} for i in range(1)]))
+        write_partial(cut / name, partial_dict(d["policy"], d["world"], d["seed"], d["first_episode_seed"],
+                                               d["fingerprint"], [{k: d[k][i] for k in RECORD_KEYS} for i in range(1)],
+                                               code))
 
 
 @pytest.mark.parametrize("code", [None, "0123456789abcdef"], ids=["this-code", "other-code"])
