@@ -411,7 +411,7 @@ def _ulog_check(ulg: Path, cosim: Cosim, bag: Path) -> dict[str, Any]:
 
 def scenario_straight_ulog(tap: WireTap) -> dict[str, Any]:
     """Straight for 15 s with a bag; then the bag and the co-simulation against PX4's ULog."""
-    bag = Path(tempfile.mkdtemp(prefix="uav-oa-bag-")) / "flight"
+    bag = Path(tempfile.mkdtemp(prefix="uav-oa-bag-", dir=SCRATCH[0])) / "flight"
 
     def fly(cosim: Cosim) -> dict[str, Any]:
         s = asyncio.run(run_flight(fly_config(duration_s=15.0, bag=bag)))
@@ -432,6 +432,9 @@ def scenario_straight_ulog(tap: WireTap) -> dict[str, Any]:
 
 CURRENT_WORK: list[str] = [""]
 """The running PX4's working folder (its ULogs are under rootfs/log)."""
+SCRATCH: list[str] = [tempfile.gettempdir()]
+"""Where PX4's working folders and the bags go: beside the report (``main`` sets it), so the test's folder holds
+them and pytest prunes them with it."""
 
 
 def env5_starts(n: int) -> list[tuple[float, float, float]]:
@@ -519,7 +522,8 @@ def main() -> int:
         args.scenarios = list(TEST_SCENARIOS)
     subprocess.run(["ip", "link", "set", "lo", "up"], check=False)
     results: dict[str, Any] = {"px4": str(PX4_DIR), "runs": []}
-    work = Path(tempfile.mkdtemp(prefix="uav-oa-px4-"))
+    SCRATCH[0] = str(args.out.resolve().parent)
+    work = Path(tempfile.mkdtemp(prefix="uav-oa-px4-", dir=SCRATCH[0]))
     px4 = start_px4(work)
     CURRENT_WORK[0] = str(work)
     results["workdirs"] = [str(work)]
@@ -541,7 +545,7 @@ def main() -> int:
                         results.setdefault("retried", []).append(
                             {"name": name, "why": fault, "error": result.get("error")})
                         stop_px4(px4)
-                        work = Path(tempfile.mkdtemp(prefix="uav-oa-px4-"))
+                        work = Path(tempfile.mkdtemp(prefix="uav-oa-px4-", dir=SCRATCH[0]))
                         results["workdirs"].append(str(work))
                         CURRENT_WORK[0] = str(work)
                         px4 = start_px4(work)

@@ -60,7 +60,7 @@ def main(report: Path) -> int:
     from models.evaluation.run import EvalConfig, output_suffix, shard_dir
     from models.evaluation.seeds import parse_seed_runs, resolve_weights, run_seeds, seeds_stem, write_outputs
 
-    tmp = Path(tempfile.mkdtemp(prefix="uav-oa-ray-"))
+    tmp = Path(tempfile.mkdtemp(prefix="uav-oa-ray-", dir=report.parent))  # beside the report: pytest prunes it
     cfg = EvalConfig(policies=POLICIES, worlds=WORLDS, episodes=4, max_episode_steps=40, energy=True,
                      energy_episodes=1, progress=False, attention=False)
     runs: list[dict[str, Any]] = []

@@ -83,7 +83,7 @@ def _summary(res: Any, run: Path) -> dict[str, Any]:
 def main(out: Path) -> int:
     t_all = time.perf_counter()
     runs: list[dict[str, Any]] = []
-    tmp = Path(tempfile.mkdtemp(prefix="ray-training-"))
+    tmp = Path(tempfile.mkdtemp(prefix="ray-training-", dir=out.parent))  # beside the report: pytest prunes it
 
     def scenario(name: str, fn: Callable[[], dict[str, Any]]) -> None:
         t0 = time.perf_counter()
