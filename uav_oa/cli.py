@@ -151,9 +151,10 @@ def _dispatch(args: argparse.Namespace) -> int:
         print(json.dumps(bres) if args.json else json.dumps(bres, indent=2))
         return 0
     if args.command == "control" and args.control_command == "pick-seed":
-        from models.control.pick_seed import main as pick_main
+        from models.evaluation.pick_seed import main as pick_main
 
-        return pick_main(args.runs, _positive("last", args.last), as_json=args.json)
+        return pick_main(args.policy, args.seeds, args.runs_root, args.seed_run, args.episodes, args.max_steps,
+                         as_json=args.json, progress=not args.no_progress)
     if args.command == "control" and args.control_command == "ship":
         import json
 

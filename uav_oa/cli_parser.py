@@ -337,9 +337,20 @@ def build_parser() -> argparse.ArgumentParser:
                       help="refuse a checkpoint of another network")
     ship.add_argument("--out", type=Path, default=None, help="default: the package's models/weights/<algo>.pt")
     pick = control_sub.add_parser("pick-seed", help="which training seed of each network ships, by the rule of "
-                                  "docs/training.md on the runs' training-world evaluations (never the test worlds)")
-    pick.add_argument("runs", type=Path, nargs="+", help="run folders, e.g. runs/control/*-stall50 (any networks)")
-    pick.add_argument("--last", type=int, default=5, help="evaluations averaged, the newest (default 5)")
+                                  "docs/training.md: each seed's weights flown in the training worlds (never the "
+                                  "test worlds)")
+    pick.add_argument("--policy", nargs="+", default=["dqn", "d3qn", "drqn", "darqn"],
+                      choices=("dqn", "d3qn", "drqn", "darqn"), help="networks (default: all four)")
+    pick.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], metavar="S",
+                      help="training seeds (default 0 1 2)")
+    pick.add_argument("--runs-root", type=Path, default=Path("runs/control"),
+                      help="a seed's weights are the newest checkpoint of <runs-root>/<algo>-seed<S>-stall50, unless "
+                           "the shipped file records that seed (as uav-oa eval --seeds finds them)")
+    pick.add_argument("--seed-run", action="append", default=[], metavar="ALGO:SEED=PATH",
+                      help="this run folder, checkpoint or .pt file is ALGO's weights for seed SEED")
+    pick.add_argument("--episodes", type=int, default=10, help="episodes per training world (the rule: 10)")
+    pick.add_argument("--max-steps", type=int, default=None, help="episode limit (the rule: the paper's 1000)")
+    pick.add_argument("--no-progress", action="store_true")
     pick.add_argument("--json", action="store_true", help="print the picks as one JSON line")
     from uav_oa.analyze_cli import add_analyze_parser
 

@@ -1,7 +1,7 @@
 """What a training run leaves to read: its ``log.jsonl``, the learning-curve plot and the progress bar.
 
-Kept apart from :mod:`models.control.trainer` so that reading and plotting runs (``pick-seed``, the
-learning curves of finished runs) needs neither the simulator nor the learner.
+Kept apart from :mod:`models.control.trainer` so that reading and plotting runs (their cost, the learning
+curves of finished runs) needs neither the simulator nor the learner.
 """
 
 from __future__ import annotations
@@ -79,7 +79,7 @@ def plot_learning_curves(runs: Path | Sequence[Path], out: Path, smooth: int = 2
     Evaluation means are drawn as lines with markers; the training episodes (epsilon-greedy) as a
     rolling mean of ``smooth`` episodes, thinner. One line per run, labelled ``algo (run)``.
     """
-    import matplotlib  # deferred: 0.34 s of `uav-oa control pick-seed`, which plots nothing (measured 2026-12-20)
+    import matplotlib  # deferred: 0.34 s of every reader of a log that plots nothing (measured 2026-12-20)
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt  # deferred with matplotlib, after its use("Agg")
