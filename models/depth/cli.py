@@ -317,9 +317,10 @@ def add_depth_group(sub: _Sub) -> None:
                          "tum:DIR,scale=1000,intrinsics=615,615,319.5,239.5, pairs:DIR,intrinsics=... or "
                          "bag:FLIGHT.bag (a ROS 1/2 bag with colour, depth and CameraInfo) or nyu:FILE.mat (NYU Depth "
                          "v2's labelled file; the nyu extra); docs/depth.md#real-images")
-    ev.add_argument("--real-view", choices=("embed", "squash"), default="embed",
-                    help="--real: map each image into the network's camera with its intrinsics (embed, default) or "
-                         "squash it to the input as depth predict does")
+    ev.add_argument("--real-view", choices=("embed", "squash", "truth"), default="embed",
+                    help="--real: map each image into the network's camera with its intrinsics (embed, default), "
+                         "squash it to the input as depth predict does, or score the true depth itself through the "
+                         "embed mapping at the network's input size (truth: the ceiling that resolution leaves)")
     ev.add_argument("--real-fill", choices=("edge", "black", "grey"), default="edge",
                     help="--real-view embed: what the network's frame shows around the real image (default edge)")
     ev.add_argument("--split", default=None,

@@ -141,3 +141,46 @@ def test_bad_images_are_one_error_line(ckpt: Path, tmp_path: Path, capsys: pytes
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("uav-oa: error: ") and "a.depth.png: depth image must be 16-bit single-channel" in err[-1]
     assert len([line for line in err if line.startswith("uav-oa: error")]) == 1
+
+
+# ---- the ceiling: the truth through the mapping ----------------------------------------------------------
+
+
+def _scored_truth(depth: np.ndarray, size: int) -> dict[str, dict[str, float | None]]:
+    from flight.camera import CameraModel
+    from models.depth.real.camera import Intrinsics
+    from models.depth.real.mapping import truth_through_mapping
+    from models.depth.real.source import RealPair
+
+    h, w = depth.shape
+    valid = np.isfinite(depth)
+    pair = RealPair("p", np.zeros((h, w, 3), np.uint8), depth.astype(np.float32), valid,
+                    Intrinsics(615.0, 615.0, (w - 1) / 2, (h - 1) / 2))  # a RealSense: 55 deg
+    scores = RealScores()
+    scores.add(truth_through_mapping(pair, CameraModel(), size), pair.depth_m, valid)
+    return scores.result()
+
+
+def test_the_truth_through_the_mapping_keeps_what_the_input_resolves_and_loses_what_it_does_not() -> None:
+    plane = np.full((480, 640), 2.0)
+    plane[100:140, 200:260] = np.nan  # a sensor hole: filled from its neighbours, never scored
+    assert _scored_truth(plane, 128)["raw"] == {"abs_rel": pytest.approx(0.0, abs=1e-6),
+                                                "rmse": pytest.approx(0.0, abs=1e-5), "delta1": 1.0}
+    yy, xx = np.mgrid[0:480, 0:640]
+    blocks = np.where(((yy // 120) + (xx // 160)) % 2 == 0, 1.0, 4.0)  # a 4 x 4 board: resolved at 128 px
+    fine = np.where(((yy // 2) + (xx // 2)) % 2 == 0, 1.0, 4.0)  # 2-pixel squares: the 66 x 67 px it gets lose them
+    coarse, lost = _scored_truth(blocks, 128)["raw"]["delta1"], _scored_truth(fine, 128)["raw"]["delta1"]
+    assert coarse is not None and lost is not None
+    assert coarse > 0.85 and lost < 0.7, (coarse, lost)  # the board loses its edges alone
+    finer = _scored_truth(blocks, 512)["raw"]["delta1"]
+    assert finer is not None and finer > coarse + 0.03, (finer, coarse)  # a larger input resolves more
+
+
+def test_truth_view_scores_no_network(ckpt: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    root = write_pairs(tmp_path / "p")
+    assert main(["evaluate", "--real", f"pairs:{root},{INTR}", "--checkpoint", str(ckpt), "--real-view", "truth",
+                 "--json", "--out", str(tmp_path / "out")]) == 0
+    captured = capsys.readouterr()
+    result = json.loads(captured.out.strip().splitlines()[-1])
+    assert result["all"]["raw"]["delta1"] > 0.9 and result["pairs"] == 2
+    assert "no network: the true depth itself" in captured.err and "(its input size only)" in captured.err

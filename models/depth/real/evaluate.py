@@ -26,14 +26,14 @@ from models.depth.checkpoint import load_checkpoint
 from models.depth.dataset import spread_indices
 from models.depth.estimator import DepthEstimator
 from models.depth.real.kinds import open_sources
-from models.depth.real.mapping import FILLS, embed_image, unembed_depth
+from models.depth.real.mapping import FILLS, embed_image, truth_through_mapping, unembed_depth
 from models.depth.real.protocol import RealScores
 from models.depth.real.report import Sample, markdown, sample_grid
 from models.depth.real.source import RealPair, RealSource
 from models.depth.real.split import check_not_trained_on, parse_split, split_sources, trained_recordings
 from models.shipped import DEPTH_NAME, shipped_weights
 
-VIEWS = ("embed", "squash")
+VIEWS = ("embed", "squash", "truth")
 F32 = npt.NDArray[np.float32]
 
 
@@ -63,6 +63,8 @@ def predict_on_truth(est: DepthEstimator, pair: RealPair, view: str = "embed", f
     h, w = pair.rgb.shape[:2]
     if view == "squash":
         return est.predict_image(pair.rgb)
+    if view == "truth":  # no network: the protocol's ceiling for this camera at the network's input size
+        return truth_through_mapping(pair, est.camera, est.input_size)
     if view != "embed":
         raise ValueError(f"view must be one of {VIEWS}, got {view!r}")
     frame = embed_image(pair.rgb, pair.intrinsics, est.camera, fill)
@@ -97,10 +99,15 @@ def evaluate_sources(
 
 def _notes(cfg: RealEvalConfig, est: DepthEstimator, sources: Sequence[RealSource]) -> list[str]:
     cam = est.camera
-    mapping = (f"each image embedded in the network's {cam.hfov_deg:g} x {cam.vfov_deg:.0f} deg camera (fill: "
-               f"{cfg.fill})" if cfg.view == "embed" else "each image squashed to the network's input (no metric "
-               "scale for a camera other than the training one)")
-    lines = [f"Checkpoint {cfg.checkpoint or 'models/weights/depth_g.pt (shipped)'}; {mapping}. Scored: pixels "
+    mappings = {"embed": f"each image embedded in the network's {cam.hfov_deg:g} x {cam.vfov_deg:.0f} deg camera "
+                         f"(fill: {cfg.fill})",
+                "squash": "each image squashed to the network's input (no metric scale for a camera other than the "
+                          "training one)",
+                "truth": f"no network: the true depth itself through the {cam.hfov_deg:g}-degree camera mapping at the "
+                         f"network's {est.input_size} x {est.input_size} input and back (the protocol's ceiling)"}
+    mapping = mappings[cfg.view]
+    used = " (its input size only)" if cfg.view == "truth" else ""
+    lines = [f"Checkpoint {cfg.checkpoint or 'models/weights/depth_g.pt (shipped)'}{used}; {mapping}. Scored: pixels "
              "whose true depth is valid and 0.3-10 m, pixel-weighted; median scaling and the constant (the "
              "image's true median) per image, on the same pixels.", ""]
     if cfg.split is not None:

@@ -151,3 +151,23 @@ def network_pair(pair: RealPair, cam: CameraModel, size: int, fill: str = "edge"
     rgb = cv2.resize(frame, (size, size), interpolation=cv2.INTER_AREA)
     small = embed_nearest(np.asarray(pair.depth_m, np.float32), pair.intrinsics, cam, size, np.nan)
     return NetworkPair(np.ascontiguousarray(rgb, np.uint8), small, np.isfinite(small))
+
+
+def truth_through_mapping(pair: RealPair, cam: CameraModel, size: int) -> F32:
+    """The pair's true depth as the best network could give it: mapped into the model's frame at its ``size x
+    size`` input (nearest-neighbour, as a training pair's depth), holes filled from the nearest valid pixel (a
+    network answers everywhere), then back on the real pixels as a prediction is (:func:`unembed_depth`). Scored
+    in place of a prediction it is the ceiling the input's resolution leaves for this camera."""
+    small = embed_nearest(np.asarray(pair.depth_m, np.float32), pair.intrinsics, cam, size, np.nan)
+    holes = ~np.isfinite(small)
+    if holes.all():
+        return np.full(pair.depth_m.shape[:2], np.nan, np.float32)
+    if holes.any():
+        _, nearest = cv2.distanceTransformWithLabels(holes.astype(np.uint8), cv2.DIST_L2, 5,
+                                                     labelType=cv2.DIST_LABEL_PIXEL)
+        values = np.zeros(int(nearest.max()) + 1, np.float32)
+        values[nearest[~holes]] = small[~holes]
+        small = values[nearest]
+    frame = cv2.resize(small, (cam.width, cam.height), interpolation=cv2.INTER_LINEAR)
+    h, w = pair.depth_m.shape[:2]
+    return unembed_depth(np.asarray(frame, np.float32), pair.intrinsics, w, h, cam)
