@@ -1,25 +1,22 @@
-"""Command-line parsers of the depth network, for ``uav-oa`` to mount (and ``python -m models.depth.cli``).
+"""Command-line parsers of the depth network, for ``uav-oa`` to mount.
 
 :func:`add_depth_commands` adds ``depth`` to the ``train``, ``dataset`` and ``bench`` groups and
 ``predict``, ``evaluate``, ``walls``, ``ship`` to the ``depth`` group; every parser it adds sets
-``depth_main`` (call ``args.depth_main(args)``; it returns the exit code). Stand-alone:
-``python -m models.depth.cli {dataset,train,predict,evaluate,walls,compare,ship,bench} ...``. Errors of the
-depth package (all ``ValueError`` subclasses) print one ``error:`` line and exit with 2.
+``depth_main`` (call ``args.depth_main(args)``; it returns the exit code). ``uav-oa``'s entry point
+(:func:`uav_oa.cli.main`) runs it and turns the depth package's errors (all ``ValueError`` subclasses) into
+one ``uav-oa: error:`` line and exit code 2.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
-from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from models.cluster.errors import ClusterError
 from models.cluster.options import add_ray_arguments, ray_options
-from models.depth.errors import DepthCheckpointError, DepthError
+from models.depth.errors import DepthCheckpointError
 from models.shipped import DEPTH_NAME, shipped_weights
 
 if TYPE_CHECKING:
@@ -388,31 +385,3 @@ def add_depth_commands(train_sub: _Sub | None, dataset_sub: _Sub | None, depth_s
         add_depth_group(depth_sub)
     if bench_sub is not None:
         add_bench_parser(bench_sub)
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """The stand-alone parser of ``python -m models.depth.cli``."""
-    parser = argparse.ArgumentParser(prog="python -m models.depth.cli", description="the uav-oa depth network")
-    sub = parser.add_subparsers(dest="command", required=True)
-    for name, adder in (("dataset", add_dataset_parser), ("train", add_train_parser), ("bench", add_bench_parser)):
-        group = sub.add_parser(name).add_subparsers(dest=f"{name}_command", required=True)
-        adder(group)
-    add_depth_group(sub)
-    return parser
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Stand-alone entry point."""
-    args = build_parser().parse_args(argv)
-    try:
-        return int(args.depth_main(args))
-    except (DepthError, ClusterError, ValueError, FileNotFoundError) as err:
-        print(f"uav-oa: error: {err}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("uav-oa: interrupted", file=sys.stderr)
-        return 130
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -13,12 +13,12 @@ import torch
 from real_rgbd import H, W, rgb_image, write_pairs, write_rgb
 
 from models.depth.checkpoint import generator_checkpoint, save_atomic
-from models.depth.cli import main
 from models.depth.errors import DepthInputError
 from models.depth.networks import GeneratorConfig, UNetGenerator
 from models.depth.real.calib import camera_option
 from models.depth.real.camera import Intrinsics
 from models.depth.real.kinds import open_source
+from uav_oa.cli import main
 
 torch.set_num_threads(1)
 
@@ -53,7 +53,7 @@ def test_a_camera_outside_the_supported_range_is_refused(tmp_path: Path, ckpt: P
     with pytest.raises(DepthInputError, match=rf"a.rgb.png: intrinsics= gives this 64x48 image a horizontal field of "
                                               rf"view of {fov} deg, outside the 50-100 deg the depth network supports"):
         open_source(f"pairs:{root},intrinsics={intr}").read(0)
-    assert main(["evaluate", "--real", f"pairs:{root},intrinsics={intr}", "--checkpoint", str(ckpt),
+    assert main(["depth", "evaluate", "--real", f"pairs:{root},intrinsics={intr}", "--checkpoint", str(ckpt),
                  "--out", str(tmp_path / "out")]) == 2
     assert f"field of view of {fov} deg" in _one_error_line(capsys)
 
@@ -62,9 +62,11 @@ def test_predict_maps_each_image_through_its_camera(tmp_path: Path, ckpt: Path) 
     img = tmp_path / "in" / "frame.png"
     write_rgb(img, rgb_image(3))
     common = [str(img), "--checkpoint", str(ckpt), "--metric"]
-    assert main(["predict", *common, "--out", str(tmp_path / "squash")]) == 0
-    assert main(["predict", *common, "--out", str(tmp_path / "mapped"), "--camera", "intrinsics=60,60,31.5,23.5"]) == 0
-    assert main(["predict", *common, "--out", str(tmp_path / "wide"), "--camera", "intrinsics=29,29,31.5,23.5"]) == 0
+    assert main(["depth", "predict", *common, "--out", str(tmp_path / "squash")]) == 0
+    assert main(["depth", "predict", *common, "--out", str(tmp_path / "mapped"),
+                 "--camera", "intrinsics=60,60,31.5,23.5"]) == 0
+    assert main(["depth", "predict", *common, "--out", str(tmp_path / "wide"),
+                 "--camera", "intrinsics=29,29,31.5,23.5"]) == 0
     squash, mapped, wide = (cv2.imread(str(tmp_path / d / "depth_mm" / "frame.png"), cv2.IMREAD_UNCHANGED)
                             for d in ("squash", "mapped", "wide"))
     assert mapped.shape == (H, W) and mapped.dtype == np.uint16
@@ -96,7 +98,8 @@ def test_predict_camera_errors_name_what_is_wrong(tmp_path: Path, ckpt: Path,
     ]
     for camera, message in cases:
         out = tmp_path / "out"
-        assert main(["predict", str(img), "--out", str(out), "--checkpoint", str(ckpt), "--camera", camera]) == 2
+        assert main(["depth", "predict", str(img), "--out", str(out), "--checkpoint", str(ckpt),
+                     "--camera", camera]) == 2
         assert message in _one_error_line(capsys), camera
         assert not out.exists()  # nothing written
 

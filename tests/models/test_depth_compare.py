@@ -13,10 +13,10 @@ import torch
 from real_rgbd import INTR, write_pairs
 
 from models.depth.checkpoint import generator_checkpoint, generator_from_checkpoint, load_checkpoint, save_atomic
-from models.depth.cli import main
 from models.depth.compare import paired_delta1, paired_per_world, score_views, view_hits
 from models.depth.dataset import SplitWriter, load_split
 from models.depth.networks import GeneratorConfig, UNetGenerator
+from uav_oa.cli import main
 
 torch.set_num_threads(1)
 
@@ -73,7 +73,7 @@ def test_compare_cli_scores_both_generators_on_the_same_views(tmp_path: Path,
             w.add(rng.integers(0, 255, (32, 32, 3), dtype=np.uint8), rng.uniform(0.5, 9.0, (32, 32)), world=k % 2)
     a, b = _generator(tmp_path / "a.pt", 0), _generator(tmp_path / "b.pt", 1)
     real = f"{write_pairs(tmp_path / 'room')},{INTR}"
-    assert main(["compare", str(b), "--against", str(a), "--data", str(tmp_path / "data"), "--real", real,
+    assert main(["depth", "compare", str(b), "--against", str(a), "--data", str(tmp_path / "data"), "--real", real,
                  "--json"]) == 0
     out = capsys.readouterr()
     result = json.loads(out.out)
@@ -90,10 +90,10 @@ def test_compare_cli_scores_both_generators_on_the_same_views(tmp_path: Path,
         assert t["views"] == 3 and t["against"] == pytest.approx(sim["worlds"]["against"][world])
         assert (world in sim["worlds_lower"]) == (not t["within"])
     assert "per world (paired difference, standard error): Env-1 " in out.err
-    assert main(["compare", str(b), "--against", str(b), "--data", str(tmp_path / "data"), "--json"]) == 0
+    assert main(["depth", "compare", str(b), "--against", str(b), "--data", str(tmp_path / "data"), "--json"]) == 0
     same = json.loads(capsys.readouterr().out)["simulated"]
     assert (same["mean_view_diff"], same["within"]) == (0.0, True)  # a generator against itself
     assert same["worlds_lower"] == [] and set(same["worlds"]["paired"]) == {"Env-1", "Env-2"}
-    assert main(["compare", str(b)]) == 2
+    assert main(["depth", "compare", str(b)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "nothing to compare on" in err[0]

@@ -12,11 +12,11 @@ import torch
 
 from flight.camera import CameraModel
 from models.depth.checkpoint import generator_checkpoint, save_atomic
-from models.depth.cli import main
 from models.depth.errors import DepthCheckpointError, DepthInputError
 from models.depth.estimator import DepthEstimator
 from models.depth.networks import GeneratorConfig, UNetGenerator
 from models.depth.predict import predict_images
+from uav_oa.cli import main
 
 torch.set_num_threads(1)
 
@@ -91,7 +91,7 @@ def test_predict_images_writes_pngs_at_the_input_size(ckpt: Path, tmp_path: Path
 def test_predict_cli_and_unreadable_image(ckpt: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     img = tmp_path / "x.png"
     cv2.imwrite(str(img), np.full((30, 30, 3), 128, np.uint8))
-    rc = main(["predict", str(img), "--out", str(tmp_path / "o"), "--checkpoint", str(ckpt), "--json"])
+    rc = main(["depth", "predict", str(img), "--out", str(tmp_path / "o"), "--checkpoint", str(ckpt), "--json"])
     assert rc == 0
     files = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["files"]
     assert files == [str(tmp_path / "o" / "x.png")]
@@ -99,7 +99,7 @@ def test_predict_cli_and_unreadable_image(ckpt: Path, tmp_path: Path, capsys: py
     bad.write_bytes(b"\xff\xd8 definitely not a jpeg")
     with pytest.raises(DepthInputError, match=r"broken\.jpg"):
         predict_images([bad], tmp_path / "o2", checkpoint=ckpt)
-    rc = main(["predict", str(bad), "--out", str(tmp_path / "o2"), "--checkpoint", str(ckpt)])
+    rc = main(["depth", "predict", str(bad), "--out", str(tmp_path / "o2"), "--checkpoint", str(ckpt)])
     err = capsys.readouterr().err
     assert rc == 2 and "broken.jpg" in err and "Traceback" not in err
     assert not (tmp_path / "o2").exists()  # nothing written when an input is unreadable

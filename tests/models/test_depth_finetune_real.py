@@ -14,12 +14,12 @@ from real_rgbd import INTR, write_tum
 
 from flight.camera import CameraModel
 from models.depth.checkpoint import generator_checkpoint, load_checkpoint, save_atomic
-from models.depth.cli import build_parser, main
 from models.depth.dataset import SplitWriter
 from models.depth.networks import GeneratorConfig, UNetGenerator
 from models.depth.real.training_pairs import real_parts
 from models.depth.train import TrainConfig, _training_data, real_pair_depth, train
 from models.shipped import DEPTH_NAME, shipped_weights
+from uav_oa.cli import build_parser, main
 
 torch.set_num_threads(1)
 GCFG = GeneratorConfig(input_size=32, base_filters=4)
@@ -97,13 +97,13 @@ def test_cli_finetunes_then_scores_only_the_held_out_part(generator_file: Path, 
                  "--run-dir", str(run), "--max-steps", "2", "--batch", "4", "--no-progress", "--json"]) == 0
     capsys.readouterr()
     ckpt, out = str(run / "last.pt"), str(tmp_path / "eval")
-    assert main(["evaluate", "--real", office, "--checkpoint", ckpt, "--out", out, "--json"]) == 2
+    assert main(["depth", "evaluate", "--real", office, "--checkpoint", ckpt, "--out", out, "--json"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("uav-oa: error: ") and "--split time:0.5 --part test" in err[0]
-    assert main(["evaluate", "--real", office, "--checkpoint", ckpt, "--split", "time:0.5", "--part", "train",
+    assert main(["depth", "evaluate", "--real", office, "--checkpoint", ckpt, "--split", "time:0.5", "--part", "train",
                  "--out", out, "--json"]) == 2
     capsys.readouterr()
-    assert main(["evaluate", "--real", office, "--checkpoint", ckpt, "--split", "time:0.5", "--part", "test",
+    assert main(["depth", "evaluate", "--real", office, "--checkpoint", ckpt, "--split", "time:0.5", "--part", "test",
                  "--out", out, "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
     assert result["pairs"] == 3  # pairs 3, 4, 5: stamped in the second half

@@ -13,7 +13,6 @@ from real_rgbd import INTR, write_tum
 from flight.camera import CameraModel
 from models.depth.augment import IDENTITY
 from models.depth.camera_effects import NO_EFFECTS
-from models.depth.cli import main
 from models.depth.randomize import EffectRanges
 from models.depth.real.augment import RealAugmentConfig, RealAugmentDraw, apply, augmented, draw
 from models.depth.real.camera import Intrinsics
@@ -21,6 +20,7 @@ from models.depth.real.mapping import network_pair
 from models.depth.real.source import RealPair
 from models.depth.real.training_pairs import real_parts
 from models.depth.train import TrainConfig, _train_command
+from uav_oa.cli import main
 
 W, H, F = 320, 240, 300.0
 

@@ -13,10 +13,10 @@ import torch
 from real_rgbd import INTR, write_pairs, write_tum
 
 from models.depth.checkpoint import generator_checkpoint, save_atomic
-from models.depth.cli import main
 from models.depth.networks import GeneratorConfig, UNetGenerator
 from models.depth.real.protocol import RealScores, predictions, scored_mask
 from models.depth.real.report import Sample, colour_scale_m, sample_grid
+from uav_oa.cli import main
 
 torch.set_num_threads(1)
 
@@ -92,7 +92,7 @@ def test_evaluate_real_end_to_end(ckpt: Path, tmp_path: Path, capsys: pytest.Cap
     tum = write_tum(tmp_path / "office", n=3)
     pairs = write_pairs(tmp_path / "mine", ("a", "b"))
     out = tmp_path / "out"
-    args = ["evaluate", "--real", f"tum:{tum},{INTR}", f"{pairs},{INTR},name=bench", "--checkpoint", str(ckpt),
+    args = ["depth", "evaluate", "--real", f"tum:{tum},{INTR}", f"{pairs},{INTR},name=bench", "--checkpoint", str(ckpt),
             "--out", str(out), "--json"]
     assert main(args) == 0
     captured = capsys.readouterr()
@@ -115,10 +115,11 @@ def test_evaluate_real_end_to_end(ckpt: Path, tmp_path: Path, capsys: pytest.Cap
 def test_evaluate_real_needs_no_simulated_data(ckpt: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                                capsys: pytest.CaptureFixture[str]) -> None:
     monkeypatch.chdir(tmp_path)  # no runs/depth-data here; the default --out is made under it
-    assert main(["evaluate", "--real", f"{write_pairs(tmp_path / 'p')},{INTR}", "--checkpoint", str(ckpt)]) == 0
+    assert main(["depth", "evaluate", "--real", f"{write_pairs(tmp_path / 'p')},{INTR}",
+                 "--checkpoint", str(ckpt)]) == 0
     assert "| p | 2 | raw |" in capsys.readouterr().out
     assert (tmp_path / "runs/depth/real-eval/real_report.json").is_file()
-    assert main(["evaluate", "--data", str(tmp_path / "none")]) == 2  # the simulated evaluation as before
+    assert main(["depth", "evaluate", "--data", str(tmp_path / "none")]) == 2  # the simulated evaluation as before
     assert "runs/depth/best.pt does not exist" in capsys.readouterr().err
 
 
@@ -129,7 +130,7 @@ def test_bad_folders_are_one_error_line(ckpt: Path, tmp_path: Path, capsys: pyte
     (no_list / "associations.txt").unlink()
     for source, message in ((f"{empty},{INTR}", "empty: cannot tell the kind of source"),
                             (f"tum:{no_list},{INTR}", "bad: no associations.txt, nor rgb.txt and depth.txt")):
-        assert main(["evaluate", "--real", source, "--checkpoint", str(ckpt)]) == 2
+        assert main(["depth", "evaluate", "--real", source, "--checkpoint", str(ckpt)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("uav-oa: error: ") and message in err[0]
 
@@ -137,7 +138,7 @@ def test_bad_folders_are_one_error_line(ckpt: Path, tmp_path: Path, capsys: pyte
 def test_bad_images_are_one_error_line(ckpt: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     root = write_pairs(tmp_path / "p", ("a",))
     assert cv2.imwrite(str(root / "a.depth.png"), np.zeros((48, 64, 3), np.uint8))
-    assert main(["evaluate", "--real", f"pairs:{root},{INTR}", "--checkpoint", str(ckpt)]) == 2
+    assert main(["depth", "evaluate", "--real", f"pairs:{root},{INTR}", "--checkpoint", str(ckpt)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("uav-oa: error: ") and "a.depth.png: depth image must be 16-bit single-channel" in err[-1]
     assert len([line for line in err if line.startswith("uav-oa: error")]) == 1
@@ -178,8 +179,8 @@ def test_the_truth_through_the_mapping_keeps_what_the_input_resolves_and_loses_w
 
 def test_truth_view_scores_no_network(ckpt: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     root = write_pairs(tmp_path / "p")
-    assert main(["evaluate", "--real", f"pairs:{root},{INTR}", "--checkpoint", str(ckpt), "--real-view", "truth",
-                 "--json", "--out", str(tmp_path / "out")]) == 0
+    assert main(["depth", "evaluate", "--real", f"pairs:{root},{INTR}", "--checkpoint", str(ckpt),
+                 "--real-view", "truth", "--json", "--out", str(tmp_path / "out")]) == 0
     captured = capsys.readouterr()
     result = json.loads(captured.out.strip().splitlines()[-1])
     assert result["all"]["raw"]["delta1"] > 0.9 and result["pairs"] == 2

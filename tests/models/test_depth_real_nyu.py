@@ -14,11 +14,11 @@ import pytest
 import torch
 
 from models.depth.checkpoint import generator_checkpoint, save_atomic
-from models.depth.cli import main
 from models.depth.errors import DepthDatasetError, DepthInputError
 from models.depth.networks import GeneratorConfig, UNetGenerator
 from models.depth.real.kinds import open_source
 from models.depth.real.nyu import NYU_INTRINSICS
+from uav_oa.cli import main
 
 W, H, N = 640, 480, 3
 MATLAB_HEADER = b"MATLAB 7.3 MAT-file, Platform: GLNXA64, Created on: Mon Dec 21 03:00:00 2026 HDF5 schema 1.00 ."
@@ -100,12 +100,12 @@ def test_depth_evaluate_scores_a_labelled_file(tmp_path: Path, capsys: pytest.Ca
     gen = UNetGenerator(GeneratorConfig(input_size=32, base_filters=4))
     ckpt = save_atomic(generator_checkpoint(gen, {"seed": 0}, half=True), tmp_path / "g.pt")
     mat = write_labelled(tmp_path / "nyu.mat")
-    args = ["evaluate", "--real", f"nyu:{mat},name=nyu", "--checkpoint", str(ckpt), "--out", str(tmp_path / "o"),
-            "--json"]
+    args = ["depth", "evaluate", "--real", f"nyu:{mat},name=nyu", "--checkpoint", str(ckpt),
+            "--out", str(tmp_path / "o"), "--json"]
     assert main(args) == 0
     result = json.loads(capsys.readouterr().out)
     assert result["pairs"] == N and list(result["sources"]) == ["nyu"]
     assert 0.0 <= result["sources"]["nyu"]["median_scaled"]["delta1"] <= 1.0
-    assert main([*args[:2], f"nyu:{mat},depth=labels", *args[3:]]) == 2
+    assert main([*args[:3], f"nyu:{mat},depth=labels", *args[4:]]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("uav-oa: error: ") and "depth= must be one of" in err[0]
