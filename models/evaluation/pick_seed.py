@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from tqdm import tqdm
 
 from models.control.checkpoints import load_policy
 from models.control.networks import QNetwork
@@ -97,11 +98,15 @@ def as_shipped(network: QNetwork) -> QNetwork:
     return network
 
 
-def score_weights(weights: SeedWeights, config: TrainConfig) -> SeedScore:
-    """Fly ``weights`` (as shipped) in ``config.eval_worlds``, ``config.eval_episodes`` episodes each."""
+def score_weights(weights: SeedWeights, config: TrainConfig, progress: bool = False) -> SeedScore:
+    """Fly ``weights`` (as shipped) in ``config.eval_worlds``, ``config.eval_episodes`` episodes each (a bar over
+    the worlds with ``progress``)."""
     t0 = time.perf_counter()
     net = as_shipped(load_policy(weights.file, algo=weights.algo))
-    worlds = evaluate(net, config)
+    worlds = {}
+    for world in tqdm(config.eval_worlds, desc=f"{weights.algo} seed {weights.seed}", unit="world", file=sys.stderr,
+                      leave=False, disable=not progress):
+        worlds.update(evaluate(net, dataclasses.replace(config, eval_worlds=(world,))))
     steps = [s for w in worlds.values() for s in w.steps]
     return SeedScore(weights, sum(steps) / len(steps), {name: w.mean for name, w in worlds.items()}, len(steps),
                      time.perf_counter() - t0)
@@ -114,7 +119,7 @@ def pick_seeds(found: Mapping[str, Mapping[int, SeedWeights]], config: TrainConf
     for algo, by_seed in found.items():
         scores: dict[int, SeedScore] = {}
         for seed, weights in sorted(by_seed.items()):
-            scores[seed] = score_weights(weights, config)
+            scores[seed] = score_weights(weights, config, progress)
             if progress:
                 s = scores[seed]
                 print(f"pick-seed: {algo} seed {seed} ({weights.origin}, {weights.file}): {s.mean:.1f} mean steps "
