@@ -59,11 +59,14 @@ class SeedPick:
     scores: dict[int, SeedScore]
 
     def ship_command(self) -> str | None:
-        """The command that ships the pick (None: it is the shipped file already)."""
+        """The command that ships the pick (None: it is the shipped file already): a training checkpoint is
+        shipped by ``uav-oa control ship``, a policy file (one shipped to a file first) is copied as it is."""
         w = self.scores[self.seed].weights
         if w.origin == "shipped":
             return None
-        return f"uav-oa control ship {w.file} --algo {self.algo}"
+        if w.file.name == "state.pt":
+            return f"uav-oa control ship {w.file} --algo {self.algo}"
+        return f"cp {w.file} models/weights/{self.algo}.pt"
 
     def as_dict(self) -> dict[str, Any]:
         best = self.scores[self.seed]

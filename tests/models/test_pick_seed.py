@@ -30,6 +30,19 @@ def test_the_best_seed_ships_and_a_tie_goes_to_the_lower_seed() -> None:
         best_seed({})
 
 
+def test_a_checkpoint_ships_through_control_ship_and_a_policy_file_as_it_is() -> None:
+    from models.evaluation.pick_seed import SeedPick, SeedScore
+
+    def pick(file: str, origin: str) -> SeedPick:
+        w = SeedWeights("drqn", 1, Path(file), origin, 200_000)
+        return SeedPick("drqn", 1, {1: SeedScore(w, 1.0, {}, 1, 0.0)})
+
+    ckpt = "runs/control/drqn-seed1-stall50/checkpoints/step_0000200100/state.pt"
+    assert pick(ckpt, "run").ship_command() == f"uav-oa control ship {ckpt} --algo drqn"
+    assert pick("ship/seed1/drqn.pt", "given").ship_command() == "cp ship/seed1/drqn.pt models/weights/drqn.pt"
+    assert pick("models/weights/drqn.pt", "shipped").ship_command() is None
+
+
 def test_the_rule_is_the_trainers_evaluation_over_every_training_world() -> None:
     cfg, trainer = pick_config(), TrainConfig()
     assert cfg.eval_worlds == TRAIN_WORLDS and len(TRAIN_WORLDS) == 12
@@ -68,7 +81,7 @@ def test_pick_seed_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     scores = {int(s): v for s, v in picked["scores"].items()}
     assert sorted(scores) == [0, 1] and picked["seed"] == best_seed(scores)
     assert picked["path"] == str(files[picked["seed"]]) and picked["origin"] == "given"
-    assert picked["ship"] == f"uav-oa control ship {files[picked['seed']]} --algo dqn"
+    assert picked["ship"] == f"cp {files[picked['seed']]} models/weights/dqn.pt"  # a policy file ships as it is
     assert picked["episodes_per_world"] == 1 and picked["max_episode_steps"] == 12
     assert sorted(picked["worlds"]["0"]) == sorted(TRAIN_WORLDS)
     assert captured.err.count("pick-seed: dqn seed") == 2  # progress, one line a seed
