@@ -81,8 +81,13 @@ def main_train(args: argparse.Namespace) -> int:
         raise ValueError("--real-augment copies real pairs: it needs --finetune --real SOURCE...")
     if args.real_augment < 0:
         raise ValueError(f"--real-augment must be >= 0, got {args.real_augment}")
-    if (args.real_augment_zoom or args.real_augment_camera) and not args.real_augment:
-        raise ValueError("--real-augment-zoom and --real-augment-camera shape the copies: they need --real-augment N")
+    shaped = args.real_augment_zoom or args.real_augment_camera or args.real_augment_crop is not None
+    if shaped and not args.real_augment:
+        raise ValueError("--real-augment-zoom, --real-augment-camera and --real-augment-crop shape the copies: they "
+                         "need --real-augment N")
+    crop = TrainConfig.real_augment_crop if args.real_augment_crop is None else args.real_augment_crop
+    if not 0.1 <= crop <= 1.0:
+        raise ValueError(f"--real-augment-crop takes a fraction in [0.1, 1], got {crop:g}")
     zoom = tuple(args.real_augment_zoom) if args.real_augment_zoom else TrainConfig.real_augment_zoom
     if not 0.0 < zoom[0] <= zoom[1]:
         raise ValueError(f"--real-augment-zoom takes LO HI with 0 < LO <= HI, got {zoom[0]:g} {zoom[1]:g}")
@@ -102,7 +107,7 @@ def main_train(args: argparse.Namespace) -> int:
         lr_decay_start=args.lr_decay_start, near_weight=args.near_weight, near_depth_m=args.near_depth_m,
         real=tuple(args.real or ()), real_split=args.split, freeze=args.freeze or "encoder",
         mix_sim=args.mix_sim, mix_limit=args.mix_limit, real_augment=args.real_augment,
-        real_augment_zoom=zoom, real_augment_camera=args.real_augment_camera,
+        real_augment_zoom=zoom, real_augment_camera=args.real_augment_camera, real_augment_crop=crop,
     )  # fmt: skip
     gcfg = GeneratorConfig(input_size=args.input_size, base_filters=args.filters, scaling=args.scaling)
     dcfg = DiscriminatorConfig(base_filters=args.disc_filters)
@@ -266,6 +271,9 @@ def add_train_parser(sub: _Sub) -> argparse.ArgumentParser:
     p.add_argument("--real-augment-camera", action="store_true",
                    help="--real-augment: each copy also through another camera (noise, blur, exposure, white "
                         "balance, vignetting, JPEG), with the simulated randomiser's ranges")
+    p.add_argument("--real-augment-crop", type=float, default=None, metavar="F",
+                   help="--real-augment: each copy keeps a window of F to 1 times the width and height, at its "
+                        "true place in the view (a narrower camera looking the same way; default 1: the whole image)")
     p.add_argument("--init-from", type=Path, default=None,
                    help="start a new run from this checkpoint's weights (a run's .pt or a shipped depth_g.pt)")
     p.add_argument("--lr-decay-start", type=float, default=None,

@@ -167,6 +167,9 @@ class TrainConfig:
     real_augment_camera: bool = False
     """With ``real_augment``: each copy also through another camera's effects (noise, blur, exposure, white
     balance, vignetting, JPEG) from the simulated randomiser's ranges."""
+    real_augment_crop: float = 1.0
+    """With ``real_augment``: each copy keeps a window of at least this fraction of the width and height, at its
+    true place in the view (1: the whole image)."""
 
     def __post_init__(self) -> None:
         if self.batch_size < 1 or self.log_every < 1 or self.threads < 1:
@@ -192,15 +195,17 @@ class TrainConfig:
         if self.real_augment < 0 or (self.real_augment and not self.real):
             raise ValueError(f"TrainConfig: real_augment copies real pairs: >= 0, and only with real sources, got "
                              f"{self.real_augment}")
-        if not self.real_augment and (self.real_augment_camera or self.real_augment_zoom != RealAugmentConfig.zoom):
-            raise ValueError("TrainConfig: real_augment_zoom and real_augment_camera shape the real_augment copies: "
-                             "give real_augment > 0")
+        if not self.real_augment and (self.real_augment_camera or self.real_augment_zoom != RealAugmentConfig.zoom
+                                      or self.real_augment_crop != RealAugmentConfig.crop):
+            raise ValueError("TrainConfig: real_augment_zoom, real_augment_camera and real_augment_crop shape the "
+                             "real_augment copies: give real_augment > 0")
         self.augment_config()  # the zoom range is checked where it is used
 
     def augment_config(self) -> RealAugmentConfig:
         """The real-pair augmentation these fields ask for."""
         return RealAugmentConfig(zoom=self.real_augment_zoom,
-                                 camera=EffectRanges() if self.real_augment_camera else None)
+                                 camera=EffectRanges() if self.real_augment_camera else None,
+                                 crop=self.real_augment_crop)
 
 
 def learning_rate(base_lr: float, elapsed_s: float, budget_s: float, decay_start: float | None) -> float:
@@ -562,6 +567,9 @@ def _train_command(tcfg: dict[str, Any]) -> str:
                 parts.append(f"--real-augment-zoom {zoom[0]:g} {zoom[1]:g}")
             if tcfg.get("real_augment_camera"):
                 parts.append("--real-augment-camera")
+            crop = float(tcfg.get("real_augment_crop") or RealAugmentConfig.crop)
+            if crop != RealAugmentConfig.crop:
+                parts.append(f"--real-augment-crop {crop:g}")
         if float(tcfg.get("mix_sim") or 0.0):
             parts.append(f"--mix-sim {float(tcfg['mix_sim']):g} --mix-limit {int(tcfg.get('mix_limit') or 0)}")
     if tcfg.get("init_from"):

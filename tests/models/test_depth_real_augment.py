@@ -175,3 +175,53 @@ def test_the_recorded_command_repeats_the_zoom_and_the_camera() -> None:
     assert "--real-augment 16 --real-augment-zoom 0.6 1.6 --real-augment-camera" in _train_command(tc)
     plain = _train_command({**tc, "real_augment_zoom": [0.8, 1.25], "real_augment_camera": False})
     assert "--real-augment-zoom" not in plain and "--real-augment-camera" not in plain
+
+
+def test_a_window_is_drawn_after_the_rest_and_stays_in_its_range() -> None:
+    cfg = RealAugmentConfig(crop=0.5)
+    plain = [draw(np.random.default_rng(s), W, H, RealAugmentConfig()) for s in range(200)]
+    cropped = [draw(np.random.default_rng(s), W, H, cfg) for s in range(200)]
+    assert all(p.window is None for p in plain)
+    for p, c in zip(plain, cropped, strict=True):
+        assert (c.zoom, c.dx_px, c.dy_px, c.colour) == (p.zoom, p.dx_px, p.dy_px, p.colour)
+        assert c.window is not None
+        x0, y0, cw, ch = c.window
+        assert 0.5 * W - 1 <= cw <= W and 0.5 * H - 1 <= ch <= H and cw / W == pytest.approx(ch / H, abs=0.01)
+        assert 0 <= x0 <= W - cw and 0 <= y0 <= H - ch
+    sizes = np.array([c.window[2] for c in cropped if c.window is not None])
+    assert sizes.min() < 0.6 * W and sizes.max() > 0.9 * W
+    for bad in (0.05, 1.5):
+        with pytest.raises(ValueError, match="crop must be in"):
+            RealAugmentConfig(crop=bad)
+
+
+def test_a_window_is_seen_where_its_rays_fall() -> None:
+    """The kept window lands in the network's frame where it lay in the whole view, at the same size and depth;
+    the rest of the frame is not seen (its depth masked)."""
+    pair = _square_pair(40, 2.0)
+    whole = network_pair(pair, CameraModel(), 128)
+    x0, y0, cw, ch = 100, 60, 160, 120  # the square (140-179 x 100-139) lies inside
+    part = network_pair(apply(pair, RealAugmentDraw(1.0, 0.0, 0.0, IDENTITY, window=(x0, y0, cw, ch))),
+                        CameraModel(), 128)
+    square = whole.rgb[..., 0] > 157
+    assert square.sum() > 20 and np.array_equal(part.rgb[..., 0] > 157, square)
+    assert 0 < part.valid.sum() < whole.valid.sum() / 3  # a window of a quarter of the view
+    assert np.allclose(part.depth_m[part.valid], 2.0)
+    assert part.valid[np.nonzero(square)].all()
+
+
+def test_the_crop_needs_copies_and_is_recorded(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    office = f"tum:{write_tum(tmp_path / 'office', n=4)},{INTR}"
+    base = ["train", "depth", "--finetune", "--real", office, "--run-dir", str(tmp_path / "x")]
+    for extra, says in ((["--real-augment-crop", "0.5"], "they need --real-augment N"),
+                        (["--real-augment", "2", "--real-augment-crop", "0"], "in [0.1, 1], got 0")):
+        assert main([*base, *extra]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and says in err[0], err
+    assert not (tmp_path / "x").exists()
+    tc = {"data_dir": "d", "run_dir": "r", "budget_s": 600, "seed": 3, "threads": 1, "batch_size": 8,
+          "finetune_from": "g.pt", "real": ["tum:o"], "real_split": "order:0.5", "real_augment": 16}
+    assert "--real-augment 16 --real-augment-crop 0.5" in _train_command({**tc, "real_augment_crop": 0.5})
+    assert "--real-augment-crop" not in _train_command(tc)
+    assert TrainConfig(real=("tum:o",), finetune_from="g.pt", real_augment=2,
+                       real_augment_crop=0.5).augment_config().crop == 0.5

@@ -11,6 +11,12 @@ resampled here: the mapping into the network's camera is the one resampling, as 
 *Position*: the principal point moves by up to ``shift`` of the image's width and height, which moves the
 image within the network's frame (the frame around it is filled as always).
 
+*Part of the view* (``crop`` below 1, off by default): the copy keeps a window of ``c`` times the image's
+width and height, ``c`` uniform in ``[crop, 1]``, at a uniform place, with its principal point moved by the
+window's corner, so it is embedded where its rays fall and at the recording's focal length: a narrower camera
+looking the same way, things at their true size and distance. Why: a few dozen frames of one room can be
+learned by their whole layout; a window shows the same things in other company.
+
 *Light*: the paper's photometric ops (:func:`models.depth.augment.photometric`: brightness, contrast,
 saturation, sharpness, in random order), on the colour image only.
 
@@ -49,12 +55,16 @@ class RealAugmentConfig:
     """Brightness, contrast, saturation and sharpness ranges (its flip and jitter are not used here)."""
     camera: EffectRanges | None = None
     """Another camera's effects on each copy (None: none); its H.264 share is not used here."""
+    crop: float = 1.0
+    """The smallest window kept, as a fraction of the width and of the height (1: the whole image, no draw)."""
 
     def __post_init__(self) -> None:
         lo, hi = self.zoom
         if not 0.0 < lo <= hi or not 0.0 <= self.shift < 0.5:
             raise ValueError(f"RealAugmentConfig: zoom must be 0 < lo <= hi and shift in [0, 0.5), got "
                              f"{self.zoom}, {self.shift}")
+        if not 0.1 <= self.crop <= 1.0:
+            raise ValueError(f"RealAugmentConfig: crop must be in [0.1, 1], got {self.crop}")
 
 
 @dataclass(frozen=True)
@@ -67,6 +77,8 @@ class RealAugmentDraw:
     colour: AugmentParams
     effects: EffectParams = NO_EFFECTS
     """Another camera's effects, applied before the colour ops (:data:`NO_EFFECTS`: none)."""
+    window: tuple[int, int, int, int] | None = None
+    """The part kept, ``(x0, y0, width, height)`` in pixels (None: the whole image)."""
 
 
 def draw(rng: np.random.Generator, width: int, height: int, cfg: RealAugmentConfig,
@@ -80,18 +92,33 @@ def draw(rng: np.random.Generator, width: int, height: int, cfg: RealAugmentConf
     effects = NO_EFFECTS
     if cfg.camera is not None:
         effects = replace(draw_effects(effects_rng or rng, cfg.camera), h264_qp=0)
-    return RealAugmentDraw(zoom, dx * width, dy * height, colour, effects)
+    window = None
+    if cfg.crop < 1.0:  # drawn last, so the other draws are those of the same seed without it
+        c = float(rng.uniform(cfg.crop, 1.0))
+        cw, ch = max(1, round(c * width)), max(1, round(c * height))
+        x0, y0 = int(rng.integers(0, width - cw + 1)), int(rng.integers(0, height - ch + 1))
+        window = (x0, y0, cw, ch)
+    return RealAugmentDraw(zoom, dx * width, dy * height, colour, effects, window)
 
 
 def apply(pair: RealPair, d: RealAugmentDraw) -> RealPair:
-    """``pair`` under draw ``d``: intrinsics ``f / s`` and the principal point moved, depth ``/ s`` (masked
-    pixels stay masked), the image through the other camera's effects, if any, then its colours changed."""
+    """``pair`` under draw ``d``: its window kept (the principal point moved by the window's corner), intrinsics
+    ``f / s`` and the principal point moved, depth ``/ s`` (masked pixels stay masked), the image through the
+    other camera's effects, if any, then its colours changed."""
     k = pair.intrinsics
-    intr = replace(k, fx=k.fx / d.zoom, fy=k.fy / d.zoom, cx=k.cx + d.dx_px, cy=k.cy + d.dy_px,
+    rgb, depth_m, valid = pair.rgb, pair.depth_m, pair.valid
+    x0, y0 = 0, 0
+    if d.window is not None:
+        x0, y0, cw, ch = d.window
+        rows, cols = slice(y0, y0 + ch), slice(x0, x0 + cw)
+        rgb, depth_m, valid = rgb[rows, cols], depth_m[rows, cols], valid[rows, cols]
+        k = replace(k, size=None if k.size is None else (cw, ch))
+    intr = replace(k, fx=k.fx / d.zoom, fy=k.fy / d.zoom, cx=k.cx - x0 + d.dx_px, cy=k.cy - y0 + d.dy_px,
                    origin=f"{k.origin} (augmented)")
-    depth = np.asarray(pair.depth_m / np.float32(d.zoom), np.float32)
-    rgb = pair.rgb if d.effects == NO_EFFECTS else apply_effects(srgb_to_linear(pair.rgb), d.effects)
-    return RealPair(f"{pair.name} (augmented)", photometric(rgb, d.colour), depth, pair.valid, intr)
+    depth = np.asarray(depth_m / np.float32(d.zoom), np.float32)
+    rgb = rgb if d.effects == NO_EFFECTS else apply_effects(srgb_to_linear(rgb), d.effects)
+    return RealPair(f"{pair.name} (augmented)", photometric(np.ascontiguousarray(rgb), d.colour), depth,
+                    np.ascontiguousarray(valid), intr)
 
 
 def augmented(pair: RealPair, copies: int, rng: np.random.Generator,
